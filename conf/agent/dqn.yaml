@@ -1,0 +1,3 @@
+defaults:
+  - dqn_schema
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - dead_reckoning_schema
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - ground_truth_schema
+  - _self_

@@ -1,0 +1,5 @@
+defaults:
+  - default_schema
+  - _self_
+
+backend: none

@@ -1,0 +1,3 @@
+defaults:
+  - clusters_schema
+  - _self_

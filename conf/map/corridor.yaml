@@ -1,0 +1,3 @@
+defaults:
+  - corridor_schema
+  - _self_

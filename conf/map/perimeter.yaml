@@ -1,0 +1,3 @@
+defaults:
+  - perimeter_schema
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - scatter_schema
+  - _self_

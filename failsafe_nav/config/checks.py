@@ -1,0 +1,45 @@
+"""Range checks attached to config fields as dataclass metadata."""
+
+from __future__ import annotations
+
+from dataclasses import field
+from typing import Any, Callable
+
+
+class ConfigError(ValueError):
+    """A config value out of range; the message names the full key, the value and what is allowed."""
+
+
+def _check(test: Callable[[Any], bool], allowed: str) -> dict:
+    return {"check": test, "allowed": allowed}
+
+
+def positive() -> dict:
+    return _check(lambda v: v > 0, "a number > 0")
+
+
+def non_negative() -> dict:
+    return _check(lambda v: v >= 0, "a number >= 0")
+
+
+def at_least(low: int) -> dict:
+    return _check(lambda v: v >= low, f"an integer >= {low}")
+
+
+def probability() -> dict:
+    return _check(lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
+
+
+def non_empty() -> dict:
+    return _check(lambda v: len(v) > 0, "a non-empty list")
+
+
+def one_of(*options: str) -> dict:
+    return _check(lambda v: v in options, "one of " + ", ".join(options))
+
+
+def checked(default: Any, metadata: dict) -> Any:
+    """A dataclass field with a default and a range check."""
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: type(default)(default), metadata=metadata)
+    return field(default=default, metadata=metadata)

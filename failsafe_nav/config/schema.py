@@ -1,0 +1,222 @@
+"""Dataclass schemas for every config group, registered in Hydra's ConfigStore.
+
+Each YAML option in ``conf/<group>/`` lists its schema (``<name>_schema``) first in its defaults,
+so types are enforced and misspelt keys fail. Fields carry range checks (see ``checks.py``)
+that :func:`failsafe_nav.config.validate` runs at start-up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+
+from failsafe_nav.config.checks import at_least, checked, non_empty, non_negative, one_of, positive, probability
+
+
+@dataclass
+class MotionNoiseConfig:
+    v_std: float = checked(0.05, non_negative())  # m/s, executed linear velocity noise
+    w_std: float = checked(0.05, non_negative())  # rad/s, executed angular velocity noise
+
+
+@dataclass
+class SensorNoiseConfig:
+    range_std: float = checked(0.05, non_negative())  # m
+    bearing_std: float = checked(0.02, non_negative())  # rad
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = checked(32, at_least(1))
+    dt: float = checked(0.25, positive())  # s
+    max_steps: int = checked(200, at_least(1))
+    sensor_range: float = checked(5.0, positive())  # m
+    landmark_radius: float = checked(1.0, non_negative())  # m
+    robot_radius: float = checked(0.0, non_negative())  # m
+    motion_noise: MotionNoiseConfig = field(default_factory=MotionNoiseConfig)
+    sensor_noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)
+    linear_velocities: list[float] = checked([1.0], non_empty())  # m/s
+    angular_velocities: list[float] = checked([-2.0, -1.0, 0.0, 1.0, 2.0], non_empty())  # rad/s
+    n_bins: int = checked(36, at_least(1))
+    normalise_observation: bool = True
+    goal_distance_scale: float = checked(10.0, positive())  # m
+    start_clearance: float = checked(2.0, non_negative())  # m from any landmark centre
+    min_goal_distance: float = checked(6.0, non_negative())  # m
+    max_goal_distance: float = checked(16.0, positive())  # m
+    endpoint_visibility_margin: float = checked(1.0, non_negative())  # m inside the sensor range
+
+
+@dataclass
+class ScatterMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.ScatterMap"
+    size: float = checked(30.0, positive())
+    min_landmarks: int = checked(25, at_least(0))
+    max_landmarks: int = checked(40, at_least(1))
+
+
+@dataclass
+class ClustersMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.ClustersMap"
+    size: float = checked(30.0, positive())
+    min_clusters: int = checked(3, at_least(1))
+    max_clusters: int = checked(6, at_least(2))
+    cluster_std: float = checked(2.5, positive())
+    min_gap: float = checked(6.0, non_negative())
+    max_gap: float = checked(9.0, non_negative())
+    min_landmarks: int = checked(20, at_least(0))
+    max_landmarks: int = checked(40, at_least(1))
+
+
+@dataclass
+class PerimeterMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.PerimeterMap"
+    size: float = checked(30.0, positive())
+    min_vertices: int = checked(5, at_least(3))
+    max_vertices: int = checked(8, at_least(3))
+    min_radius: float = checked(7.0, positive())
+    max_radius: float = checked(12.0, positive())
+    spacing: float = checked(3.2, positive())
+    jitter: float = checked(0.3, non_negative())
+    max_landmarks: int = checked(40, at_least(1))
+
+
+@dataclass
+class CorridorMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.CorridorMap"
+    segments: int = checked(3, at_least(1))
+    min_length: float = checked(6.0, positive())
+    max_length: float = checked(10.0, positive())
+    min_turn: float = checked(0.5, non_negative())  # rad
+    max_turn: float = checked(1.4, non_negative())  # rad
+    half_width: float = checked(3.0, positive())
+    spacing: float = checked(2.5, positive())
+    margin: float = checked(5.0, non_negative())
+    max_landmarks: int = checked(40, at_least(2))
+
+
+@dataclass
+class MixedMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.MixedMap"
+    components: dict[str, Any] = field(default_factory=dict)
+    weights: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class FileMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.FileMap"
+    path: str = ""
+    sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
+    landmark_radius: float = "${env.landmark_radius}"  # type: ignore[assignment]
+
+
+@dataclass
+class GroundTruthConfig:
+    _target_: str = "failsafe_nav.localisation.GroundTruthLocaliser"
+
+
+@dataclass
+class DeadReckoningConfig:
+    _target_: str = "failsafe_nav.localisation.DeadReckoningLocaliser"
+    dt: float = "${env.dt}"  # type: ignore[assignment]
+
+
+@dataclass
+class RewardConfig:
+    _target_: str = "failsafe_nav.transforms.FailsafeReward"
+    r_lost: float = -300.0
+    r_collision: float = -300.0
+    r_goal: float = 600.0
+    distance_factor: float = checked(10.0, non_negative())
+    goal_tolerance: float = checked(0.5, positive())  # m
+    min_landmarks: int = checked(2, at_least(0))
+    terminate_on_lost: bool = True
+    penalise_lost: bool = True
+
+
+@dataclass
+class DQNConfig:
+    name: str = "dqn"
+    hidden_sizes: list[int] = checked([512, 512], non_empty())
+    double_dqn: bool = False
+    dueling: bool = False
+    gamma: float = checked(0.99, probability())
+    lr: float = checked(5e-4, positive())
+    batch_size: int = checked(256, at_least(1))
+    buffer_size: int = checked(300_000, at_least(1))
+    loss_function: str = checked("smooth_l1", one_of("l2", "l1", "smooth_l1"))
+    target_update: str = checked("soft", one_of("soft", "hard"))
+    tau: float = checked(0.005, probability())  # soft update rate
+    hard_update_interval: int = checked(1000, at_least(1))  # gradient steps
+    eps_init: float = checked(1.0, probability())
+    eps_end: float = checked(0.05, probability())
+    eps_anneal_frames: int = checked(250_000, at_least(1))
+    grad_clip: float = checked(10.0, positive())
+    reward_scale: float = checked(0.01, positive())  # applied to sampled rewards before the loss
+    n_steps: int = checked(1, at_least(1))  # n-step returns (TorchRL MultiStep); 1 = plain DQN
+
+
+@dataclass
+class TrainConfig:
+    total_frames: int = checked(1_500_000, at_least(1))
+    frames_per_batch: int = checked(256, at_least(1))
+    init_random_frames: int = checked(10_000, at_least(0))
+    updates_per_batch: int = checked(4, at_least(0))
+    eval_every_frames: int = checked(250_000, at_least(0))  # 0: only at the end
+    eval_episodes: int = checked(100, at_least(1))
+    eval_seed: int = 12345
+    checkpoint_every_frames: int = checked(250_000, at_least(0))
+    log_every_batches: int = checked(10, at_least(1))
+    progress_bar: bool = True
+    num_threads: int = checked(1, at_least(0))  # torch threads; 0 keeps torch's default
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = checked("csv", one_of("csv", "tensorboard", "wandb", "none"))
+    project: str = "failsafe_nav"
+
+
+@dataclass
+class Config:
+    seed: int = 0
+    device: str = checked("auto", one_of("auto", "cpu", "cuda"))
+    env: EnvConfig = field(default_factory=EnvConfig)
+    map: Any = None
+    localiser: Any = None
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    agent: DQNConfig = field(default_factory=DQNConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+
+SCHEMAS = {
+    "env": {"default": EnvConfig},
+    "map": {
+        "scatter": ScatterMapConfig, "clusters": ClustersMapConfig, "perimeter": PerimeterMapConfig,
+        "corridor": CorridorMapConfig, "mixed": MixedMapConfig, "file": FileMapConfig,
+    },
+    "localiser": {"ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig},
+    "reward": {"failsafe": RewardConfig},
+    "agent": {"dqn": DQNConfig},
+    "train": {"default": TrainConfig},
+    "logger": {"default": LoggerConfig},
+}
+
+
+def register_schema(group: str, name: str, node: type) -> None:
+    """Register ``node`` as ``<group>/<name>_schema``: how a plugin adds a new option's schema."""
+    SCHEMAS.setdefault(group, {})[name] = node
+    ConfigStore.instance().store(group=group, name=f"{name}_schema", node=node)
+
+
+def register_all() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="config_schema", node=Config)
+    for group, options in SCHEMAS.items():
+        for name, node in options.items():
+            cs.store(group=group, name=f"{name}_schema", node=node)
+
+
+register_all()

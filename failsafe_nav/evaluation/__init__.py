@@ -1,0 +1,5 @@
+"""Evaluation: seeded episodes and their metrics."""
+
+from failsafe_nav.evaluation.episodes import OUTCOMES, classify, evaluate_policy, run_episodes, summarise, wilson_interval
+
+__all__ = ["OUTCOMES", "classify", "evaluate_policy", "run_episodes", "summarise", "wilson_interval"]

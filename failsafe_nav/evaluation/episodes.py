@@ -1,0 +1,125 @@
+"""Running seeded evaluation episodes and summarising how they ended."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout")
+
+
+def classify(final: TensorDictBase) -> torch.Tensor:
+    """Outcome index into :data:`OUTCOMES` (B,) from the flags of each episode's last step.
+
+    success: truly at the goal. collision: hit a landmark or left the bounds. lost: ended by too
+    few landmarks in view. false_goal: believed it arrived, truly did not. timeout: ran out of steps.
+    """
+    success = final["success"].squeeze(-1)
+    collision = final["collision"].squeeze(-1)
+    lost = (final["lost"] & final["terminated"]).squeeze(-1)
+    believed = final["reached_goal"].squeeze(-1)
+    outcome = torch.full_like(success, OUTCOMES.index("timeout"), dtype=torch.long)
+    for name, flag in reversed(list(zip(OUTCOMES[:4], (success, collision, lost, believed)))):
+        outcome = torch.where(flag, OUTCOMES.index(name), outcome)
+    return outcome
+
+
+@torch.no_grad()
+def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int) -> dict[str, torch.Tensor]:
+    """One episode per env row from seed ``seed``; per-episode records (B,) on the CPU.
+
+    Records: outcome (index into OUTCOMES), return, length (steps), path_length (m, true),
+    straight_distance (m, start to goal), position_error_mean / _rmse / _max (m, estimate vs
+    truth over the episode's steps), lost_steps.
+    """
+    env.set_seed(seed)
+    td = env.reset()
+    batch = env.batch_size[0]
+    device = td.device
+    zeros = lambda dtype=torch.float32: torch.zeros(batch, dtype=dtype, device=device)  # noqa: E731
+    finished = zeros(torch.bool)
+    outcome, ret, length = zeros(torch.long), zeros(), zeros()
+    error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
+    start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(max_steps):
+            td = env.step(policy(td))
+            now = td["next"]
+            active = (~finished).float()
+            error = torch.linalg.vector_norm(now["pose_estimate"][:, :2] - now["pose"][:, :2], dim=-1)
+            error_sum += active * error
+            error_sq += active * error.square()
+            error_max = torch.where(finished, error_max, torch.maximum(error_max, error))
+            lost_steps += active * now["lost"].squeeze(-1).float()
+            path += active * torch.linalg.vector_norm(now["pose"][:, :2] - td["pose"][:, :2], dim=-1)
+            length += active
+            done = now["done"].squeeze(-1) & ~finished
+            outcome = torch.where(done, classify(now), outcome)
+            ret = torch.where(done, now["episode_reward"].squeeze(-1), ret)
+            finished |= done
+            if bool(finished.all()):
+                break
+            td = step_mdp(td)
+    steps = length.clamp_min(1)
+    records = {
+        "outcome": outcome,
+        "return": ret,
+        "length": length,
+        "path_length": path,
+        "straight_distance": torch.linalg.vector_norm(goal - start, dim=-1),
+        "position_error_mean": error_sum / steps,
+        "position_error_rmse": (error_sq / steps).sqrt(),
+        "position_error_max": error_max,
+        "lost_steps": lost_steps,
+    }
+    return {key: value.cpu() for key, value in records.items()}
+
+
+def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
+    """Rates of each outcome (with a 95% Wilson interval), localisation error, SPL and return.
+
+    SPL uses the straight start-goal distance as the shortest path (a lower bound where
+    obstacles are in the way, so SPL here is an upper bound on the true SPL).
+    """
+    n = len(records["outcome"])
+    summary: dict[str, float] = {"episodes": n}
+    for index, name in enumerate(OUTCOMES):
+        rate = float((records["outcome"] == index).float().mean())
+        summary[f"{name}_rate"] = rate
+        summary[f"{name}_rate_ci95"] = list(wilson_interval(rate, n))
+    success = (records["outcome"] == OUTCOMES.index("success")).float()
+    shortest = records["straight_distance"]
+    spl = success * shortest / torch.maximum(records["path_length"], shortest).clamp_min(1e-6)
+    total_steps = records["length"].sum().clamp_min(1)
+    summary.update(
+        {
+            "mean_return": float(records["return"].mean()),
+            "mean_length": float(records["length"].mean()),
+            "path_length": float(records["path_length"].mean()),
+            "spl": float(spl.mean()),
+            "position_error_mean": float(records["position_error_mean"].mean()),
+            "position_error_rmse": float(((records["position_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()),
+            "position_error_max": float(records["position_error_max"].max()),
+            "lost_step_fraction": float(records["lost_steps"].sum() / total_steps),
+        }
+    )
+    return summary
+
+
+def wilson_interval(rate: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial rate from ``n`` trials."""
+    if n == 0:
+        return (0.0, 1.0)
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def evaluate_policy(env: TransformedEnv, policy, seed: int, max_steps: int) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
+    """Summary and per-episode records of one seeded batch of episodes."""
+    records = run_episodes(env, policy, seed, max_steps)
+    return summarise(records), records

@@ -1,0 +1,7 @@
+"""Localisers (config group ``localiser``): transforms that write ``pose_estimate``."""
+
+from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.localisation.dead_reckoning import DeadReckoningLocaliser
+from failsafe_nav.localisation.ground_truth import GroundTruthLocaliser
+
+__all__ = ["Localiser", "DeadReckoningLocaliser", "GroundTruthLocaliser"]

@@ -1,0 +1,31 @@
+"""Loading a trained greedy policy."""
+
+from __future__ import annotations
+
+from omegaconf import OmegaConf
+from torchrl.data import Categorical
+
+from failsafe_nav.agents import make_actor
+from failsafe_nav.training.checkpoint import load_checkpoint
+
+
+def load_policy(checkpoint_path, env=None, device="cpu"):
+    """The greedy QValueActor saved in ``checkpoint_path`` (a file or a run dir), in eval mode.
+
+    With ``env``, the observation size and action count are checked against it.
+    """
+    state = load_checkpoint(checkpoint_path, device)
+    cfg = OmegaConf.create(state["config"])
+    observation_size = 2 * cfg.env.n_bins + 2
+    num_actions = len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities)
+    if env is not None:
+        env_obs = env.observation_spec["observation"].shape[-1]
+        env_actions = env.action_spec_unbatched.n
+        if (env_obs, env_actions) != (observation_size, num_actions):
+            raise ValueError(
+                f"checkpoint expects observation size {observation_size} and {num_actions} actions; "
+                f"the env has {env_obs} and {env_actions}"
+            )
+    actor = make_actor(cfg.agent, observation_size, Categorical(num_actions, device=device), device)
+    actor.load_state_dict(state["actor"])
+    return actor.eval()

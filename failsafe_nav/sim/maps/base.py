@@ -1,0 +1,104 @@
+"""Map batches and the map-generator interface."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, fields
+
+import torch
+
+
+@dataclass
+class MapBatch:
+    """Maps for ``n`` envs, landmark slots padded to a common ``L``.
+
+    Attributes:
+        landmarks: (n, L, 2) landmark centres, world frame (m); padding slots hold 0.
+        mask: (n, L) bool, True for real landmarks.
+        bounds: (n, 4) world bounds ``xmin, ymin, xmax, ymax`` (m); leaving them is a collision.
+        start: (n, 3) start pose (m, m, rad), used where ``has_start``.
+        goal: (n, 2) goal position (m), used where ``has_goal``.
+        has_start, has_goal: (n,) bool, rows whose generator fixes the start / goal.
+    """
+
+    landmarks: torch.Tensor
+    mask: torch.Tensor
+    bounds: torch.Tensor
+    start: torch.Tensor
+    goal: torch.Tensor
+    has_start: torch.Tensor
+    has_goal: torch.Tensor
+
+    @classmethod
+    def without_endpoints(cls, landmarks: torch.Tensor, mask: torch.Tensor, bounds: torch.Tensor) -> "MapBatch":
+        n, device = landmarks.shape[0], landmarks.device
+        no = torch.zeros(n, dtype=torch.bool, device=device)
+        return cls(
+            landmarks=landmarks.masked_fill(~mask[..., None], 0.0),
+            mask=mask,
+            bounds=bounds,
+            start=torch.zeros(n, 3, device=device),
+            goal=torch.zeros(n, 2, device=device),
+            has_start=no,
+            has_goal=no.clone(),
+        )
+
+    @property
+    def num_slots(self) -> int:
+        return self.landmarks.shape[1]
+
+    def pad_to(self, num_slots: int) -> "MapBatch":
+        """Pad (never truncate) the landmark slots to ``num_slots``."""
+        extra = num_slots - self.num_slots
+        if extra < 0:
+            raise ValueError(f"cannot pad {self.num_slots} landmark slots down to {num_slots}")
+        if extra == 0:
+            return self
+        n = self.landmarks.shape[0]
+        return MapBatch(
+            landmarks=torch.cat([self.landmarks, self.landmarks.new_zeros(n, extra, 2)], 1),
+            mask=torch.cat([self.mask, self.mask.new_zeros(n, extra)], 1),
+            bounds=self.bounds,
+            start=self.start,
+            goal=self.goal,
+            has_start=self.has_start,
+            has_goal=self.has_goal,
+        )
+
+    @staticmethod
+    def select(choice: torch.Tensor, batches: list["MapBatch"]) -> "MapBatch":
+        """Row ``i`` from ``batches[choice[i]]``; all batches must have the same slot count."""
+        merged = {}
+        for f in fields(MapBatch):
+            stacked = torch.stack([getattr(b, f.name) for b in batches])  # (K, n, ...)
+            index = choice.view(1, -1, *([1] * (stacked.dim() - 2))).expand(1, *stacked.shape[1:])
+            merged[f.name] = stacked.gather(0, index)[0]
+        return MapBatch(**merged)
+
+
+def square_bounds(n: int, size: float, device: torch.device) -> torch.Tensor:
+    return torch.tensor([0.0, 0.0, size, size], device=device).expand(n, 4).clone()
+
+
+def uniform(shape: tuple[int, ...], low, high, generator: torch.Generator, device) -> torch.Tensor:
+    """Uniform samples in [low, high); ``low``/``high`` may be floats or broadcastable tensors."""
+    return low + (high - low) * torch.rand(shape, generator=generator, device=device)
+
+
+def random_counts(n: int, low: int, high: int, generator: torch.Generator, device) -> torch.Tensor:
+    """Integer counts in [low, high] per row."""
+    return torch.randint(low, high + 1, (n,), generator=generator, device=device)
+
+
+class MapGenerator(abc.ABC):
+    """Gives every env row its own map at each reset.
+
+    A new generator is a subclass here (one module) plus one YAML file in ``conf/map``.
+    ``max_landmarks`` is the number of landmark slots every batch it returns has.
+    """
+
+    max_landmarks: int
+
+    @abc.abstractmethod
+    def generate(self, n: int, generator: torch.Generator, device: torch.device) -> MapBatch:
+        """Return ``n`` maps with exactly ``self.max_landmarks`` slots."""

@@ -1,0 +1,1 @@
+"""Training: the DQN loop, its logging and its checkpoints."""

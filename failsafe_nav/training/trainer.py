@@ -1,0 +1,158 @@
+"""The DQN training loop: TorchRL collector, replay buffer, loss, logger, periodic evaluation."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.postprocs import MultiStep
+from torchrl.record.loggers import get_logger
+from tqdm import tqdm
+
+from failsafe_nav.agents import make_dqn
+from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
+from failsafe_nav.pipeline import make_env, resolve_device
+from failsafe_nav.training.checkpoint import save_checkpoint
+
+log = logging.getLogger(__name__)
+
+REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
+
+
+def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
+    """Per-episode values of the episodes that ended in a flat batch of transitions."""
+    final = data["next"][data["next", "done"].squeeze(-1)]
+    outcome = classify(final)
+    return {
+        "return": final["episode_reward"].squeeze(-1),
+        "length": final["step_count"].squeeze(-1).float(),
+        **{name: (outcome == i).float() for i, name in enumerate(OUTCOMES)},
+    }
+
+
+class Trainer:
+    """Trains a DQN navigator for ``cfg`` and writes everything under ``output_dir``:
+    ``logs/`` (TorchRL logger), ``checkpoints/latest.pt``, ``metrics.json`` (final evaluation)
+    and ``config.yaml``."""
+
+    def __init__(self, cfg: DictConfig, output_dir: str | Path):
+        self.cfg = cfg
+        self.output_dir = Path(output_dir)
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        if cfg.train.num_threads > 0:
+            torch.set_num_threads(cfg.train.num_threads)
+        torch.manual_seed(cfg.seed)
+        self.device = resolve_device(cfg.device)
+        self.env = make_env(cfg, seed=cfg.seed, device=self.device)
+        self.eval_env = make_env(cfg, num_envs=cfg.train.eval_episodes, seed=cfg.train.eval_seed, device=self.device)
+        observation_size = self.env.observation_spec["observation"].shape[-1]
+        self.agent = make_dqn(cfg.agent, observation_size, self.env.action_spec_unbatched, self.device)
+        self.buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(cfg.agent.buffer_size, device=self.device), batch_size=cfg.agent.batch_size
+        )
+        n_steps = cfg.agent.n_steps
+        self.multi_step = MultiStep(gamma=cfg.agent.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
+        self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
+        self.frames = 0
+        self.episodes = 0
+        self.updates = 0
+        self.logger = None
+        if cfg.logger.backend != "none":
+            self.logger = get_logger(cfg.logger.backend, logger_name=str(self.output_dir / "logs"), experiment_name="train")
+        (self.output_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+
+    def checkpoint_state(self) -> dict:
+        return {
+            "config": OmegaConf.to_container(self.cfg, resolve=True),
+            "actor": self.agent.actor.state_dict(),
+            "agent": self.agent.state_dict(),
+            "frames": self.frames,
+            "episodes": self.episodes,
+            "updates": self.updates,
+        }
+
+    def evaluate(self) -> dict[str, float]:
+        self.agent.actor.eval()
+        summary, _ = evaluate_policy(self.eval_env, self.agent.actor, self.cfg.train.eval_seed, self.cfg.env.max_steps)
+        self.agent.actor.train()
+        if self.logger is not None:
+            for key in ("success_rate", "collision_rate", "lost_rate", "timeout_rate", "mean_return", "position_error_rmse"):
+                self.logger.log_scalar(f"eval/{key}", summary[key], step=self.frames)
+        return summary
+
+    def _log(self, window: dict[str, list[torch.Tensor]], losses: list[torch.Tensor], fps: float) -> dict[str, float]:
+        scalars = {"frames_per_s": fps, "epsilon": float(self.agent.exploration.eps), "episodes": self.episodes}
+        if losses:
+            scalars["loss"] = float(torch.stack(losses).mean())
+        if window["return"]:
+            for key, values in window.items():
+                scalars[f"episode_{key}" if key in ("return", "length") else f"{key}_rate"] = float(torch.cat(values).mean())
+        if self.logger is not None:
+            for key, value in scalars.items():
+                self.logger.log_scalar(f"train/{key}", value, step=self.frames)
+        return scalars
+
+    def train(self) -> dict[str, float]:
+        cfg = self.cfg.train
+        collector = Collector(
+            self.env, self.agent.policy, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames,
+            init_random_frames=cfg.init_random_frames, device=self.device, auto_register_policy_transforms=False,
+        )
+        window: dict[str, list[torch.Tensor]] = {key: [] for key in ("return", "length", *OUTCOMES)}
+        losses: list[torch.Tensor] = []
+        next_eval = cfg.eval_every_frames or None
+        next_checkpoint = cfg.checkpoint_every_frames or None
+        bar = tqdm(total=cfg.total_frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True)
+        started, last_log, last_frames = time.perf_counter(), time.perf_counter(), 0
+        scale = self.cfg.agent.reward_scale
+        for batch_index, data in enumerate(collector):
+            self.frames += data.numel()
+            stats = episode_stats(data.reshape(-1))
+            self.episodes += len(stats["return"])
+            for key, value in stats.items():
+                window[key].append(value)
+            if self.multi_step is not None:
+                # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
+                data = self.multi_step(data.select(*REPLAY_KEYS, ("collector", "mask"), strict=False))
+            data = data.reshape(-1)
+            self.buffer.extend(data.select(*self.replay_keys))
+            self.agent.exploration.step(data.numel())
+            if self.frames >= cfg.init_random_frames:
+                for _ in range(cfg.updates_per_batch):
+                    sample = self.buffer.sample()
+                    sample.set(("next", "reward"), sample.get(("next", "reward")) * scale)
+                    losses.append(self.agent.update(sample)["loss"])
+                    self.updates += 1
+            bar.update(data.numel())
+            if (batch_index + 1) % cfg.log_every_batches == 0:
+                now = time.perf_counter()
+                scalars = self._log(window, losses, (self.frames - last_frames) / (now - last_log))
+                last_log, last_frames = now, self.frames
+                if "success_rate" in scalars:
+                    bar.set_postfix(success=f"{scalars['success_rate']:.2f}", ret=f"{scalars['episode_return']:.0f}", eps=f"{scalars['epsilon']:.2f}")
+                window = {key: [] for key in window}
+                losses = []
+            if next_eval is not None and self.frames >= next_eval:
+                summary = self.evaluate()
+                log.info("eval at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f", self.frames,
+                         summary["success_rate"], summary["collision_rate"], summary["lost_rate"], summary["timeout_rate"])
+                next_eval += cfg.eval_every_frames
+            if next_checkpoint is not None and self.frames >= next_checkpoint:
+                save_checkpoint(self.checkpoint_state(), self.output_dir)
+                next_checkpoint += cfg.checkpoint_every_frames
+        bar.close()
+        collector.shutdown()
+        elapsed = time.perf_counter() - started
+        save_checkpoint(self.checkpoint_state(), self.output_dir)
+        summary = self.evaluate()
+        summary.update({"train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": elapsed,
+                        "train_frames_per_s": self.frames / elapsed})
+        (self.output_dir / "metrics.json").write_text(json.dumps(summary, indent=2))
+        return summary

@@ -1,0 +1,90 @@
+import itertools
+import json
+
+import pytest
+from hydra.errors import ConfigCompositionException
+
+from failsafe_nav import ConfigError, load_config, make_env
+from failsafe_nav.config import CONFIG_DIR
+from tests.conftest import quiet_overrides
+
+GROUPS = {
+    group: sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+    for group in ("env", "map", "localiser", "reward", "agent", "train", "logger")
+}
+
+
+def test_every_combination_of_group_options_composes(tmp_path):
+    (tmp_path / "m.yaml").write_text("landmarks: [[0, 0], [3, 0], [0, 3], [4, 4]]\n")
+    names = list(GROUPS)
+    combos = list(itertools.product(*GROUPS.values()))
+    assert len(combos) >= 6 * 2 * 2 * 4
+    for combo in combos:
+        overrides = [f"{g}={o}" for g, o in zip(names, combo)]
+        if "map=file" in overrides:
+            overrides.append(f"map.path={tmp_path / 'm.yaml'}")
+        cfg = load_config(overrides)
+        assert cfg.env.n_bins == 36
+    for localiser in GROUPS["localiser"]:
+        env = make_env(load_config([f"localiser={localiser}"]), num_envs=2)
+        assert env.reset()["pose_estimate"].shape == (2, 3)
+
+
+def test_the_config_keys_users_rely_on_exist(cfg):
+    keys = [
+        "seed", "device", "env.num_envs", "env.dt", "env.max_steps", "env.sensor_range", "env.landmark_radius",
+        "env.robot_radius", "env.motion_noise.v_std", "env.motion_noise.w_std", "env.sensor_noise.range_std",
+        "env.sensor_noise.bearing_std", "env.linear_velocities", "env.angular_velocities", "reward.r_lost",
+        "reward.r_collision", "reward.r_goal", "reward.distance_factor", "reward.goal_tolerance",
+        "reward.min_landmarks", "reward.terminate_on_lost", "train.total_frames",
+    ]
+    from omegaconf import OmegaConf
+
+    for key in keys:
+        assert OmegaConf.select(cfg, key, throw_on_missing=True) is not None, key
+    assert list(cfg.env.angular_velocities) == [-2.0, -1.0, 0.0, 1.0, 2.0]
+    assert (cfg.reward.r_lost, cfg.reward.r_collision, cfg.reward.r_goal, cfg.reward.distance_factor) == (-300, -300, 600, 10)
+    assert load_config(["map=file", "map.path=x.yaml"]).map.path == "x.yaml"
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("env.dt=0", "env.dt"),
+        ("env.sensor_range=-1", "env.sensor_range"),
+        ("env.n_bins=0", "env.n_bins"),
+        ("env.angular_velocities=[]", "env.angular_velocities"),
+        ("agent.gamma=1.5", "agent.gamma"),
+        ("reward.goal_tolerance=0", "reward.goal_tolerance"),
+        ("env.min_goal_distance=30", "env.min_goal_distance"),
+        ("train.frames_per_batch=100", "train.frames_per_batch"),
+        ("map=scatter map.min_landmarks=50", "map.min_landmarks"),
+    ],
+)
+def test_bad_values_name_the_key(override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config(override.split())
+
+
+@pytest.mark.parametrize("override", ["env.dtt=0.1", "map=nowhere", "reward.r_lots=1"])
+def test_unknown_keys_and_options_fail(override):
+    with pytest.raises(ConfigCompositionException):
+        load_config([override])
+
+
+def test_short_training_writes_checkpoint_log_and_summary(tmp_path):
+    from failsafe_nav import load_policy
+    from failsafe_nav.training.trainer import Trainer
+
+    cfg = load_config(quiet_overrides(tmp_path))
+    summary = Trainer(cfg, tmp_path).train()
+    assert summary["train_frames"] == 2048 and summary["episodes"] == 8
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    rates = sum(saved[f"{k}_rate"] for k in ("success", "collision", "lost", "false_goal", "timeout"))
+    assert abs(rates - 1.0) < 1e-6
+    assert (tmp_path / "checkpoints" / "latest.pt").is_file()
+    loss_log = tmp_path / "logs" / "train" / "scalars" / "train" / "loss.csv"
+    assert len(loss_log.read_text().splitlines()) >= 1
+    env = make_env(cfg, num_envs=3)
+    policy = load_policy(tmp_path, env=env)
+    assert policy(env.reset())["action"].shape == (3,)

@@ -1,0 +1,44 @@
+import torch
+
+from failsafe_nav import load_config, make_env
+
+
+def _drive(env, steps, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td.set("action", torch.randint(1, 4, (env.batch_size[0],), generator=gen))
+        td = env.step(td)["next"]
+        out.append(td.select("pose", "pose_estimate", "done").clone())
+    return torch.stack(out, 1)
+
+
+def test_ground_truth_copies_the_true_pose():
+    env = make_env(load_config(["localiser=ground_truth"]), num_envs=4)
+    traj = _drive(env, 10)
+    torch.testing.assert_close(traj["pose_estimate"], traj["pose"], atol=0, rtol=0)
+
+
+def test_dead_reckoning_drifts_with_execution_noise():
+    cfg = load_config(["localiser=dead_reckoning", "env.motion_noise.v_std=0.1", "env.motion_noise.w_std=0.1",
+                       "map=file", "map.path=conf/map/examples/open_field.yaml"])
+    env = make_env(cfg, num_envs=64, seed=0)
+    traj = _drive(env, 40)
+    error = (traj["pose_estimate"][..., :2] - traj["pose"][..., :2]).norm(dim=-1)
+    assert float(error[:, 0].mean()) < 0.05
+    assert float(error[:, -1].mean()) > 3 * float(error[:, 5].mean()) > 0
+
+
+def test_dead_reckoning_partial_reset_restarts_only_flagged_rows():
+    cfg = load_config(["localiser=dead_reckoning"])
+    env = make_env(cfg, num_envs=4, seed=0)
+    td = env.reset()
+    for _ in range(3):
+        td = env.step(td.set("action", torch.full((4,), 3)))["next"]
+    before = env.transform[0].estimate.clone()
+    td.set("_reset", torch.tensor([[False], [True], [False], [False]]))
+    out = env.reset(td)
+    after = env.transform[0].estimate
+    torch.testing.assert_close(after[[0, 2, 3]], before[[0, 2, 3]], atol=0, rtol=0)
+    torch.testing.assert_close(after[1], out["pose"][1], atol=0, rtol=0)
