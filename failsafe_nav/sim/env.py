@@ -11,7 +11,7 @@ from torchrl.envs import EnvBase
 
 from failsafe_nav.sim.kinematics import unicycle_step
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
-from failsafe_nav.sim.sensor import nearest_landmark_distance, observe_landmarks
+from failsafe_nav.sim.sensor import observe_landmarks
 from failsafe_nav.sim.start_goal import EndpointRules, sample_endpoints
 
 
@@ -112,19 +112,22 @@ class LandmarkNavEnv(EnvBase):
         self.rng.manual_seed(int(seed) if seed is not None else 0)
         self._pool, self._pool_next = None, 0
 
-    def _observation(self, rows: torch.Tensor | slice, odometry: torch.Tensor, collision: torch.Tensor) -> dict:
-        scan = observe_landmarks(
-            self.pose[rows], self.landmarks[rows], self.landmark_mask[rows], self.sensor_range,
-            self.range_std, self.bearing_std, self.rng,
-        )
+    def _observation(self, rows: torch.Tensor | slice, odometry: torch.Tensor) -> dict:
+        """Observation of ``rows`` after a move; ``collision`` from the same (true) ranges."""
+        pose, landmarks, mask = self.pose[rows], self.landmarks[rows], self.landmark_mask[rows]
+        scan = observe_landmarks(pose, landmarks, mask, self.sensor_range, self.range_std, self.bearing_std, self.rng)
+        gap = scan.true_range.masked_fill(~mask, float("inf"))
+        hit = (gap < self.landmark_radius + self.robot_radius).any(-1)
+        bounds = self.bounds[rows]
+        outside = (pose[:, :2] < bounds[:, :2]).any(-1) | (pose[:, :2] > bounds[:, 2:]).any(-1)
         return {
-            "pose": self.pose[rows].clone(),
+            "pose": pose.clone(),
             "odometry": odometry,
             "landmark_range": scan.range,
             "landmark_bearing": scan.bearing,
             "landmark_visible": scan.visible,
             "goal": self.goal[rows].clone(),
-            "collision": collision,
+            "collision": (hit | outside)[:, None],
         }
 
     def _generate_episodes(self, n: int) -> dict[str, torch.Tensor]:
@@ -178,14 +181,12 @@ class LandmarkNavEnv(EnvBase):
             rows = reset.reshape(self.num_envs).nonzero().squeeze(-1)
         self._new_episodes(rows)
         n = len(rows)
-        fresh = self._observation(
-            rows, torch.zeros(n, 2, device=self.device), torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        )
+        fresh = self._observation(rows, torch.zeros(n, 2, device=self.device))
         if self._last is None:
             self._last = TensorDict(fresh, batch_size=[self.num_envs], device=self.device)
         else:
             self._last[rows] = TensorDict(fresh, batch_size=[n], device=self.device)
-        out = self._last.clone()
+        out = self._last.clone(recurse=False)
         out.set("done", torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device))
         out.set("terminated", torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device))
         return out
@@ -195,22 +196,13 @@ class LandmarkNavEnv(EnvBase):
         noise = torch.randn(self.num_envs, 2, generator=self.rng, device=self.device)
         executed = command + noise * torch.tensor([self.v_std, self.w_std], device=self.device)
         self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], self.dt)
-        collision = self._collided()
-        self._last = TensorDict(
-            self._observation(slice(None), command, collision), batch_size=[self.num_envs], device=self.device
-        )
+        self._last = TensorDict(self._observation(slice(None), command), batch_size=[self.num_envs], device=self.device)
         out = self._last.clone(recurse=False)
+        collision = out.get("collision")
         out.set("reward", torch.zeros(self.num_envs, 1, device=self.device))
         out.set("done", collision.clone())
         out.set("terminated", collision.clone())
         return out
-
-    def _collided(self) -> torch.Tensor:
-        xy = self.pose[:, None, :2]
-        gap = nearest_landmark_distance(xy, self.landmarks, self.landmark_mask)[:, 0]
-        hit = gap < self.landmark_radius + self.robot_radius
-        outside = (xy[:, 0] < self.bounds[:, :2]).any(-1) | (xy[:, 0] > self.bounds[:, 2:]).any(-1)
-        return (hit | outside)[:, None]
 
     def maps(self) -> MapBatch:
         """The current maps (truth), for recorders and metrics."""

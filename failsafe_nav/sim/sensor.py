@@ -12,11 +12,13 @@ from failsafe_nav.sim.kinematics import wrap_angle
 @dataclass
 class LandmarkMeasurement:
     """One scan: per landmark slot ``range`` (m), ``bearing`` (rad, robot frame, in [-pi, pi))
-    and ``visible``. Hidden slots hold range 0 and bearing 0."""
+    and ``visible``. Hidden slots hold range 0 and bearing 0. ``true_range`` (m, noise-free,
+    every slot) is truth for the simulator's own use (collisions), never for the robot."""
 
     range: torch.Tensor  # (B, L)
     bearing: torch.Tensor  # (B, L)
     visible: torch.Tensor  # (B, L) bool
+    true_range: torch.Tensor  # (B, L)
 
 
 def true_range_bearing(pose: torch.Tensor, landmarks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -41,7 +43,8 @@ def observe_landmarks(
     Gaussian noise of ``range_std`` (m) and ``bearing_std`` (rad) is added to visible slots;
     ranges are clamped at 0 and bearings re-wrapped after the noise.
     """
-    rng, bearing = true_range_bearing(pose, landmarks)
+    true_range, bearing = true_range_bearing(pose, landmarks)
+    rng = true_range
     visible = landmark_mask & (rng <= sensor_range)
     if range_std > 0:
         rng = rng + range_std * torch.randn(rng.shape, generator=generator, device=rng.device)
@@ -54,27 +57,5 @@ def observe_landmarks(
         range=torch.where(visible, rng, zero),
         bearing=torch.where(visible, bearing, zero),
         visible=visible,
+        true_range=true_range,
     )
-
-
-def _distances(points: torch.Tensor, landmarks: torch.Tensor) -> torch.Tensor:
-    """Exact pairwise distances (B, N, L) between ``points`` (B, N, 2) and ``landmarks`` (B, L, 2)."""
-    return torch.cdist(points, landmarks, compute_mode="donot_use_mm_for_euclid_dist")
-
-
-def nearest_landmark_distance(points: torch.Tensor, landmarks: torch.Tensor, landmark_mask: torch.Tensor) -> torch.Tensor:
-    """Distance (m) from ``points`` (B, ..., 2) to the nearest real landmark centre; inf with none."""
-    flat = points.reshape(points.shape[0], -1, 2)
-    if landmarks.shape[1] == 0:
-        return torch.full(points.shape[:-1], float("inf"), device=points.device)
-    dist = _distances(flat, landmarks).masked_fill(~landmark_mask[:, None, :], float("inf"))
-    return dist.amin(dim=-1).reshape(points.shape[:-1])
-
-
-def count_in_range(points: torch.Tensor, landmarks: torch.Tensor, landmark_mask: torch.Tensor, sensor_range: float) -> torch.Tensor:
-    """Number of real landmarks within ``sensor_range`` (m) of ``points`` (B, ..., 2)."""
-    flat = points.reshape(points.shape[0], -1, 2)
-    if landmarks.shape[1] == 0:
-        return torch.zeros(points.shape[:-1], dtype=torch.long, device=points.device)
-    inside = (_distances(flat, landmarks) <= sensor_range) & landmark_mask[:, None, :]
-    return inside.sum(-1).reshape(points.shape[:-1])

@@ -66,13 +66,15 @@ class MapBatch:
         )
 
     @staticmethod
-    def select(choice: torch.Tensor, batches: list["MapBatch"]) -> "MapBatch":
-        """Row ``i`` from ``batches[choice[i]]``; all batches must have the same slot count."""
+    def scatter(n: int, rows: list[torch.Tensor], parts: list["MapBatch"]) -> "MapBatch":
+        """One batch of ``n`` rows where ``parts[k]`` fills ``rows[k]``; all parts share a slot count."""
         merged = {}
         for f in fields(MapBatch):
-            stacked = torch.stack([getattr(b, f.name) for b in batches])  # (K, n, ...)
-            index = choice.view(1, -1, *([1] * (stacked.dim() - 2))).expand(1, *stacked.shape[1:])
-            merged[f.name] = stacked.gather(0, index)[0]
+            first = getattr(parts[0], f.name)
+            out = first.new_zeros((n, *first.shape[1:]))
+            for index, part in zip(rows, parts):
+                out[index] = getattr(part, f.name)
+            merged[f.name] = out
         return MapBatch(**merged)
 
 

@@ -23,10 +23,10 @@ class CorridorMap(MapGenerator):
         max_length: float = 10.0,
         min_turn: float = 0.5,
         max_turn: float = 1.4,
-        half_width: float = 2.5,
-        spacing: float = 2.2,
+        half_width: float = 3.0,
+        spacing: float = 2.5,
         margin: float = 5.0,
-        max_landmarks: int = 45,
+        max_landmarks: int = 40,
     ):
         self.segments, self.min_length, self.max_length = segments, min_length, max_length
         self.min_turn, self.max_turn = min_turn, max_turn

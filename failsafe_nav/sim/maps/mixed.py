@@ -30,5 +30,7 @@ class MixedMap(MapGenerator):
     def generate(self, n, generator, device):
         probs = (self.weights / self.weights.sum()).to(device)
         choice = torch.multinomial(probs.expand(n, -1), 1, replacement=True, generator=generator)[:, 0]
-        batches = [c.generate(n, generator, device).pad_to(self.max_landmarks) for c in self.components]
-        return MapBatch.select(choice, batches)
+        # Each component generates only its own rows: one call per component, none per env.
+        rows = [(choice == k).nonzero().squeeze(-1) for k in range(len(self.components))]
+        parts = [c.generate(len(r), generator, device).pad_to(self.max_landmarks) for c, r in zip(self.components, rows)]
+        return MapBatch.scatter(n, rows, parts)

@@ -22,9 +22,9 @@ class PerimeterMap(MapGenerator):
         max_vertices: int = 8,
         min_radius: float = 7.0,
         max_radius: float = 12.0,
-        spacing: float = 2.5,
+        spacing: float = 3.2,
         jitter: float = 0.3,
-        max_landmarks: int = 45,
+        max_landmarks: int = 40,
     ):
         self.size, self.spacing, self.jitter = size, spacing, jitter
         self.min_vertices, self.max_vertices = min_vertices, max_vertices
