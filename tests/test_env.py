@@ -97,3 +97,20 @@ def test_collision_when_centre_enters_a_disc_or_leaves_bounds(cfg):
     env.pose[:] = torch.tensor([[8.60, 10.0, 0.0], [8.5, 10.0, 0.0], [5.0, 5.0, 0.0]])
     out = env.step(TensorDict({"action": torch.full((3,), 2)}, [3]))["next"]
     assert out["collision"][:, 0].tolist() == [True, False, False]
+
+
+def test_a_reset_leaves_the_terminal_step_of_the_previous_episode_intact(cfg):
+    env = make_env(cfg, num_envs=8, seed=0)
+    td = env.reset()
+    gen = torch.Generator().manual_seed(0)
+    checked = 0
+    for _ in range(60):
+        td["action"] = torch.randint(0, 5, (8,), generator=gen)
+        full, td = env.step_and_maybe_reset(td)
+        done = full["next", "done"].squeeze(-1)
+        pose_at_step = full["next", "pose"][done].clone()
+        torch.testing.assert_close(full["next", "pose_estimate"][done], pose_at_step)  # ground truth
+        if done.any():
+            assert not torch.equal(td["pose"][done], pose_at_step)  # the new episode starts elsewhere
+            checked += int(done.sum())
+    assert checked > 3

@@ -185,7 +185,11 @@ class LandmarkNavEnv(EnvBase):
         if self._last is None:
             self._last = TensorDict(fresh, batch_size=[self.num_envs], device=self.device)
         else:
-            self._last[rows] = TensorDict(fresh, batch_size=[n], device=self.device)
+            # A copy, not an in-place write: the previous step's output shares these tensors,
+            # and its terminal rows must keep their values.
+            last = self._last.clone()
+            last[rows] = TensorDict(fresh, batch_size=[n], device=self.device)
+            self._last = last
         out = self._last.clone(recurse=False)
         out.set("done", torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device))
         out.set("terminated", torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device))
