@@ -6,15 +6,16 @@ from omegaconf import OmegaConf
 from torchrl.data import Categorical
 
 from failsafe_nav.agents import make_actor
-from failsafe_nav.training.checkpoint import load_checkpoint
+from failsafe_nav.training.checkpoint import BEST, load_checkpoint
 
 
 def load_policy(checkpoint_path, env=None, device="cpu"):
-    """The greedy QValueActor saved in ``checkpoint_path`` (a file or a run dir), in eval mode.
+    """The greedy QValueActor saved in ``checkpoint_path``, in eval mode. A run dir gives its
+    ``best.pt`` (best validation success), else its ``latest.pt``.
 
     With ``env``, the observation size and action count are checked against it.
     """
-    state = load_checkpoint(checkpoint_path, device)
+    state = load_checkpoint(checkpoint_path, device, prefer=BEST)
     cfg = OmegaConf.create(state["config"])
     observation_size = 2 * cfg.env.n_bins + 2
     num_actions = len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities)

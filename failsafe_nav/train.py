@@ -17,7 +17,8 @@ log = logging.getLogger(__name__)
 def format_summary(summary: dict, output_dir: str) -> str:
     rates = "  ".join(f"{k.removesuffix('_rate')} {summary[k]:.1%}" for k in ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
     return (
-        f"evaluation over {summary['episodes']} seeded episodes: {rates}\n"
+        f"evaluation over {summary['episodes']} held-out seeded episodes (weights of frame "
+        f"{summary['selected_frames']}, validation success {summary['validation_success_rate']:.1%}): {rates}\n"
         f"mean return {summary['mean_return']:.1f}, mean length {summary['mean_length']:.1f} steps, "
         f"SPL {summary['spl']:.3f}, position RMSE {summary['position_error_rmse']:.3f} m\n"
         f"trained {summary['train_frames']} frames in {summary['train_seconds']:.0f} s "

@@ -26,7 +26,7 @@ def test_every_start_and_goal_is_valid_over_many_seeds(name):
             inside = (point >= env.bounds[:, :2]) & (point <= env.bounds[:, 2:])
             assert bool(inside.all())
         assert not td["collision"].any()
-        sampled = (env.bounds == torch.tensor([0.0, 0.0, 30.0, 30.0])).all(-1)  # corridors fix their own
+        sampled = (env.bounds == torch.tensor([-5.0, -5.0, 35.0, 35.0])).all(-1)  # corridors fix their own
         if sampled.any():
             distance = (goal - start).norm(dim=-1)[sampled]
             assert float(distance.min()) >= cfg.env.min_goal_distance - 1e-4
@@ -50,7 +50,7 @@ def test_mixed_draws_every_component():
     env = make_base_env(cfg, num_envs=400, seed=0)
     env.reset()
     # corridors are the only maps whose bounds are not the 30 m square
-    square = (env.bounds == torch.tensor([0.0, 0.0, 30.0, 30.0])).all(-1)
+    square = (env.bounds == torch.tensor([-5.0, -5.0, 35.0, 35.0])).all(-1)
     assert 0.1 < float((~square).float().mean()) < 0.45
 
 

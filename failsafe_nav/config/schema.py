@@ -123,6 +123,24 @@ class DeadReckoningConfig:
 
 
 @dataclass
+class ParticleFilterConfig:
+    _target_: str = "failsafe_nav.localisation.ParticleFilterLocaliser"
+    num_particles: int = checked(100, at_least(1))
+    dt: float = "${env.dt}"  # type: ignore[assignment]
+    v_std: float = "${env.motion_noise.v_std}"  # type: ignore[assignment]  # the filter's assumed noise
+    w_std: float = "${env.motion_noise.w_std}"  # type: ignore[assignment]
+    range_std: float = "${env.sensor_noise.range_std}"  # type: ignore[assignment]
+    bearing_std: float = "${env.sensor_noise.bearing_std}"  # type: ignore[assignment]
+    resample_threshold: float = checked(0.5, probability())
+    resampling: str = checked("systematic", one_of("systematic", "stratified", "multinomial"))
+    association: str = checked("known", one_of("known", "nearest"))
+    max_landmarks: int = checked(0, at_least(0))  # map slots per particle; 0 = the env's landmark slots
+    initial_position_std: float = checked(0.0, non_negative())  # m
+    initial_heading_std: float = checked(0.0, non_negative())  # rad
+    seed: int = "${seed}"  # type: ignore[assignment]
+
+
+@dataclass
 class RewardConfig:
     _target_: str = "failsafe_nav.transforms.FailsafeReward"
     r_lost: float = -300.0
@@ -139,12 +157,12 @@ class RewardConfig:
 class DQNConfig:
     name: str = "dqn"
     hidden_sizes: list[int] = checked([512, 512], non_empty())
-    double_dqn: bool = False
+    double_dqn: bool = True
     dueling: bool = False
     gamma: float = checked(0.99, probability())
-    lr: float = checked(5e-4, positive())
+    lr: float = checked(1e-4, positive())
     batch_size: int = checked(256, at_least(1))
-    buffer_size: int = checked(300_000, at_least(1))
+    buffer_size: int = checked(1_000_000, at_least(1))
     loss_function: str = checked("smooth_l1", one_of("l2", "l1", "smooth_l1"))
     target_update: str = checked("soft", one_of("soft", "hard"))
     tau: float = checked(0.005, probability())  # soft update rate
@@ -154,18 +172,20 @@ class DQNConfig:
     eps_anneal_frames: int = checked(250_000, at_least(1))
     grad_clip: float = checked(10.0, positive())
     reward_scale: float = checked(0.01, positive())  # applied to sampled rewards before the loss
-    n_steps: int = checked(1, at_least(1))  # n-step returns (TorchRL MultiStep); 1 = plain DQN
+    n_steps: int = checked(3, at_least(1))  # n-step returns (TorchRL MultiStep); 1 = plain DQN
 
 
 @dataclass
 class TrainConfig:
-    total_frames: int = checked(1_500_000, at_least(1))
+    total_frames: int = checked(2_500_000, at_least(1))
     frames_per_batch: int = checked(256, at_least(1))
     init_random_frames: int = checked(10_000, at_least(0))
     updates_per_batch: int = checked(4, at_least(0))
     eval_every_frames: int = checked(250_000, at_least(0))  # 0: only at the end
     eval_episodes: int = checked(100, at_least(1))
-    eval_seed: int = 12345
+    eval_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
+    test_seed: int = 54321  # held-out episodes of the final metrics.json
+    keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True
@@ -197,7 +217,7 @@ SCHEMAS = {
         "scatter": ScatterMapConfig, "clusters": ClustersMapConfig, "perimeter": PerimeterMapConfig,
         "corridor": CorridorMapConfig, "mixed": MixedMapConfig, "file": FileMapConfig,
     },
-    "localiser": {"ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig},
+    "localiser": {"ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig, "particle_filter": ParticleFilterConfig},
     "reward": {"failsafe": RewardConfig},
     "agent": {"dqn": DQNConfig},
     "train": {"default": TrainConfig},

@@ -3,5 +3,6 @@
 from failsafe_nav.localisation.base import Localiser
 from failsafe_nav.localisation.dead_reckoning import DeadReckoningLocaliser
 from failsafe_nav.localisation.ground_truth import GroundTruthLocaliser
+from failsafe_nav.localisation.particle_filter import ParticleFilterLocaliser
 
-__all__ = ["Localiser", "DeadReckoningLocaliser", "GroundTruthLocaliser"]
+__all__ = ["Localiser", "DeadReckoningLocaliser", "GroundTruthLocaliser", "ParticleFilterLocaliser"]

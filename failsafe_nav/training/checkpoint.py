@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 
 LATEST = "latest.pt"
+BEST = "best.pt"
 
 
 def checkpoint_dir(run_dir: str | Path) -> Path:
@@ -26,18 +27,19 @@ def save_checkpoint(state: dict, run_dir: str | Path, name: str = LATEST) -> Pat
     return target
 
 
-def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, or a run dir's latest checkpoint."""
+def resolve_checkpoint(path: str | Path, prefer: str = LATEST) -> Path:
+    """A checkpoint file, or a run dir's ``prefer`` checkpoint (falling back to the latest)."""
     path = Path(path)
     if path.is_dir():
-        candidate = checkpoint_dir(path) / LATEST
-        if not candidate.is_file():
-            raise FileNotFoundError(f"no checkpoint in run dir {path} (expected {candidate})")
-        return candidate
+        for name in dict.fromkeys((prefer, LATEST)):
+            candidate = checkpoint_dir(path) / name
+            if candidate.is_file():
+                return candidate
+        raise FileNotFoundError(f"no checkpoint in run dir {path} (expected {checkpoint_dir(path) / LATEST})")
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     return path
 
 
-def load_checkpoint(path: str | Path, device="cpu") -> dict:
-    return torch.load(resolve_checkpoint(path), map_location=device, weights_only=False)
+def load_checkpoint(path: str | Path, device="cpu", prefer: str = LATEST) -> dict:
+    return torch.load(resolve_checkpoint(path, prefer), map_location=device, weights_only=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import time
@@ -19,7 +20,7 @@ from tqdm import tqdm
 from failsafe_nav.agents import make_dqn
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.pipeline import make_env, resolve_device
-from failsafe_nav.training.checkpoint import save_checkpoint
+from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -39,8 +40,13 @@ def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
 
 class Trainer:
     """Trains a DQN navigator for ``cfg`` and writes everything under ``output_dir``:
-    ``logs/`` (TorchRL logger), ``checkpoints/latest.pt``, ``metrics.json`` (final evaluation)
-    and ``config.yaml``."""
+    ``logs/`` (TorchRL logger), ``checkpoints/latest.pt`` (the last state, to resume from),
+    ``checkpoints/best.pt`` (the weights with the best validation success), ``metrics.json``
+    and ``config.yaml``.
+
+    Validation episodes (``train.eval_seed``) pick the weights; ``metrics.json`` reports them on
+    held-out test episodes (``train.test_seed``), so the selection does not flatter the figures.
+    """
 
     def __init__(self, cfg: DictConfig, output_dir: str | Path):
         self.cfg = cfg
@@ -60,6 +66,7 @@ class Trainer:
         n_steps = cfg.agent.n_steps
         self.multi_step = MultiStep(gamma=cfg.agent.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
         self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
+        self.best: dict | None = None
         self.frames = 0
         self.episodes = 0
         self.updates = 0
@@ -78,13 +85,26 @@ class Trainer:
             "updates": self.updates,
         }
 
-    def evaluate(self) -> dict[str, float]:
+    def evaluate(self, seed: int | None = None) -> dict[str, float]:
+        """Greedy evaluation on the validation episodes (``train.eval_seed``) or on ``seed``."""
         self.agent.actor.eval()
-        summary, _ = evaluate_policy(self.eval_env, self.agent.actor, self.cfg.train.eval_seed, self.cfg.env.max_steps)
+        seed = self.cfg.train.eval_seed if seed is None else seed
+        summary, _ = evaluate_policy(self.eval_env, self.agent.actor, seed, self.cfg.env.max_steps)
         self.agent.actor.train()
+        return summary
+
+    def validate(self) -> dict[str, float]:
+        """Evaluate on the validation episodes, log it, and keep the best weights so far."""
+        summary = self.evaluate()
         if self.logger is not None:
             for key in ("success_rate", "collision_rate", "lost_rate", "timeout_rate", "mean_return", "position_error_rmse"):
                 self.logger.log_scalar(f"eval/{key}", summary[key], step=self.frames)
+        score = (summary["success_rate"], summary["mean_return"])
+        if self.best is None or score > self.best["score"]:
+            self.best = {"score": score, "frames": self.frames, "actor": copy.deepcopy(self.agent.actor.state_dict())}
+            save_checkpoint({**self.checkpoint_state(), "actor": self.best["actor"]}, self.output_dir, BEST)
+        log.info("validation at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f", self.frames,
+                 summary["success_rate"], summary["collision_rate"], summary["lost_rate"], summary["timeout_rate"])
         return summary
 
     def _log(self, window: dict[str, list[torch.Tensor]], losses: list[torch.Tensor], fps: float) -> dict[str, float]:
@@ -140,9 +160,7 @@ class Trainer:
                 window = {key: [] for key in window}
                 losses = []
             if next_eval is not None and self.frames >= next_eval:
-                summary = self.evaluate()
-                log.info("eval at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f", self.frames,
-                         summary["success_rate"], summary["collision_rate"], summary["lost_rate"], summary["timeout_rate"])
+                self.validate()
                 next_eval += cfg.eval_every_frames
             if next_checkpoint is not None and self.frames >= next_checkpoint:
                 save_checkpoint(self.checkpoint_state(), self.output_dir)
@@ -151,8 +169,15 @@ class Trainer:
         collector.shutdown()
         elapsed = time.perf_counter() - started
         save_checkpoint(self.checkpoint_state(), self.output_dir)
-        summary = self.evaluate()
-        summary.update({"train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": elapsed,
-                        "train_frames_per_s": self.frames / elapsed})
+        self.validate()
+        if cfg.keep_best:
+            self.agent.actor.load_state_dict(self.best["actor"])
+        summary = self.evaluate(cfg.test_seed)
+        summary.update({
+            "selected_frames": self.best["frames"] if cfg.keep_best else self.frames,
+            "validation_success_rate": self.best["score"][0],
+            "train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": elapsed,
+            "train_frames_per_s": self.frames / elapsed,
+        })
         (self.output_dir / "metrics.json").write_text(json.dumps(summary, indent=2))
         return summary

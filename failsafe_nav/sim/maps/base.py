@@ -78,8 +78,16 @@ class MapBatch:
         return MapBatch(**merged)
 
 
+FIELD_MARGIN = 5.0  # m
+
+
 def square_bounds(n: int, size: float, device: torch.device) -> torch.Tensor:
-    return torch.tensor([0.0, 0.0, size, size], device=device).expand(n, 4).clone()
+    """Bounds of a ``size`` m square landmark field grown by :data:`FIELD_MARGIN` on every side.
+
+    The robot cannot sense the bounds, so they lie where no landmark is in sight anyway, like
+    the default bounds of a map file (grown by the sensor range)."""
+    low, high = -FIELD_MARGIN, size + FIELD_MARGIN
+    return torch.tensor([low, low, high, high], device=device).expand(n, 4).clone()
 
 
 def uniform(shape: tuple[int, ...], low, high, generator: torch.Generator, device) -> torch.Tensor:

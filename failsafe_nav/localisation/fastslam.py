@@ -1,0 +1,144 @@
+"""FastSLAM 1.0 as pure, batched functions: one textbook step per function.
+
+Shapes: poses (..., 3); landmark means (..., 2); 2x2 symmetric covariances stored as their
+three entries ``(a, b, c)`` for ``[[a, b], [b, c]]`` in a trailing dim of 3. All 2x2 algebra is
+written out in closed form: batched ``torch.linalg`` over millions of tiny matrices is an order of
+magnitude slower on a CPU. Names follow Thrun, Burgard and Fox, *Probabilistic Robotics*, ch. 13.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from failsafe_nav.sim.kinematics import unicycle_step, wrap_angle
+
+MIN_RANGE = 1e-3  # m: below this the range-bearing Jacobian is singular
+COVARIANCE_FLOOR = 1e-6  # m^2 added to new landmark covariances so they stay invertible
+
+
+def sample_motion(poses: torch.Tensor, odometry: torch.Tensor, noise: torch.Tensor, v_std: float, w_std: float, dt: float) -> torch.Tensor:
+    """Move every particle ``poses`` (B, P, 3) by the commanded ``odometry`` (B, 2) plus its own
+    standard-normal ``noise`` (B, P, 2) scaled by ``v_std`` (m/s) and ``w_std`` (rad/s)."""
+    v = odometry[:, None, 0] + v_std * noise[..., 0]
+    w = odometry[:, None, 1] + w_std * noise[..., 1]
+    return unicycle_step(poses, v, w, dt)
+
+
+def predict_measurement(poses: torch.Tensor, means: torch.Tensor):
+    """Expected range (m), bearing (rad) of landmarks ``means`` (..., 2) seen from ``poses``
+    (..., 3), and the Jacobian ``H`` (h11, h12, h21, h22) of (range, bearing) w.r.t. the landmark."""
+    dx = means[..., 0] - poses[..., 0]
+    dy = means[..., 1] - poses[..., 1]
+    q = (dx * dx + dy * dy).clamp_min(MIN_RANGE**2)
+    r = q.sqrt()
+    bearing = wrap_angle(torch.atan2(dy, dx) - poses[..., 2])
+    return r, bearing, (dx / r, dy / r, -dy / q, dx / q)
+
+
+def innovation_covariance(H, cov: torch.Tensor, range_var: float, bearing_var: float):
+    """``S = H Sigma H^T + R`` as (s11, s12, s22), and ``P = H Sigma`` as (p11, p12, p21, p22)."""
+    h11, h12, h21, h22 = H
+    a, b, c = cov.unbind(-1)
+    p11, p12 = h11 * a + h12 * b, h11 * b + h12 * c
+    p21, p22 = h21 * a + h22 * b, h21 * b + h22 * c
+    s11 = p11 * h11 + p12 * h12 + range_var
+    s12 = p11 * h21 + p12 * h22
+    s22 = p21 * h21 + p22 * h22 + bearing_var
+    return (s11, s12, s22), (p11, p12, p21, p22)
+
+
+def gaussian_log_likelihood(innovation: tuple[torch.Tensor, torch.Tensor], S) -> torch.Tensor:
+    """log N(nu; 0, S) for 2-D innovations ``nu`` and covariances ``S`` = (s11, s12, s22)."""
+    s11, s12, s22 = S
+    n1, n2 = innovation
+    det = s11 * s22 - s12 * s12
+    mahalanobis = (s22 * n1 * n1 - 2 * s12 * n1 * n2 + s11 * n2 * n2) / det
+    return -0.5 * mahalanobis - 0.5 * torch.log(det) - math.log(2 * math.pi)
+
+
+def mahalanobis_squared(innovation, S) -> torch.Tensor:
+    s11, s12, s22 = S
+    n1, n2 = innovation
+    return (s22 * n1 * n1 - 2 * s12 * n1 * n2 + s11 * n2 * n2) / (s11 * s22 - s12 * s12)
+
+
+def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):
+    """EKF correction of landmark ``means`` (..., 2) and ``cov`` (..., 3): ``K = Sigma H^T S^-1``,
+    ``mu += K nu``, ``Sigma -= K H Sigma`` (symmetrised)."""
+    s11, s12, s22 = S
+    p11, p12, p21, p22 = P
+    det = s11 * s22 - s12 * s12
+    # Sigma H^T = P^T, so K = P^T S^-1
+    k11 = (p11 * s22 - p21 * s12) / det
+    k12 = (p21 * s11 - p11 * s12) / det
+    k21 = (p12 * s22 - p22 * s12) / det
+    k22 = (p22 * s11 - p12 * s12) / det
+    n1, n2 = innovation
+    new_means = torch.stack((means[..., 0] + k11 * n1 + k12 * n2, means[..., 1] + k21 * n1 + k22 * n2), -1)
+    a, b, c = cov.unbind(-1)
+    new_a = a - (k11 * p11 + k12 * p21)
+    new_b = b - 0.5 * ((k11 * p12 + k12 * p22) + (k21 * p11 + k22 * p21))
+    new_c = c - (k21 * p12 + k22 * p22)
+    return new_means, torch.stack((new_a, new_b, new_c), -1)
+
+
+def initialise_landmark(poses: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor, range_var: float, bearing_var: float):
+    """Inverse measurement model: mean (..., 2) and covariance ``H^-1 R H^-T`` (..., 3) of a
+    landmark first seen at ``rng`` (m), ``bearing`` (rad) from ``poses`` (..., 3)."""
+    angle = poses[..., 2] + bearing
+    cos, sin = torch.cos(angle), torch.sin(angle)
+    means = torch.stack((poses[..., 0] + rng * cos, poses[..., 1] + rng * sin), -1)
+    r2 = rng.clamp_min(MIN_RANGE) ** 2
+    a = cos * cos * range_var + r2 * sin * sin * bearing_var + COVARIANCE_FLOOR
+    b = cos * sin * (range_var - r2 * bearing_var)
+    c = sin * sin * range_var + r2 * cos * cos * bearing_var + COVARIANCE_FLOOR
+    return means, torch.stack((a, b, c), -1)
+
+
+def normalise_log_weights(log_weights: torch.Tensor) -> torch.Tensor:
+    """Shift (B, P) log weights so that they sum to one; all -inf rows become uniform."""
+    total = torch.logsumexp(log_weights, dim=-1, keepdim=True)
+    uniform = torch.full_like(log_weights, -math.log(log_weights.shape[-1]))
+    return torch.where(torch.isfinite(total), log_weights - total, uniform)
+
+
+def effective_sample_size(log_weights: torch.Tensor) -> torch.Tensor:
+    """``1 / sum w_i^2`` of normalised (B, P) log weights, (B,)."""
+    return torch.exp(-torch.logsumexp(2 * log_weights, dim=-1))
+
+
+def resampling_positions(kind: str, uniforms: torch.Tensor) -> torch.Tensor:
+    """Points in [0, 1) where the weight CDF is inverted, from ``uniforms`` (B, P) in [0, 1).
+
+    systematic: one offset per env (column 0) and even spacing; stratified: one draw per stratum;
+    multinomial: independent draws.
+    """
+    n = uniforms.shape[-1]
+    strata = torch.arange(n, device=uniforms.device, dtype=uniforms.dtype)
+    if kind == "systematic":
+        return (uniforms[:, :1] + strata) / n
+    if kind == "stratified":
+        return (uniforms + strata) / n
+    if kind == "multinomial":
+        return uniforms
+    raise ValueError(f"unknown resampling scheme {kind!r}: expected systematic, stratified or multinomial")
+
+
+def resample_indices(log_weights: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
+    """Ancestor index (B, P) of each new particle: inverse CDF of the weights at ``positions``."""
+    cdf = torch.cumsum(log_weights.exp(), dim=-1)
+    cdf = cdf / cdf[:, -1:]
+    index = torch.searchsorted(cdf.contiguous(), positions.contiguous(), right=True)
+    return index.clamp_max(log_weights.shape[-1] - 1)
+
+
+def weighted_pose(poses: torch.Tensor, log_weights: torch.Tensor):
+    """Weighted mean position, circular weighted mean heading (B, 3), and position spread (B,)
+    = sqrt(trace of the weighted position covariance), in m."""
+    w = log_weights.exp()
+    xy = (w[..., None] * poses[..., :2]).sum(1)
+    heading = torch.atan2((w * torch.sin(poses[..., 2])).sum(1), (w * torch.cos(poses[..., 2])).sum(1))
+    spread = (w * (poses[..., :2] - xy[:, None]).square().sum(-1)).sum(1).clamp_min(0).sqrt()
+    return torch.cat([xy, heading[:, None]], -1), spread

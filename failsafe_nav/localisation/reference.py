@@ -1,0 +1,154 @@
+"""A plain per-particle FastSLAM 1.0: loops, NumPy, one landmark at a time.
+
+Only for checking :class:`ParticleFilterLocaliser` step by step (tests) and measuring it
+(benchmark): given the same random draws both must agree to 1e-4. Never used in training.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+
+GATE = 9.21
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def _move(pose, v, w, dt):
+    x, y, th = pose
+    turn = w * dt
+    chord = v * dt * (math.sin(turn / 2) / (turn / 2) if abs(turn) > 1e-12 else 1.0)
+    return np.array([x + chord * math.cos(th + turn / 2), y + chord * math.sin(th + turn / 2), _wrap(th + turn)])
+
+
+def _predict(pose, mean):
+    dx, dy = mean[0] - pose[0], mean[1] - pose[1]
+    q = max(dx * dx + dy * dy, 1e-6)
+    r = math.sqrt(q)
+    H = np.array([[dx / r, dy / r], [-dy / q, dx / q]])
+    return np.array([r, _wrap(math.atan2(dy, dx) - pose[2])]), H
+
+
+class ReferenceParticle:
+    def __init__(self, pose):
+        self.pose = np.array(pose, dtype=np.float64)
+        self.log_weight = 0.0
+        self.landmarks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+class ReferenceFastSLAM:
+    """FastSLAM 1.0 for one env, particle by particle."""
+
+    def __init__(self, start_pose, num_particles, dt, v_std, w_std, range_std, bearing_std,
+                 resample_threshold=0.5, resampling="systematic", association="known", max_landmarks=64):
+        self.particles = [ReferenceParticle(start_pose) for _ in range(num_particles)]
+        for p in self.particles:
+            p.log_weight = -math.log(num_particles)
+        self.dt, self.v_std, self.w_std = dt, v_std, w_std
+        self.R = np.diag([range_std**2, bearing_std**2])
+        self.threshold, self.resampling, self.association = resample_threshold, resampling, association
+        self.max_landmarks = max_landmarks
+
+    def step(self, odometry, ranges, bearings, visible, noise, uniforms):
+        """``noise`` (P, 2) standard normals for the motion, ``uniforms`` (P,) for resampling."""
+        observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
+        for i, p in enumerate(self.particles):
+            v = odometry[0] + self.v_std * noise[i][0]
+            w = odometry[1] + self.w_std * noise[i][1]
+            p.pose = _move(p.pose, v, w, self.dt)
+            targets = self._associate(p, observations)
+            for (slot, z_r, z_b), (target, is_new) in zip(observations, targets):
+                if target is None:
+                    continue
+                if is_new:
+                    self._initialise(p, target, z_r, z_b)
+                    if self.association == "nearest":
+                        p.log_weight += -0.5 * GATE - 0.5 * math.log(self.R[0, 0] * self.R[1, 1]) - math.log(2 * math.pi)
+                else:
+                    p.log_weight += self._ekf(p, target, z_r, z_b)
+        self._normalise()
+        if self.effective_sample_size() < self.threshold * len(self.particles):
+            self._resample(uniforms)
+
+    def _associate(self, particle, observations):
+        if self.association == "known":
+            return [(slot, slot not in particle.landmarks) for slot, _, _ in observations]
+        known = dict(particle.landmarks)
+        free = len(known)
+        out = []
+        for _, z_r, z_b in observations:
+            best, best_slot = math.inf, None
+            for slot, (mean, cov) in known.items():
+                z_hat, H = _predict(particle.pose, mean)
+                S = H @ cov @ H.T + self.R
+                nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
+                d = float(nu @ np.linalg.solve(S, nu))
+                if d < best:
+                    best, best_slot = d, slot
+            if best < GATE:
+                out.append((best_slot, False))
+            else:
+                out.append((free, True) if free < self.max_landmarks else (None, True))
+                free += 1
+        return out
+
+    def _initialise(self, particle, slot, z_r, z_b):
+        x, y, th = particle.pose
+        angle = th + z_b
+        c, s = math.cos(angle), math.sin(angle)
+        r = max(z_r, 1e-3)
+        H_inv = np.array([[c, -r * s], [s, r * c]])
+        cov = H_inv @ self.R @ H_inv.T + 1e-6 * np.eye(2)
+        particle.landmarks[slot] = (np.array([x + z_r * c, y + z_r * s]), cov)
+
+    def _ekf(self, particle, slot, z_r, z_b):
+        mean, cov = particle.landmarks[slot]
+        z_hat, H = _predict(particle.pose, mean)
+        S = H @ cov @ H.T + self.R
+        K = cov @ H.T @ np.linalg.inv(S)
+        nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
+        new_cov = (np.eye(2) - K @ H) @ cov
+        particle.landmarks[slot] = (mean + K @ nu, 0.5 * (new_cov + new_cov.T))
+        return float(-0.5 * nu @ np.linalg.solve(S, nu) - 0.5 * math.log(np.linalg.det(S)) - math.log(2 * math.pi))
+
+    def _normalise(self):
+        logs = np.array([p.log_weight for p in self.particles])
+        top = logs.max()
+        if not np.isfinite(top):
+            logs = np.full_like(logs, -math.log(len(logs)))
+        else:
+            logs = logs - (top + math.log(np.exp(logs - top).sum()))
+        for p, lw in zip(self.particles, logs):
+            p.log_weight = float(lw)
+
+    def weights(self):
+        return np.exp([p.log_weight for p in self.particles])
+
+    def effective_sample_size(self):
+        return 1.0 / float((self.weights() ** 2).sum())
+
+    def _resample(self, uniforms):
+        n = len(self.particles)
+        if self.resampling == "systematic":
+            positions = [(uniforms[0] + i) / n for i in range(n)]
+        elif self.resampling == "stratified":
+            positions = [(uniforms[i] + i) / n for i in range(n)]
+        else:
+            positions = list(uniforms)
+        cdf = np.cumsum(self.weights())
+        cdf = cdf / cdf[-1]
+        chosen = [min(int(np.searchsorted(cdf, u, side="right")), n - 1) for u in positions]
+        self.particles = [copy.deepcopy(self.particles[i]) for i in chosen]
+        for p in self.particles:
+            p.log_weight = -math.log(n)
+
+    def estimate(self):
+        w = self.weights()
+        poses = np.array([p.pose for p in self.particles])
+        xy = (w[:, None] * poses[:, :2]).sum(0)
+        heading = math.atan2(float((w * np.sin(poses[:, 2])).sum()), float((w * np.cos(poses[:, 2])).sum()))
+        return np.array([xy[0], xy[1], heading])

@@ -1,0 +1,205 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from failsafe_nav.localisation import ParticleFilterLocaliser
+from failsafe_nav.localisation import fastslam as fs
+from failsafe_nav.localisation.reference import ReferenceFastSLAM
+from failsafe_nav.sim.kinematics import unicycle_step
+from failsafe_nav.sim.sensor import observe_landmarks
+
+DT = 0.25
+
+
+def make_filter(batch, particles, slots, start, **kwargs):
+    pf = ParticleFilterLocaliser(num_particles=particles, dt=DT, **kwargs)
+    td = TensorDict({"pose": start, "landmark_range": torch.zeros(batch, slots)}, [batch])
+    pf.initialise(torch.arange(batch), start, td)
+    return pf
+
+
+def ring(n, radius, centre=(0.0, 0.0), phase=0.0):
+    angles = torch.arange(n) * 2 * math.pi / n + phase
+    return torch.stack([centre[0] + radius * angles.cos(), centre[1] + radius * angles.sin()], -1)
+
+
+class Scene:
+    """A robot driving loops round the origin among landmarks, with truth: ``turn_every - 1``
+    straight steps then one at w = 1 rad/s (radius 4 m for 4, 6 m for 6)."""
+
+    def __init__(self, batch, landmarks, v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, seed=0, turn_every=6):
+        self.gen = torch.Generator().manual_seed(seed)
+        self.turn_every = turn_every
+        self.pose = torch.tensor([[turn_every * 1.0, 0.0, math.pi / 2]]).repeat(batch, 1)
+        self.landmarks = landmarks.expand(batch, -1, -1)
+        self.mask = torch.ones(self.landmarks.shape[:2], dtype=torch.bool)
+        self.noise = (v_std, w_std, range_std, bearing_std)
+        self.t = 0
+
+    def step(self):
+        w = 1.0 if self.t % self.turn_every == self.turn_every - 1 else 0.0
+        self.t += 1
+        batch = self.pose.shape[0]
+        command = torch.tensor([[1.0, w]]).repeat(batch, 1)
+        v_std, w_std, range_std, bearing_std = self.noise
+        executed = command + torch.randn(batch, 2, generator=self.gen) * torch.tensor([v_std, w_std])
+        self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], DT)
+        scan = observe_landmarks(self.pose, self.landmarks, self.mask, 5.0, range_std, bearing_std, self.gen)
+        return command, scan
+
+
+def test_zero_noise_estimate_equals_truth():
+    landmarks = torch.cat([ring(6, 8.0), ring(4, 3.5)])
+    scene = Scene(2, landmarks, 0.0, 0.0, 0.0, 0.0)
+    pf = make_filter(2, 50, len(landmarks), scene.pose.clone(), v_std=0.0, w_std=0.0, range_std=1e-3, bearing_std=1e-4)
+    for _ in range(150):
+        command, scan = scene.step()
+        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
+                              "landmark_visible": scan.visible}, [2]))
+        estimate = pf.outputs(None)["pose_estimate"]
+        torch.testing.assert_close(estimate, scene.pose, atol=1e-3, rtol=0)
+
+
+def test_loop_among_landmarks_beats_dead_reckoning_fivefold():
+    landmarks = torch.cat([ring(4, 6.0), ring(4, 2.0, phase=math.pi / 4)])  # 8 landmarks, 2 m either side
+    scene = Scene(32, landmarks, seed=1, turn_every=4)
+    pf = make_filter(32, 100, len(landmarks), scene.pose.clone(), seed=1)
+    dead = scene.pose.clone()
+    pf_error, dr_error = [], []
+    for _ in range(500):
+        command, scan = scene.step()
+        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
+                              "landmark_visible": scan.visible}, [32]))
+        dead = unicycle_step(dead, command[:, 0], command[:, 1], DT)
+        pf_error.append((pf.outputs(None)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
+        dr_error.append((dead[:, :2] - scene.pose[:, :2]).norm(dim=-1))
+    pf_mean, dr_mean = float(torch.stack(pf_error).mean()), float(torch.stack(dr_error).mean())
+    assert pf_mean < 0.3, pf_mean
+    assert dr_mean > 5 * pf_mean, (dr_mean, pf_mean)
+
+
+def test_open_space_no_update_uncertainty_grows_and_estimate_follows_dead_reckoning():
+    start = torch.tensor([[0.0, 0.0, 0.0]])
+    pf = make_filter(1, 2000, 4, start, seed=0)
+    weights = pf.log_weights.clone()
+    dead = start.clone()
+    spreads = []
+    for t in range(60):
+        command = torch.tensor([[1.0, 1.0 if t % 4 == 0 else 0.0]])
+        pf.update(TensorDict({"odometry": command, "landmark_range": torch.zeros(1, 4),
+                              "landmark_bearing": torch.zeros(1, 4), "landmark_visible": torch.zeros(1, 4, dtype=torch.bool)}, [1]))
+        dead = unicycle_step(dead, command[:, 0], command[:, 1], DT)
+        out = pf.outputs(None)
+        spreads.append(float(out["pose_uncertainty"]))
+        assert torch.equal(pf.log_weights, weights)
+        assert float(out["effective_sample_size"]) == pytest.approx(2000, rel=1e-4)
+    assert spreads[-1] > 3 * spreads[9] > 0
+    assert all(b >= a * 0.98 for a, b in zip(spreads, spreads[1:]))
+    assert float((out["pose_estimate"][:, :2] - dead[:, :2]).norm()) < 0.1
+
+
+def test_systematic_resampling_counts_within_one_of_n_w():
+    torch.manual_seed(0)
+    logits = torch.randn(16, 50) * 2
+    log_w = fs.normalise_log_weights(logits)
+    positions = fs.resampling_positions("systematic", torch.rand(16, 50))
+    ancestors = fs.resample_indices(log_w, positions)
+    counts = torch.zeros(16, 50).scatter_add_(1, ancestors, torch.ones(16, 50))
+    expected = 50 * log_w.exp()
+    assert bool(((counts - expected).abs() < 1 + 1e-4).all())
+
+
+def test_resampled_particles_own_independent_maps():
+    start = torch.zeros(1, 3)
+    pf = make_filter(1, 8, 3, start, resample_threshold=1.0)
+    pf.landmark_means[0, 3, 0] = torch.tensor([5.0, 5.0])
+    pf.landmark_seen[0, 3, 0] = True
+    pf.log_weights = fs.normalise_log_weights(torch.tensor([[-50.0] * 3 + [0.0] + [-50.0] * 4]))
+    pf.resample(torch.full((1, 8), 0.5))
+    assert bool((pf.landmark_means[0, :, 0] == torch.tensor([5.0, 5.0])).all())  # all descend from particle 3
+    pf.landmark_means[0, 0, 0, 0] = -1.0
+    pf.landmark_covariances[0, 0, 0, 0] = 7.0
+    assert float(pf.landmark_means[0, 1, 0, 0]) == 5.0 and float(pf.landmark_covariances[0, 1, 0, 0]) == 0.0
+    assert pf.landmark_means[0, 0].data_ptr() != pf.landmark_means[0, 1].data_ptr()
+
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_long_runs_stay_finite(dense):
+    landmarks = ring(12, 6.0) if dense else ring(12, 60.0)
+    scene = Scene(4, landmarks, seed=2)
+    scene.pose[:, :2] = 0.0  # circle round the middle of the ring
+    pf = make_filter(4, 30, len(landmarks), scene.pose.clone(), seed=1)
+    for _ in range(2000):
+        command, scan = scene.step()
+        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
+                              "landmark_visible": scan.visible}, [4]))
+    out = pf.outputs(None)
+    for tensor in (pf.poses, pf.log_weights, pf.landmark_means, pf.landmark_covariances, *out.values()):
+        assert bool(torch.isfinite(tensor).all())
+
+
+def test_degenerate_landmark_at_zero_range_and_underflowing_weights():
+    start = torch.zeros(2, 3)
+    pf = make_filter(2, 20, 2, start, seed=0)
+    zero = TensorDict({"odometry": torch.zeros(2, 2), "landmark_range": torch.zeros(2, 2),
+                       "landmark_bearing": torch.zeros(2, 2), "landmark_visible": torch.ones(2, 2, dtype=torch.bool)}, [2])
+    for _ in range(3):
+        pf.update(zero)
+    pf.log_weights = torch.full((2, 20), -1e30)
+    pf.log_weights = fs.normalise_log_weights(pf.log_weights - 1e30)
+    assert bool(torch.isfinite(pf.log_weights).all())
+    far = zero.clone().set("landmark_range", torch.full((2, 2), 1e4))  # wildly inconsistent: likelihoods underflow
+    pf.update(far)
+    for value in pf.outputs(None).values():
+        assert bool(torch.isfinite(value).all())
+
+
+def test_partial_reset_keeps_other_rows_bit_for_bit():
+    landmarks = ring(6, 4.0)
+    scene = Scene(3, landmarks, seed=4)
+    pf = make_filter(3, 20, 6, scene.pose.clone(), seed=2)
+    for _ in range(30):
+        command, scan = scene.step()
+        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
+                              "landmark_visible": scan.visible}, [3]))
+    before = {k: getattr(pf, k).clone() for k in ("poses", "log_weights", "landmark_means", "landmark_covariances", "landmark_seen")}
+    td = TensorDict({"pose": torch.zeros(3, 3), "landmark_range": torch.zeros(3, 6)}, [3])
+    pf.initialise(torch.tensor([1]), torch.zeros(1, 3), td)
+    for key, value in before.items():
+        assert torch.equal(getattr(pf, key)[[0, 2]], value[[0, 2]]), key
+    assert not pf.landmark_seen[1].any() and bool((pf.poses[1] == 0).all())
+
+
+@pytest.mark.parametrize("association", ["known", "nearest"])
+@pytest.mark.parametrize("resampling", ["systematic", "stratified"])
+def test_matches_the_per_particle_reference_step_by_step(association, resampling):
+    landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
+    batch, particles = 2, 12
+    scene = Scene(batch, landmarks, seed=5)
+    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, resampling=resampling, association=association)
+    pf = make_filter(batch, particles, len(landmarks), scene.pose.clone(), **kwargs)
+    refs = [ReferenceFastSLAM(scene.pose[b].double().numpy(), particles, DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
+    gen = torch.Generator().manual_seed(9)
+    resampled = 0
+    for t in range(120):
+        command, scan = scene.step()
+        noise, uniforms = torch.randn(batch, particles, 2, generator=gen), torch.rand(batch, particles, generator=gen)
+        pf.step(command, scan.range, scan.bearing, scan.visible, noise, uniforms)
+        for b, ref in enumerate(refs):
+            ref.step(command[b].double().numpy(), scan.range[b].double().numpy(), scan.bearing[b].double().numpy(),
+                     scan.visible[b].numpy(), noise[b].double().numpy(), uniforms[b].double().numpy())
+            poses = np.array([p.pose for p in ref.particles])
+            np.testing.assert_allclose(pf.poses[b].numpy(), poses, atol=1e-4, err_msg=f"poses at step {t}")
+            np.testing.assert_allclose(pf.log_weights[b].exp().numpy(), ref.weights(), atol=1e-4, err_msg=f"weights at step {t}")
+            np.testing.assert_allclose(pf.outputs(None)["pose_estimate"][b].numpy(), ref.estimate(), atol=1e-4)
+            for i, particle in enumerate(ref.particles):
+                assert set(particle.landmarks) == set(pf.landmark_seen[b, i, :-1].nonzero().flatten().tolist())
+                for slot, (mean, cov) in particle.landmarks.items():
+                    np.testing.assert_allclose(pf.landmark_means[b, i, slot].numpy(), mean, atol=1e-4)
+                    a, c_b, c = pf.landmark_covariances[b, i, slot].tolist()
+                    np.testing.assert_allclose([[a, c_b], [c_b, c]], cov, atol=1e-4)
+        resampled += int(all(abs(w - 1 / particles) < 1e-6 for w in refs[0].weights()))
+    assert resampled > 3  # resampling was exercised
