@@ -76,6 +76,76 @@ def reference_step_rate(batch: int, steps: int, landmarks: int = 40, n_bins: int
     return _rate(step, steps, batch, repeats=2)
 
 
+def _scan(batch: int, slots: int, visible_per_env: int, gen: torch.Generator):
+    rng = 1.0 + 3.5 * torch.rand(batch, slots, generator=gen)
+    bearing = (2 * torch.rand(batch, slots, generator=gen) - 1) * math.pi
+    visible = torch.zeros(batch, slots, dtype=torch.bool)
+    visible[:, :visible_per_env] = True
+    return rng, bearing, visible
+
+
+def particle_update_figures(batch: int, particles: int, steps: int, slots: int = 40, visible_per_env: int = 5) -> dict:
+    """Microseconds per particle-observation of the vectorised filter step (motion, EKF updates,
+    weights; resampling off, as in the reference figure) on synthetic scans with
+    ``visible_per_env`` landmarks in view."""
+    from tensordict import TensorDict
+
+    from failsafe_nav.localisation import ParticleFilterLocaliser
+
+    gen = torch.Generator().manual_seed(0)
+    pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0)
+    start = torch.zeros(batch, 3)
+    pf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
+    odometry = torch.tensor([[1.0, 0.0]]).expand(batch, 2)
+    scans = [_scan(batch, slots, visible_per_env, gen) for _ in range(4)]
+    noise = torch.randn(batch, particles, 2, generator=gen)
+    uniforms = torch.rand(batch, particles, generator=gen)
+    counter = {"i": 0}
+
+    def step():
+        rng, bearing, visible = scans[counter["i"] % 4]
+        counter["i"] += 1
+        pf.step(odometry, rng, bearing, visible, noise, uniforms)
+
+    steps_per_s = _rate(step, steps, 1)
+    return {"us_per_particle_observation": 1e6 / (steps_per_s * batch * particles * visible_per_env), "filter_steps_per_s": steps_per_s}
+
+
+def reference_particle_update_us(particles: int, steps: int, slots: int = 40, visible_per_env: int = 5) -> float:
+    """The same figure for the per-particle NumPy reference, one env."""
+    from failsafe_nav.localisation.reference import ReferenceFastSLAM
+
+    gen = torch.Generator().manual_seed(0)
+    ref = ReferenceFastSLAM(np.zeros(3), particles, 0.25, 0.05, 0.05, 0.05, 0.02, resample_threshold=0.0, max_landmarks=slots)
+    scans = [tuple(t[0].double().numpy() for t in _scan(1, slots, visible_per_env, gen)) for _ in range(4)]
+    noise = np.random.default_rng(0).standard_normal((particles, 2))
+    uniforms = np.random.default_rng(1).random(particles)
+    counter = {"i": 0}
+
+    def step():
+        rng, bearing, visible = scans[counter["i"] % 4]
+        counter["i"] += 1
+        ref.step(np.array([1.0, 0.0]), rng, bearing, visible.astype(bool), noise, uniforms)
+
+    steps_per_s = _rate(step, steps, 1, repeats=2)
+    return 1e6 / (steps_per_s * particles * visible_per_env)
+
+
+def particle_filter_figures(quick: bool) -> dict:
+    steps = 5 if quick else 20
+    figures: dict = {"reference_us_per_particle_observation_P100": reference_particle_update_us(100, 3 if quick else 6)}
+    for batch in (1, 64, 256):
+        for particles in (100, 1000):
+            update = particle_update_figures(batch, particles, steps if particles == 100 else max(2, steps // 4))
+            chain = chain_rate(load_config(["localiser=particle_filter", f"localiser.num_particles={particles}"]), batch,
+                               steps if particles == 100 else max(2, steps // 4))
+            key = f"B{batch}_P{particles}"
+            figures[f"us_per_particle_observation_{key}"] = update["us_per_particle_observation"]
+            figures[f"speedup_vs_reference_{key}"] = figures["reference_us_per_particle_observation_P100"] / update["us_per_particle_observation"]
+            figures[f"chain_particle_filter_steps_per_s_{key}"] = chain
+    return figures
+
+
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
     from failsafe_nav.training.trainer import Trainer
@@ -110,20 +180,34 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these sizes here)")
     parser.add_argument("--skip-training", action="store_true")
+    parser.add_argument("--only", choices=("env", "particle_filter", "accuracy", "training"), help="one group of figures")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = load_config()
     steps = 20 if args.quick else 100
     figures: dict = {"torch_threads": args.threads, "device": "cpu", "torch": torch.__version__}
-    reference = reference_step_rate(64, max(2, steps // 10))
-    figures["reference_numpy_loop_steps_per_s_B64"] = reference
-    for batch in (1, 64, 1024):
-        chain = chain_rate(cfg, batch, steps)
-        bare = chain_rate(cfg, batch, steps, bare=True)
-        figures[f"chain_ground_truth_steps_per_s_B{batch}"] = chain
-        figures[f"bare_sim_steps_per_s_B{batch}"] = bare
-        figures[f"chain_ground_truth_vs_reference_B{batch}"] = chain / reference
-    if not args.skip_training:
+    if args.only in (None, "env"):
+        reference = reference_step_rate(64, max(2, steps // 10))
+        figures["reference_numpy_loop_steps_per_s_B64"] = reference
+        for batch in (1, 64, 1024):
+            chain = chain_rate(cfg, batch, steps)
+            bare = chain_rate(cfg, batch, steps, bare=True)
+            figures[f"chain_ground_truth_steps_per_s_B{batch}"] = chain
+            figures[f"bare_sim_steps_per_s_B{batch}"] = bare
+            figures[f"chain_ground_truth_vs_reference_B{batch}"] = chain / reference
+    if args.only in (None, "particle_filter"):
+        figures["particle_filter"] = particle_filter_figures(args.quick)
+    if args.only in (None, "accuracy"):
+        from failsafe_nav.localisation.scripted_loop import loop_accuracy
+
+        errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
+        figures["scripted_loop_500_steps_32_robots"] = {
+            "particle_filter_mean_error_m": errors.particle_filter,
+            "particle_filter_max_error_m": errors.particle_filter_max,
+            "dead_reckoning_mean_error_m": errors.dead_reckoning,
+            "dead_reckoning_over_particle_filter": errors.dead_reckoning / errors.particle_filter,
+        }
+    if args.only in (None, "training") and not args.skip_training:
         figures["training"] = training_rate(20_480 if args.quick else 102_400)
     print(json.dumps(figures, indent=2))
     return figures

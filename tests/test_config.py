@@ -72,17 +72,20 @@ def test_unknown_keys_and_options_fail(override):
         load_config([override])
 
 
-def test_short_training_writes_checkpoint_log_and_summary(tmp_path):
+@pytest.mark.parametrize("localiser", ["ground_truth", "particle_filter"])
+def test_short_training_writes_checkpoint_log_and_summary(tmp_path, localiser):
     from failsafe_nav import load_policy
     from failsafe_nav.training.trainer import Trainer
 
-    cfg = load_config(quiet_overrides(tmp_path))
+    cfg = load_config(quiet_overrides(tmp_path, f"localiser={localiser}"))
     summary = Trainer(cfg, tmp_path).train()
     assert summary["train_frames"] == 2048 and summary["episodes"] == 8
     saved = json.loads((tmp_path / "metrics.json").read_text())
     rates = sum(saved[f"{k}_rate"] for k in ("success", "collision", "lost", "false_goal", "timeout"))
     assert abs(rates - 1.0) < 1e-6
-    assert (tmp_path / "checkpoints" / "latest.pt").is_file()
+    assert (tmp_path / "checkpoints" / "latest.pt").is_file() and (tmp_path / "checkpoints" / "best.pt").is_file()
+    if localiser == "particle_filter":
+        assert saved["position_error_rmse"] > 0
     loss_log = tmp_path / "logs" / "train" / "scalars" / "train" / "loss.csv"
     assert len(loss_log.read_text().splitlines()) >= 1
     env = make_env(cfg, num_envs=3)

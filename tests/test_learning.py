@@ -1,6 +1,5 @@
 """Behavioural checks of the task and the learner on seeded episodes."""
 
-import torch
 from torchrl.envs.utils import RandomPolicy
 
 from failsafe_nav import load_config, make_env

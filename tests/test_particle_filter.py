@@ -1,4 +1,3 @@
-import math
 
 import numpy as np
 import pytest
@@ -8,8 +7,8 @@ from tensordict import TensorDict
 from failsafe_nav.localisation import ParticleFilterLocaliser
 from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.reference import ReferenceFastSLAM
+from failsafe_nav.localisation.scripted_loop import LoopScene, loop_accuracy, ring
 from failsafe_nav.sim.kinematics import unicycle_step
-from failsafe_nav.sim.sensor import observe_landmarks
 
 DT = 0.25
 
@@ -21,64 +20,21 @@ def make_filter(batch, particles, slots, start, **kwargs):
     return pf
 
 
-def ring(n, radius, centre=(0.0, 0.0), phase=0.0):
-    angles = torch.arange(n) * 2 * math.pi / n + phase
-    return torch.stack([centre[0] + radius * angles.cos(), centre[1] + radius * angles.sin()], -1)
-
-
-class Scene:
-    """A robot driving loops round the origin among landmarks, with truth: ``turn_every - 1``
-    straight steps then one at w = 1 rad/s (radius 4 m for 4, 6 m for 6)."""
-
-    def __init__(self, batch, landmarks, v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, seed=0, turn_every=6):
-        self.gen = torch.Generator().manual_seed(seed)
-        self.turn_every = turn_every
-        self.pose = torch.tensor([[turn_every * 1.0, 0.0, math.pi / 2]]).repeat(batch, 1)
-        self.landmarks = landmarks.expand(batch, -1, -1)
-        self.mask = torch.ones(self.landmarks.shape[:2], dtype=torch.bool)
-        self.noise = (v_std, w_std, range_std, bearing_std)
-        self.t = 0
-
-    def step(self):
-        w = 1.0 if self.t % self.turn_every == self.turn_every - 1 else 0.0
-        self.t += 1
-        batch = self.pose.shape[0]
-        command = torch.tensor([[1.0, w]]).repeat(batch, 1)
-        v_std, w_std, range_std, bearing_std = self.noise
-        executed = command + torch.randn(batch, 2, generator=self.gen) * torch.tensor([v_std, w_std])
-        self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], DT)
-        scan = observe_landmarks(self.pose, self.landmarks, self.mask, 5.0, range_std, bearing_std, self.gen)
-        return command, scan
-
-
 def test_zero_noise_estimate_equals_truth():
     landmarks = torch.cat([ring(6, 8.0), ring(4, 3.5)])
-    scene = Scene(2, landmarks, 0.0, 0.0, 0.0, 0.0)
+    scene = LoopScene(2, landmarks, 0.0, 0.0, 0.0, 0.0, turn_every=6)
     pf = make_filter(2, 50, len(landmarks), scene.pose.clone(), v_std=0.0, w_std=0.0, range_std=1e-3, bearing_std=1e-4)
     for _ in range(150):
-        command, scan = scene.step()
-        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
-                              "landmark_visible": scan.visible}, [2]))
-        estimate = pf.outputs(None)["pose_estimate"]
+        measured = scene.step()
+        pf.update(measured)
+        estimate = pf.outputs(measured)["pose_estimate"]
         torch.testing.assert_close(estimate, scene.pose, atol=1e-3, rtol=0)
 
 
 def test_loop_among_landmarks_beats_dead_reckoning_fivefold():
-    landmarks = torch.cat([ring(4, 6.0), ring(4, 2.0, phase=math.pi / 4)])  # 8 landmarks, 2 m either side
-    scene = Scene(32, landmarks, seed=1, turn_every=4)
-    pf = make_filter(32, 100, len(landmarks), scene.pose.clone(), seed=1)
-    dead = scene.pose.clone()
-    pf_error, dr_error = [], []
-    for _ in range(500):
-        command, scan = scene.step()
-        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
-                              "landmark_visible": scan.visible}, [32]))
-        dead = unicycle_step(dead, command[:, 0], command[:, 1], DT)
-        pf_error.append((pf.outputs(None)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
-        dr_error.append((dead[:, :2] - scene.pose[:, :2]).norm(dim=-1))
-    pf_mean, dr_mean = float(torch.stack(pf_error).mean()), float(torch.stack(dr_error).mean())
-    assert pf_mean < 0.3, pf_mean
-    assert dr_mean > 5 * pf_mean, (dr_mean, pf_mean)
+    errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
+    assert errors.particle_filter < 0.3, errors
+    assert errors.dead_reckoning > 5 * errors.particle_filter, errors
 
 
 def test_open_space_no_update_uncertainty_grows_and_estimate_follows_dead_reckoning():
@@ -116,28 +72,27 @@ def test_resampled_particles_own_independent_maps():
     start = torch.zeros(1, 3)
     pf = make_filter(1, 8, 3, start, resample_threshold=1.0)
     pf.landmark_means[0, 3, 0] = torch.tensor([5.0, 5.0])
-    pf.landmark_seen[0, 3, 0] = True
+    pf.landmark_covariances[0, 3, 0] = torch.tensor([0.1, 0.0, 0.1])
     pf.log_weights = fs.normalise_log_weights(torch.tensor([[-50.0] * 3 + [0.0] + [-50.0] * 4]))
     pf.resample(torch.full((1, 8), 0.5))
     assert bool((pf.landmark_means[0, :, 0] == torch.tensor([5.0, 5.0])).all())  # all descend from particle 3
     pf.landmark_means[0, 0, 0, 0] = -1.0
     pf.landmark_covariances[0, 0, 0, 0] = 7.0
-    assert float(pf.landmark_means[0, 1, 0, 0]) == 5.0 and float(pf.landmark_covariances[0, 1, 0, 0]) == 0.0
-    assert pf.landmark_means[0, 0].data_ptr() != pf.landmark_means[0, 1].data_ptr()
+    assert float(pf.landmark_means[0, 1, 0, 0]) == 5.0 and float(pf.landmark_covariances[0, 1, 0, 0]) == pytest.approx(0.1)
+    assert pf.landmark_seen[0].all(0)[0] and not pf.landmark_seen[0, :, 1:].any()
 
 
 @pytest.mark.parametrize("dense", [True, False])
 def test_long_runs_stay_finite(dense):
     landmarks = ring(12, 6.0) if dense else ring(12, 60.0)
-    scene = Scene(4, landmarks, seed=2)
+    scene = LoopScene(4, landmarks, seed=2, turn_every=6)
     scene.pose[:, :2] = 0.0  # circle round the middle of the ring
     pf = make_filter(4, 30, len(landmarks), scene.pose.clone(), seed=1)
     for _ in range(2000):
-        command, scan = scene.step()
-        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
-                              "landmark_visible": scan.visible}, [4]))
+        measured = scene.step()
+        pf.update(measured)
     out = pf.outputs(None)
-    for tensor in (pf.poses, pf.log_weights, pf.landmark_means, pf.landmark_covariances, *out.values()):
+    for tensor in (pf.poses, pf.log_weights, pf.landmarks, *out.values()):
         assert bool(torch.isfinite(tensor).all())
 
 
@@ -159,13 +114,12 @@ def test_degenerate_landmark_at_zero_range_and_underflowing_weights():
 
 def test_partial_reset_keeps_other_rows_bit_for_bit():
     landmarks = ring(6, 4.0)
-    scene = Scene(3, landmarks, seed=4)
+    scene = LoopScene(3, landmarks, seed=4, turn_every=6)
     pf = make_filter(3, 20, 6, scene.pose.clone(), seed=2)
     for _ in range(30):
-        command, scan = scene.step()
-        pf.update(TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
-                              "landmark_visible": scan.visible}, [3]))
-    before = {k: getattr(pf, k).clone() for k in ("poses", "log_weights", "landmark_means", "landmark_covariances", "landmark_seen")}
+        measured = scene.step()
+        pf.update(measured)
+    before = {k: getattr(pf, k).clone() for k in ("poses", "log_weights", "landmarks")}
     td = TensorDict({"pose": torch.zeros(3, 3), "landmark_range": torch.zeros(3, 6)}, [3])
     pf.initialise(torch.tensor([1]), torch.zeros(1, 3), td)
     for key, value in before.items():
@@ -178,19 +132,20 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
 def test_matches_the_per_particle_reference_step_by_step(association, resampling):
     landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
     batch, particles = 2, 12
-    scene = Scene(batch, landmarks, seed=5)
+    scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
     kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, resampling=resampling, association=association)
     pf = make_filter(batch, particles, len(landmarks), scene.pose.clone(), **kwargs)
     refs = [ReferenceFastSLAM(scene.pose[b].double().numpy(), particles, DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
     gen = torch.Generator().manual_seed(9)
     resampled = 0
     for t in range(120):
-        command, scan = scene.step()
+        measured = scene.step()
+        command, scan_range, scan_bearing, scan_visible = (measured[k] for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible"))
         noise, uniforms = torch.randn(batch, particles, 2, generator=gen), torch.rand(batch, particles, generator=gen)
-        pf.step(command, scan.range, scan.bearing, scan.visible, noise, uniforms)
+        pf.step(command, scan_range, scan_bearing, scan_visible, noise, uniforms)
         for b, ref in enumerate(refs):
-            ref.step(command[b].double().numpy(), scan.range[b].double().numpy(), scan.bearing[b].double().numpy(),
-                     scan.visible[b].numpy(), noise[b].double().numpy(), uniforms[b].double().numpy())
+            ref.step(command[b].double().numpy(), scan_range[b].double().numpy(), scan_bearing[b].double().numpy(),
+                     scan_visible[b].numpy(), noise[b].double().numpy(), uniforms[b].double().numpy())
             poses = np.array([p.pose for p in ref.particles])
             np.testing.assert_allclose(pf.poses[b].numpy(), poses, atol=1e-4, err_msg=f"poses at step {t}")
             np.testing.assert_allclose(pf.log_weights[b].exp().numpy(), ref.weights(), atol=1e-4, err_msg=f"weights at step {t}")

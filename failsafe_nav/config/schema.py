@@ -52,8 +52,8 @@ class EnvConfig:
 class ScatterMapConfig:
     _target_: str = "failsafe_nav.sim.maps.ScatterMap"
     size: float = checked(30.0, positive())
-    min_landmarks: int = checked(25, at_least(0))
-    max_landmarks: int = checked(40, at_least(1))
+    min_landmarks: int = checked(35, at_least(0))
+    max_landmarks: int = checked(50, at_least(1))
 
 
 @dataclass
@@ -62,11 +62,11 @@ class ClustersMapConfig:
     size: float = checked(30.0, positive())
     min_clusters: int = checked(3, at_least(1))
     max_clusters: int = checked(6, at_least(2))
-    cluster_std: float = checked(2.5, positive())
+    cluster_std: float = checked(3.0, positive())
     min_gap: float = checked(6.0, non_negative())
     max_gap: float = checked(9.0, non_negative())
-    min_landmarks: int = checked(20, at_least(0))
-    max_landmarks: int = checked(40, at_least(1))
+    min_landmarks: int = checked(15, at_least(0))
+    max_landmarks: int = checked(30, at_least(1))
 
 
 @dataclass

@@ -29,8 +29,10 @@ class ParticleFilterLocaliser(Localiser):
 
     Writes ``pose_estimate`` (weighted mean, circular mean heading), ``pose_uncertainty`` (B, 1,
     m: sqrt of the trace of the weighted position covariance) and ``effective_sample_size`` (B, 1).
-    State (buffers, batch first): ``poses`` (B, P, 3), ``log_weights`` (B, P), ``landmark_means``
-    (B, P, M, 2), ``landmark_covariances`` (B, P, M, 3), ``landmark_seen`` (B, P, M).
+    State (buffers, batch first): ``poses`` (B, P, 3), ``log_weights`` (B, P) and ``landmarks``
+    (B, P, M + 1, 5): per slot the mean (x, y) and covariance (a, b, c) packed together so that
+    a resampling or an update moves one tensor; a slot is known iff its variance ``a`` > 0. Views:
+    ``landmark_means``, ``landmark_covariances``, ``landmark_seen``.
     :meth:`estimated_landmarks` gives each env's map from its most likely particle.
     """
 
@@ -62,10 +64,8 @@ class ParticleFilterLocaliser(Localiser):
         self.initial_position_std, self.initial_heading_std = float(initial_position_std), float(initial_heading_std)
         self.seed = int(seed)
         self.rng: torch.Generator | None = None
-        for name, shape in (("poses", (0, 0, 3)), ("log_weights", (0, 0)), ("landmark_means", (0, 0, 0, 2)),
-                            ("landmark_covariances", (0, 0, 0, 3))):
+        for name, shape in (("poses", (0, 0, 3)), ("log_weights", (0, 0)), ("landmarks", (0, 0, 0, 5))):
             self.register_buffer(name, torch.zeros(shape), persistent=False)
-        self.register_buffer("landmark_seen", torch.zeros(0, 0, 0, dtype=torch.bool), persistent=False)
 
     def extra_specs(self):
         return {"pose_uncertainty": Unbounded((1,)), "effective_sample_size": Unbounded((1,))}
@@ -79,14 +79,24 @@ class ParticleFilterLocaliser(Localiser):
         self.rng = torch.Generator(device=device).manual_seed(self.seed)
         self.poses = torch.zeros(batch, p, 3, device=device)
         self.log_weights = torch.full((batch, p), -math.log(p), device=device)
-        # one scratch slot at the end absorbs writes that must go nowhere (nearest association)
-        self.landmark_means = torch.zeros(batch, p, slots + 1, 2, device=device)
-        self.landmark_covariances = torch.zeros(batch, p, slots + 1, 3, device=device)
-        self.landmark_seen = torch.zeros(batch, p, slots + 1, dtype=torch.bool, device=device)
+        # one scratch slot at the end absorbs writes that must go nowhere
+        self.landmarks = torch.zeros(batch, p, slots + 1, 5, device=device)
 
     @property
     def num_slots(self) -> int:
-        return self.landmark_seen.shape[-1] - 1
+        return self.landmarks.shape[-2] - 1
+
+    @property
+    def landmark_means(self) -> torch.Tensor:
+        return self.landmarks[..., :2]
+
+    @property
+    def landmark_covariances(self) -> torch.Tensor:
+        return self.landmarks[..., 2:]
+
+    @property
+    def landmark_seen(self) -> torch.Tensor:
+        return self.landmarks[..., 2] > 0
 
     def initialise(self, rows, start_pose, tensordict):
         batch = tensordict.batch_size[0]
@@ -101,9 +111,7 @@ class ParticleFilterLocaliser(Localiser):
             poses = poses + noise * scale
         self.poses[rows] = poses
         self.log_weights[rows] = -math.log(p)
-        self.landmark_means[rows] = 0.0
-        self.landmark_covariances[rows] = 0.0
-        self.landmark_seen[rows] = False
+        self.landmarks[rows] = 0.0
 
     # -- one filter step ---------------------------------------------------------------------
     def update(self, tensordict: TensorDictBase) -> None:
@@ -141,11 +149,10 @@ class ParticleFilterLocaliser(Localiser):
             target, valid = self._associate(poses, z_range, z_bearing, valid)
             new_loglik = -0.5 * CHI2_2DOF_99 - 0.5 * math.log(self.range_var * self.bearing_var) - math.log(2 * math.pi)
 
-        index2 = target[..., None].expand(-1, -1, -1, 2)
-        index3 = target[..., None].expand(-1, -1, -1, 3)
-        means = self.landmark_means.gather(2, index2)
-        cov = self.landmark_covariances.gather(2, index3)
-        seen = self.landmark_seen.gather(2, target)
+        index = target[..., None].expand(-1, -1, -1, 5)
+        stored = self.landmarks.gather(2, index)  # (B, P, K, 5)
+        means, cov = stored[..., :2], stored[..., 2:]
+        seen = cov[..., 0] > 0
         z_r, z_b = z_range[:, None, :], z_bearing[:, None, :]
 
         r_hat, b_hat, H = fs.predict_measurement(poses, means)
@@ -155,18 +162,16 @@ class ParticleFilterLocaliser(Localiser):
         loglik = fs.gaussian_log_likelihood(innovation, S)
         fresh_means, fresh_cov = fs.initialise_landmark(poses, z_r, z_b, self.range_var, self.bearing_var)
 
-        known = (valid & seen)[..., None]
-        new = (valid & ~seen)[..., None]
-        means = torch.where(new, fresh_means, torch.where(known, updated_means, means))
-        cov = torch.where(new, fresh_cov, torch.where(known, updated_cov, cov))
-        self.landmark_means.scatter_(2, index2, means)
-        self.landmark_covariances.scatter_(2, index3, cov)
-        self.landmark_seen.scatter_(2, target, seen | valid)
-        self.landmark_seen[..., -1] = False
+        known = valid & seen
+        new = valid & ~seen
+        updated = torch.where(known[..., None], torch.cat([updated_means, updated_cov], -1), stored)
+        updated = torch.where(new[..., None], torch.cat([fresh_means, fresh_cov], -1), updated)
+        self.landmarks.scatter_(2, index, updated)
+        self.landmarks[..., -1, :] = 0.0
 
-        gained = torch.where(known[..., 0], loglik, torch.zeros_like(loglik))
+        gained = torch.where(known, loglik, torch.zeros_like(loglik))
         if new_loglik is not None:
-            gained = gained + torch.where(new[..., 0], new_loglik, 0.0)
+            gained = gained + torch.where(new, new_loglik, 0.0)
         return gained.sum(-1)
 
     def _associate(self, poses, z_range, z_bearing, valid):
@@ -176,18 +181,19 @@ class ParticleFilterLocaliser(Localiser):
         slots of their particle, and ones beyond its capacity go to the scratch slot."""
         batch, p = self.poses.shape[:2]
         k, m = z_range.shape[1], self.num_slots
-        means = self.landmark_means[:, :, None, :m]  # (B, P, 1, M, 2)
-        cov = self.landmark_covariances[:, :, None, :m]
+        means = self.landmarks[:, :, None, :m, :2]  # (B, P, 1, M, 2)
+        cov = self.landmarks[:, :, None, :m, 2:]
         r_hat, b_hat, H = fs.predict_measurement(poses[..., None, :], means)
         S, _ = fs.innovation_covariance(H, cov, self.range_var, self.bearing_var)
         innovation = (z_range[:, None, :, None] - r_hat, fs.wrap_angle(z_bearing[:, None, :, None] - b_hat))
         distance = fs.mahalanobis_squared(innovation, S)  # (B, P, K, M)
-        distance = distance.masked_fill(~self.landmark_seen[:, :, None, :m], float("inf"))
+        seen = self.landmark_seen[..., :m]
+        distance = distance.masked_fill(~seen[:, :, None, :], float("inf"))
         best, match = distance.min(-1)
         valid = valid[:, None, :].expand(batch, p, k)
         matched = valid & (best < CHI2_2DOF_99)
         opening = valid & ~matched
-        free = self.landmark_seen[..., :m].sum(-1, keepdim=True) + torch.cumsum(opening.long(), -1) - 1
+        free = seen.sum(-1, keepdim=True) + torch.cumsum(opening.long(), -1) - 1
         target = torch.where(matched, match, torch.where(opening & (free < m), free, m))
         return target, valid & (target < m)
 
@@ -199,13 +205,16 @@ class ParticleFilterLocaliser(Localiser):
         rows = (ess < self.resample_threshold * p).nonzero().squeeze(-1)
         if len(rows) == 0:
             return
+        if len(rows) == len(ess):  # every env: plain gathers, no row indexing
+            ancestors = fs.resample_indices(self.log_weights, fs.resampling_positions(self.resampling, uniforms))
+            self.poses = self.poses.gather(1, ancestors[..., None].expand(-1, -1, 3))
+            self.landmarks = self.landmarks.gather(1, ancestors[..., None, None].expand(-1, -1, *self.landmarks.shape[2:]))
+            self.log_weights = torch.full_like(self.log_weights, -math.log(p))
+            return
         positions = fs.resampling_positions(self.resampling, uniforms[rows])
         ancestors = fs.resample_indices(self.log_weights[rows], positions)  # (R, P)
-        slots = self.landmark_seen.shape[-1]
         self.poses[rows] = self.poses[rows].gather(1, ancestors[..., None].expand(-1, -1, 3))
-        self.landmark_means[rows] = self.landmark_means[rows].gather(1, ancestors[..., None, None].expand(-1, -1, slots, 2))
-        self.landmark_covariances[rows] = self.landmark_covariances[rows].gather(1, ancestors[..., None, None].expand(-1, -1, slots, 3))
-        self.landmark_seen[rows] = self.landmark_seen[rows].gather(1, ancestors[..., None].expand(-1, -1, slots))
+        self.landmarks[rows] = self.landmarks[rows].gather(1, ancestors[..., None, None].expand(-1, -1, *self.landmarks.shape[2:]))
         self.log_weights[rows] = -math.log(p)
 
     # -- outputs -------------------------------------------------------------------------------
@@ -221,4 +230,5 @@ class ParticleFilterLocaliser(Localiser):
         """Each env's map from its most likely particle: means (B, M, 2) and seen mask (B, M)."""
         best = self.log_weights.argmax(-1)
         rows = torch.arange(len(best), device=best.device)
-        return self.landmark_means[rows, best, :-1], self.landmark_seen[rows, best, :-1]
+        best_map = self.landmarks[rows, best, :-1]
+        return best_map[..., :2], best_map[..., 2] > 0

@@ -27,6 +27,11 @@ log = logging.getLogger(__name__)
 REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
 
 
+def whole_batches(frames: int, frames_per_batch: int) -> int:
+    """``frames`` rounded up to whole collector batches."""
+    return -(-frames // frames_per_batch) * frames_per_batch
+
+
 def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
     """Per-episode values of the episodes that ended in a flat batch of transitions."""
     final = data["next"][data["next", "done"].squeeze(-1)]
@@ -67,6 +72,7 @@ class Trainer:
         self.multi_step = MultiStep(gamma=cfg.agent.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
         self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
         self.best: dict | None = None
+        self.validated_at = -1
         self.frames = 0
         self.episodes = 0
         self.updates = 0
@@ -96,6 +102,7 @@ class Trainer:
     def validate(self) -> dict[str, float]:
         """Evaluate on the validation episodes, log it, and keep the best weights so far."""
         summary = self.evaluate()
+        self.validated_at = self.frames
         if self.logger is not None:
             for key in ("success_rate", "collision_rate", "lost_rate", "timeout_rate", "mean_return", "position_error_rmse"):
                 self.logger.log_scalar(f"eval/{key}", summary[key], step=self.frames)
@@ -122,8 +129,10 @@ class Trainer:
     def train(self) -> dict[str, float]:
         cfg = self.cfg.train
         collector = Collector(
-            self.env, self.agent.policy, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames,
-            init_random_frames=cfg.init_random_frames, device=self.device, auto_register_policy_transforms=False,
+            self.env, self.agent.policy, frames_per_batch=cfg.frames_per_batch,
+            total_frames=whole_batches(cfg.total_frames, cfg.frames_per_batch),
+            init_random_frames=whole_batches(cfg.init_random_frames, cfg.frames_per_batch),
+            device=self.device, auto_register_policy_transforms=False,
         )
         window: dict[str, list[torch.Tensor]] = {key: [] for key in ("return", "length", *OUTCOMES)}
         losses: list[torch.Tensor] = []
@@ -169,7 +178,8 @@ class Trainer:
         collector.shutdown()
         elapsed = time.perf_counter() - started
         save_checkpoint(self.checkpoint_state(), self.output_dir)
-        self.validate()
+        if self.validated_at != self.frames:
+            self.validate()
         if cfg.keep_best:
             self.agent.actor.load_state_dict(self.best["actor"])
         summary = self.evaluate(cfg.test_seed)

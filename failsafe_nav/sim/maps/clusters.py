@@ -23,11 +23,11 @@ class ClustersMap(MapGenerator):
         size: float = 30.0,
         min_clusters: int = 3,
         max_clusters: int = 6,
-        cluster_std: float = 2.5,
+        cluster_std: float = 3.0,
         min_gap: float = 6.0,
         max_gap: float = 9.0,
-        min_landmarks: int = 20,
-        max_landmarks: int = 40,
+        min_landmarks: int = 15,
+        max_landmarks: int = 30,
     ):
         self.size, self.cluster_std = size, cluster_std
         self.min_clusters, self.max_clusters = min_clusters, max_clusters

@@ -10,7 +10,7 @@ from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, random_counts, sq
 class ScatterMap(MapGenerator):
     """``min_landmarks``..``max_landmarks`` landmarks uniform in a ``size`` x ``size`` m square."""
 
-    def __init__(self, size: float = 30.0, min_landmarks: int = 25, max_landmarks: int = 40):
+    def __init__(self, size: float = 30.0, min_landmarks: int = 35, max_landmarks: int = 50):
         self.size, self.min_landmarks, self.max_landmarks = size, min_landmarks, max_landmarks
 
     def generate(self, n, generator, device):

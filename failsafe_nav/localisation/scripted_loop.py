@@ -1,0 +1,79 @@
+"""A scripted loop among landmarks: the localisers' accuracy benchmark, away from any policy."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict
+
+from failsafe_nav.sim.kinematics import unicycle_step
+from failsafe_nav.sim.sensor import observe_landmarks
+
+
+def ring(n: int, radius: float, phase: float = 0.0) -> torch.Tensor:
+    """``n`` landmarks (n, 2) evenly on a circle of ``radius`` m round the origin."""
+    angles = torch.arange(n) * 2 * math.pi / n + phase
+    return torch.stack([radius * angles.cos(), radius * angles.sin()], -1)
+
+
+def loop_landmarks() -> torch.Tensor:
+    """8 landmarks, 2 m outside and inside a loop of radius 4 m."""
+    return torch.cat([ring(4, 6.0), ring(4, 2.0, phase=math.pi / 4)])
+
+
+class LoopScene:
+    """``batch`` robots driving loops round the origin among ``landmarks``, with their truth:
+    ``turn_every - 1`` straight steps at 1 m/s then one at w = 1 rad/s (a loop of radius
+    ``turn_every`` m at dt = 0.25 s), executed with noise, observed within 5 m with noise."""
+
+    def __init__(self, batch, landmarks, v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, seed=0, turn_every=4, dt=0.25):
+        self.gen = torch.Generator().manual_seed(seed)
+        self.turn_every, self.dt = turn_every, dt
+        self.pose = torch.tensor([[turn_every * 1.0, 0.0, math.pi / 2]]).repeat(batch, 1)
+        self.landmarks = landmarks.expand(batch, -1, -1)
+        self.mask = torch.ones(self.landmarks.shape[:2], dtype=torch.bool)
+        self.noise = (v_std, w_std, range_std, bearing_std)
+        self.t = 0
+
+    def step(self) -> TensorDict:
+        """Move one step; the measurements the localiser sees (odometry and the scan)."""
+        w = 1.0 if self.t % self.turn_every == self.turn_every - 1 else 0.0
+        self.t += 1
+        batch = self.pose.shape[0]
+        command = torch.tensor([[1.0, w]]).repeat(batch, 1)
+        v_std, w_std, range_std, bearing_std = self.noise
+        executed = command + torch.randn(batch, 2, generator=self.gen) * torch.tensor([v_std, w_std])
+        self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], self.dt)
+        scan = observe_landmarks(self.pose, self.landmarks, self.mask, 5.0, range_std, bearing_std, self.gen)
+        return TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
+                           "landmark_visible": scan.visible}, [batch])
+
+
+@dataclass
+class LoopErrors:
+    particle_filter: float  # mean position error (m) over every step and robot
+    dead_reckoning: float
+    particle_filter_max: float
+
+
+def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, seed: int = 1) -> LoopErrors:
+    """Mean position error of the particle filter and of dead reckoning on the same loops."""
+    from failsafe_nav.localisation.particle_filter import ParticleFilterLocaliser
+
+    landmarks = loop_landmarks()
+    scene = LoopScene(batch, landmarks, seed=seed)
+    pf = ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed)
+    pf.initialise(torch.arange(batch), scene.pose.clone(), TensorDict({"landmark_range": torch.zeros(batch, len(landmarks))}, [batch]))
+    dead = scene.pose.clone()
+    pf_error, dr_error = [], []
+    for _ in range(steps):
+        measured = scene.step()
+        pf.update(measured)
+        odometry = measured["odometry"]
+        dead = unicycle_step(dead, odometry[:, 0], odometry[:, 1], scene.dt)
+        pf_error.append((pf.outputs(measured)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
+        dr_error.append((dead[:, :2] - scene.pose[:, :2]).norm(dim=-1))
+    pf_all = torch.stack(pf_error)
+    return LoopErrors(float(pf_all.mean()), float(torch.stack(dr_error).mean()), float(pf_all.max()))
