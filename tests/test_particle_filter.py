@@ -73,6 +73,7 @@ def test_resampled_particles_own_independent_maps():
     pf = make_filter(1, 8, 3, start, resample_threshold=1.0)
     pf.landmark_means[0, 3, 0] = torch.tensor([5.0, 5.0])
     pf.landmark_covariances[0, 3, 0] = torch.tensor([0.1, 0.0, 0.1])
+    pf.slot_of[0, 0], pf.slots_used[0] = 0, 1  # env slot 0 lives in map slot 0
     pf.log_weights = fs.normalise_log_weights(torch.tensor([[-50.0] * 3 + [0.0] + [-50.0] * 4]))
     pf.resample(torch.full((1, 8), 0.5))
     assert bool((pf.landmark_means[0, :, 0] == torch.tensor([5.0, 5.0])).all())  # all descend from particle 3
@@ -119,12 +120,12 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
     for _ in range(30):
         measured = scene.step()
         pf.update(measured)
-    before = {k: getattr(pf, k).clone() for k in ("poses", "log_weights", "landmarks")}
+    before = {k: getattr(pf, k).clone() for k in ("poses", "log_weights", "landmarks", "slot_of", "slots_used")}
     td = TensorDict({"pose": torch.zeros(3, 3), "landmark_range": torch.zeros(3, 6)}, [3])
     pf.initialise(torch.tensor([1]), torch.zeros(1, 3), td)
     for key, value in before.items():
         assert torch.equal(getattr(pf, key)[[0, 2]], value[[0, 2]]), key
-    assert not pf.landmark_seen[1].any() and bool((pf.poses[1] == 0).all())
+    assert not pf.landmark_seen[1].any() and bool((pf.poses[1] == 0).all()) and int(pf.slots_used[1]) == 0
 
 
 @pytest.mark.parametrize("association", ["known", "nearest"])
@@ -150,11 +151,14 @@ def test_matches_the_per_particle_reference_step_by_step(association, resampling
             np.testing.assert_allclose(pf.poses[b].numpy(), poses, atol=1e-4, err_msg=f"poses at step {t}")
             np.testing.assert_allclose(pf.log_weights[b].exp().numpy(), ref.weights(), atol=1e-4, err_msg=f"weights at step {t}")
             np.testing.assert_allclose(pf.outputs(None)["pose_estimate"][b].numpy(), ref.estimate(), atol=1e-4)
+            def map_slot(slot):
+                return int(pf.slot_of[b, slot]) if association == "known" else slot
+
             for i, particle in enumerate(ref.particles):
-                assert set(particle.landmarks) == set(pf.landmark_seen[b, i, :-1].nonzero().flatten().tolist())
+                assert {map_slot(j) for j in particle.landmarks} == set(pf.landmark_seen[b, i, :-1].nonzero().flatten().tolist())
                 for slot, (mean, cov) in particle.landmarks.items():
-                    np.testing.assert_allclose(pf.landmark_means[b, i, slot].numpy(), mean, atol=1e-4)
-                    a, c_b, c = pf.landmark_covariances[b, i, slot].tolist()
+                    np.testing.assert_allclose(pf.landmark_means[b, i, map_slot(slot)].numpy(), mean, atol=1e-4)
+                    a, c_b, c = pf.landmark_covariances[b, i, map_slot(slot)].tolist()
                     np.testing.assert_allclose([[a, c_b], [c_b, c]], cov, atol=1e-4)
         resampled += int(all(abs(w - 1 / particles) < 1e-6 for w in refs[0].weights()))
     assert resampled > 3  # resampling was exercised

@@ -177,12 +177,12 @@ class DQNConfig:
 
 @dataclass
 class TrainConfig:
-    total_frames: int = checked(2_500_000, at_least(1))
+    total_frames: int = checked(1_000_000, at_least(1))
     frames_per_batch: int = checked(256, at_least(1))
     init_random_frames: int = checked(10_000, at_least(0))
     updates_per_batch: int = checked(4, at_least(0))
-    eval_every_frames: int = checked(250_000, at_least(0))  # 0: only at the end
-    eval_episodes: int = checked(100, at_least(1))
+    eval_every_frames: int = checked(125_000, at_least(0))  # 0: only at the end
+    eval_episodes: int = checked(200, at_least(1))
     eval_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
     test_seed: int = 54321  # held-out episodes of the final metrics.json
     keep_best: bool = True  # report (and load by default) the weights with the best validation success

@@ -66,6 +66,10 @@ class ParticleFilterLocaliser(Localiser):
         self.rng: torch.Generator | None = None
         for name, shape in (("poses", (0, 0, 3)), ("log_weights", (0, 0)), ("landmarks", (0, 0, 0, 5))):
             self.register_buffer(name, torch.zeros(shape), persistent=False)
+        # known association: env landmark slot -> map slot, allocated on first sight, so the
+        # used map slots form a prefix and resampling copies only that prefix
+        self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
+        self.register_buffer("slots_used", torch.zeros(0, dtype=torch.long), persistent=False)
 
     def extra_specs(self):
         return {"pose_uncertainty": Unbounded((1,)), "effective_sample_size": Unbounded((1,))}
@@ -81,6 +85,8 @@ class ParticleFilterLocaliser(Localiser):
         self.log_weights = torch.full((batch, p), -math.log(p), device=device)
         # one scratch slot at the end absorbs writes that must go nowhere
         self.landmarks = torch.zeros(batch, p, slots + 1, 5, device=device)
+        self.slot_of = torch.full((batch, slots), -1, dtype=torch.long, device=device)
+        self.slots_used = torch.zeros(batch, dtype=torch.long, device=device)
 
     @property
     def num_slots(self) -> int:
@@ -112,6 +118,8 @@ class ParticleFilterLocaliser(Localiser):
         self.poses[rows] = poses
         self.log_weights[rows] = -math.log(p)
         self.landmarks[rows] = 0.0
+        self.slot_of[rows] = -1
+        self.slots_used[rows] = 0
 
     # -- one filter step ---------------------------------------------------------------------
     def update(self, tensordict: TensorDictBase) -> None:
@@ -130,31 +138,34 @@ class ParticleFilterLocaliser(Localiser):
         self.resample(uniforms)
 
     def measurement_update(self, rng: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
-        """Update the maps with this scan; return each particle's log-likelihood gain (B, P)."""
+        """Update the maps with this scan; return each particle's log-likelihood gain (B, P).
+
+        Works on the flat list of the N observations of the whole batch (env-major, slot order
+        within an env), so the cost is N x P whatever the spread of landmark counts over envs.
+        """
         batch, p = self.poses.shape[:2]
-        count = int(visible.sum(-1).max()) if visible.numel() else 0
-        if count == 0:
-            return torch.zeros(batch, p, device=self.poses.device)
-        # Compact to the observed slots, in slot order: work scales with what was seen.
-        observed = torch.argsort((~visible).to(torch.int8), dim=-1, stable=True)[:, :count]  # (B, K)
-        valid = visible.gather(1, observed)
-        z_range, z_bearing = rng.gather(1, observed), bearing.gather(1, observed)
-        poses = self.poses[:, :, None, :]
+        env, slot = visible.nonzero(as_tuple=True)  # (N,)
+        gained = torch.zeros(batch, p, device=self.poses.device)
+        if len(env) == 0:
+            return gained
+        z_r, z_b = rng[env, slot][:, None], bearing[env, slot][:, None]  # (N, 1)
+        poses = self.poses[env]  # (N, P, 3)
+        particle = torch.arange(p, device=env.device)[None, :]
+        first_of_env = torch.searchsorted(env, env)  # index of each observation's first sibling
         if self.association == "known":
-            target = observed[:, None, :].expand(batch, p, count)
-            valid = valid[:, None, :].expand(batch, p, count)
-            target = torch.where(valid, target, self.num_slots)
+            target = self._map_slots(env, slot, first_of_env)[:, None].expand(-1, p)
+            valid = torch.ones_like(target, dtype=torch.bool)
             new_loglik = None
         else:
-            target, valid = self._associate(poses, z_range, z_bearing, valid)
+            target, valid = self._associate(env, poses, z_r, z_b, first_of_env)
             new_loglik = -0.5 * CHI2_2DOF_99 - 0.5 * math.log(self.range_var * self.bearing_var) - math.log(2 * math.pi)
 
-        index = target[..., None].expand(-1, -1, -1, 5)
-        stored = self.landmarks.gather(2, index)  # (B, P, K, 5)
+        # flat row index of (env, particle, slot) in the (B * P * (M + 1), 5) view of the maps
+        rows = ((env[:, None] * p + particle) * (self.num_slots + 1) + target).reshape(-1)
+        flat = self.landmarks.view(-1, 5)
+        stored = flat.index_select(0, rows).view(len(env), p, 5)  # (N, P, 5)
         means, cov = stored[..., :2], stored[..., 2:]
         seen = cov[..., 0] > 0
-        z_r, z_b = z_range[:, None, :], z_bearing[:, None, :]
-
         r_hat, b_hat, H = fs.predict_measurement(poses, means)
         S, P = fs.innovation_covariance(H, cov, self.range_var, self.bearing_var)
         innovation = (z_r - r_hat, fs.wrap_angle(z_b - b_hat))
@@ -166,36 +177,59 @@ class ParticleFilterLocaliser(Localiser):
         new = valid & ~seen
         updated = torch.where(known[..., None], torch.cat([updated_means, updated_cov], -1), stored)
         updated = torch.where(new[..., None], torch.cat([fresh_means, fresh_cov], -1), updated)
-        self.landmarks.scatter_(2, index, updated)
+        flat.index_copy_(0, rows, updated.reshape(-1, 5))
         self.landmarks[..., -1, :] = 0.0
 
-        gained = torch.where(known, loglik, torch.zeros_like(loglik))
+        contribution = torch.where(known, loglik, torch.zeros_like(loglik))
         if new_loglik is not None:
-            gained = gained + torch.where(new, new_loglik, 0.0)
-        return gained.sum(-1)
+            contribution = contribution + torch.where(new, new_loglik, 0.0)
+        return gained.index_add_(0, env, contribution)
 
-    def _associate(self, poses, z_range, z_bearing, valid):
-        """Maximum-likelihood association of K observations to each particle's M landmarks.
+    @staticmethod
+    def _rank_within_env(flags: torch.Tensor, first_of_env: torch.Tensor) -> torch.Tensor:
+        """For flags over the flat observation list (N, ...), how many earlier observations of
+        the same env are flagged (an exclusive cumulative count restarted at every env)."""
+        exclusive = torch.cumsum(flags.long(), 0) - flags.long()
+        return exclusive - exclusive[first_of_env]
 
-        Returns target slots (B, P, K) and validity; unmatched observations open the next free
+    def _map_slots(self, env: torch.Tensor, slot: torch.Tensor, first_of_env: torch.Tensor) -> torch.Tensor:
+        """Map slots (N,) of the observed env slots, allocating the next free ones on first sight."""
+        mapped = self.slot_of[env, slot]
+        first_sight = mapped < 0
+        fresh = self.slots_used[env] + self._rank_within_env(first_sight, first_of_env)
+        mapped = torch.where(first_sight, fresh, mapped)
+        self.slot_of[env, slot] = mapped
+        self.slots_used.index_add_(0, env, first_sight.long())
+        return mapped
+
+    def live_slots(self) -> int:
+        """How many leading map slots any particle uses (the rest are empty)."""
+        if self.association == "known":
+            return int(self.slots_used.max()) if len(self.slots_used) else 0
+        return int(self.landmark_seen[..., :-1].sum(-1).max()) if self.landmarks.numel() else 0
+
+    def _associate(self, env, poses, z_r, z_b, first_of_env):
+        """Maximum-likelihood association of each observation to each particle's known landmarks.
+
+        Returns target map slots (N, P) and validity; unmatched observations open the next free
         slots of their particle, and ones beyond its capacity go to the scratch slot."""
-        batch, p = self.poses.shape[:2]
-        k, m = z_range.shape[1], self.num_slots
-        means = self.landmarks[:, :, None, :m, :2]  # (B, P, 1, M, 2)
-        cov = self.landmarks[:, :, None, :m, 2:]
-        r_hat, b_hat, H = fs.predict_measurement(poses[..., None, :], means)
-        S, _ = fs.innovation_covariance(H, cov, self.range_var, self.bearing_var)
-        innovation = (z_range[:, None, :, None] - r_hat, fs.wrap_angle(z_bearing[:, None, :, None] - b_hat))
-        distance = fs.mahalanobis_squared(innovation, S)  # (B, P, K, M)
-        seen = self.landmark_seen[..., :m]
-        distance = distance.masked_fill(~seen[:, :, None, :], float("inf"))
-        best, match = distance.min(-1)
-        valid = valid[:, None, :].expand(batch, p, k)
-        matched = valid & (best < CHI2_2DOF_99)
-        opening = valid & ~matched
-        free = seen.sum(-1, keepdim=True) + torch.cumsum(opening.long(), -1) - 1
-        target = torch.where(matched, match, torch.where(opening & (free < m), free, m))
-        return target, valid & (target < m)
+        live, m = self.live_slots(), self.num_slots
+        known = self.landmarks[env, :, :live]  # (N, P, U, 5)
+        r_hat, b_hat, H = fs.predict_measurement(poses[:, :, None, :], known[..., :2])
+        S, _ = fs.innovation_covariance(H, known[..., 2:], self.range_var, self.bearing_var)
+        innovation = (z_r[..., None] - r_hat, fs.wrap_angle(z_b[..., None] - b_hat))
+        seen = known[..., 2] > 0
+        distance = fs.mahalanobis_squared(innovation, S).masked_fill(~seen, float("inf"))
+        if live:
+            best, match = distance.min(-1)
+        else:
+            best = torch.full(poses.shape[:2], float("inf"), device=poses.device)
+            match = torch.zeros(poses.shape[:2], dtype=torch.long, device=poses.device)
+        matched = best < CHI2_2DOF_99
+        opening = ~matched
+        free = seen.sum(-1) + self._rank_within_env(opening, first_of_env)
+        target = torch.where(matched, match, torch.where(free < m, free, m))
+        return target, target < m
 
     def resample(self, uniforms: torch.Tensor) -> None:
         """Resample the envs whose effective sample size fell below the threshold. Each new
@@ -205,16 +239,23 @@ class ParticleFilterLocaliser(Localiser):
         rows = (ess < self.resample_threshold * p).nonzero().squeeze(-1)
         if len(rows) == 0:
             return
-        if len(rows) == len(ess):  # every env: plain gathers, no row indexing
-            ancestors = fs.resample_indices(self.log_weights, fs.resampling_positions(self.resampling, uniforms))
+        live = self.live_slots()
+        if 4 * len(rows) >= len(ess):
+            # Many envs resample: one gather over the whole batch, non-resampling rows keep
+            # their particles (identity ancestors). Only the used map prefix is copied.
+            ancestors = torch.arange(p, device=ess.device).expand(len(ess), p).clone()
+            ancestors[rows] = fs.resample_indices(self.log_weights[rows], fs.resampling_positions(self.resampling, uniforms[rows]))
             self.poses = self.poses.gather(1, ancestors[..., None].expand(-1, -1, 3))
-            self.landmarks = self.landmarks.gather(1, ancestors[..., None, None].expand(-1, -1, *self.landmarks.shape[2:]))
-            self.log_weights = torch.full_like(self.log_weights, -math.log(p))
+            if live:
+                self.landmarks[:, :, :live] = self.landmarks[:, :, :live].gather(1, ancestors[..., None, None].expand(-1, -1, live, 5))
+            self.log_weights[rows] = -math.log(p)
             return
         positions = fs.resampling_positions(self.resampling, uniforms[rows])
         ancestors = fs.resample_indices(self.log_weights[rows], positions)  # (R, P)
         self.poses[rows] = self.poses[rows].gather(1, ancestors[..., None].expand(-1, -1, 3))
-        self.landmarks[rows] = self.landmarks[rows].gather(1, ancestors[..., None, None].expand(-1, -1, *self.landmarks.shape[2:]))
+        if live:
+            prefix = self.landmarks[rows, :, :live]
+            self.landmarks[rows, :, :live] = prefix.gather(1, ancestors[..., None, None].expand(-1, -1, live, 5))
         self.log_weights[rows] = -math.log(p)
 
     # -- outputs -------------------------------------------------------------------------------
@@ -227,7 +268,8 @@ class ParticleFilterLocaliser(Localiser):
         }
 
     def estimated_landmarks(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Each env's map from its most likely particle: means (B, M, 2) and seen mask (B, M)."""
+        """Each env's map from its most likely particle: means (B, M, 2) and known mask (B, M),
+        in map-slot order (with known association, ``slot_of`` maps env slots to map slots)."""
         best = self.log_weights.argmax(-1)
         rows = torch.arange(len(best), device=best.device)
         best_map = self.landmarks[rows, best, :-1]
