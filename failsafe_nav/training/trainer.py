@@ -27,6 +27,22 @@ log = logging.getLogger(__name__)
 REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
 
 
+def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDictBase:
+    """n-step transitions of a (B, T) collector batch, with the terminal flags of the step each
+    one now ends at.
+
+    TorchRL's MultiStep sums the rewards and shifts ``next`` by ``steps_to_next_obs``, but it
+    leaves ``next.done`` and ``next.terminated`` in place, so the up to n - 1 transitions before a
+    terminal step would bootstrap from a terminal state. We gather those flags from the shifted
+    step as well.
+    """
+    out = multi_step(data.select(*REPLAY_KEYS, ("collector", "mask"), strict=False))
+    last = torch.arange(data.shape[-1], device=data.device) + out.get("steps_to_next_obs") - 1
+    for key in ("done", "terminated"):
+        out.set(("next", key), data.get(("next", key)).gather(-2, last[..., None]))
+    return out
+
+
 def whole_batches(frames: int, frames_per_batch: int) -> int:
     """``frames`` rounded up to whole collector batches."""
     return -(-frames // frames_per_batch) * frames_per_batch
@@ -149,7 +165,7 @@ class Trainer:
                 window[key].append(value)
             if self.multi_step is not None:
                 # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
-                data = self.multi_step(data.select(*REPLAY_KEYS, ("collector", "mask"), strict=False))
+                data = n_step_transitions(data, self.multi_step)
             data = data.reshape(-1)
             self.buffer.extend(data.select(*self.replay_keys))
             self.agent.exploration.step(data.numel())

@@ -1,0 +1,27 @@
+import torch
+from tensordict import TensorDict
+from torchrl.data.postprocs import MultiStep
+
+from failsafe_nav.training.trainer import n_step_transitions
+
+
+def test_n_step_transitions_before_a_terminal_step_are_terminal():
+    T = 8
+    done = torch.zeros(1, T, 1, dtype=torch.bool)
+    done[0, 4] = True  # the episode ends at step 4; a new one starts at step 5
+    reward = torch.arange(T, dtype=torch.float32).view(1, T, 1)
+    data = TensorDict(
+        {
+            "observation": torch.arange(T, dtype=torch.float32).view(1, T, 1),
+            "action": torch.zeros(1, T, dtype=torch.long),
+            "next": {"observation": torch.arange(1, T + 1, dtype=torch.float32).view(1, T, 1), "reward": reward,
+                     "done": done, "terminated": done.clone()},
+        },
+        [1, T],
+    )
+    out = n_step_transitions(data, MultiStep(gamma=0.5, n_steps=3))
+    steps = out["steps_to_next_obs"][0].tolist()
+    assert steps[:5] == [3, 3, 3, 2, 1]
+    assert out["next", "terminated"][0, :, 0].tolist() == [False, False, True, True, True, False, False, False]
+    assert out["next", "observation"][0, 2, 0] == 5.0  # the terminal observation of step 4
+    torch.testing.assert_close(out["next", "reward"][0, 2, 0], torch.tensor(2 + 0.5 * 3 + 0.25 * 4))
