@@ -43,8 +43,8 @@ class EnvConfig:
     normalise_observation: bool = True
     goal_distance_scale: float = checked(10.0, positive())  # m
     start_clearance: float = checked(2.0, non_negative())  # m from any landmark centre
-    min_goal_distance: float = checked(6.0, non_negative())  # m
-    max_goal_distance: float = checked(16.0, positive())  # m
+    min_goal_distance: float = checked(5.0, non_negative())  # m
+    max_goal_distance: float = checked(12.0, positive())  # m
     endpoint_visibility_margin: float = checked(1.0, non_negative())  # m inside the sensor range
 
 
@@ -161,7 +161,7 @@ class DQNConfig:
     dueling: bool = False
     gamma: float = checked(0.99, probability())
     lr: float = checked(1e-4, positive())
-    batch_size: int = checked(256, at_least(1))
+    batch_size: int = checked(128, at_least(1))
     buffer_size: int = checked(1_000_000, at_least(1))
     loss_function: str = checked("smooth_l1", one_of("l2", "l1", "smooth_l1"))
     target_update: str = checked("soft", one_of("soft", "hard"))
@@ -180,7 +180,7 @@ class TrainConfig:
     total_frames: int = checked(1_000_000, at_least(1))
     frames_per_batch: int = checked(256, at_least(1))
     init_random_frames: int = checked(10_000, at_least(0))
-    updates_per_batch: int = checked(4, at_least(0))
+    updates_per_batch: int = checked(8, at_least(0))
     eval_every_frames: int = checked(125_000, at_least(0))  # 0: only at the end
     eval_episodes: int = checked(200, at_least(1))
     eval_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
