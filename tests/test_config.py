@@ -58,7 +58,7 @@ def test_the_config_keys_users_rely_on_exist(cfg):
         ("reward.goal_tolerance=0", "reward.goal_tolerance"),
         ("env.min_goal_distance=30", "env.min_goal_distance"),
         ("train.frames_per_batch=100", "train.frames_per_batch"),
-        ("map=scatter map.min_landmarks=50", "map.min_landmarks"),
+        ("map=scatter map.min_landmarks=60", "map.min_landmarks"),
     ],
 )
 def test_bad_values_name_the_key(override, key):

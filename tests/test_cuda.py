@@ -8,8 +8,9 @@ from failsafe_nav import load_config, make_env
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 
 
-def test_full_chain_runs_on_cuda_and_matches_cpu_shapes():
-    cfg = load_config(["device=cuda"])
+@pytest.mark.parametrize("localiser", ["ground_truth", "particle_filter"])
+def test_full_chain_runs_on_cuda_and_matches_cpu_shapes(localiser):
+    cfg = load_config(["device=cuda", f"localiser={localiser}"])
     env = make_env(cfg, num_envs=64)
     td = env.rollout(50, break_when_any_done=False)
     assert td.device.type == "cuda"
