@@ -49,19 +49,17 @@ def innovation_covariance(H, cov: torch.Tensor, range_var: float, bearing_var: f
     return (s11, s12, s22), (p11, p12, p21, p22)
 
 
-def gaussian_log_likelihood(innovation: tuple[torch.Tensor, torch.Tensor], S) -> torch.Tensor:
-    """log N(nu; 0, S) for 2-D innovations ``nu`` and covariances ``S`` = (s11, s12, s22)."""
-    s11, s12, s22 = S
-    n1, n2 = innovation
-    det = s11 * s22 - s12 * s12
-    mahalanobis = (s22 * n1 * n1 - 2 * s12 * n1 * n2 + s11 * n2 * n2) / det
-    return -0.5 * mahalanobis - 0.5 * torch.log(det) - math.log(2 * math.pi)
-
-
-def mahalanobis_squared(innovation, S) -> torch.Tensor:
+def mahalanobis_squared(innovation: tuple[torch.Tensor, torch.Tensor], S) -> torch.Tensor:
+    """``nu^T S^-1 nu`` for 2-D innovations ``nu`` and covariances ``S`` = (s11, s12, s22)."""
     s11, s12, s22 = S
     n1, n2 = innovation
     return (s22 * n1 * n1 - 2 * s12 * n1 * n2 + s11 * n2 * n2) / (s11 * s22 - s12 * s12)
+
+
+def gaussian_log_likelihood(innovation: tuple[torch.Tensor, torch.Tensor], S) -> torch.Tensor:
+    """log N(nu; 0, S) for 2-D innovations ``nu`` and covariances ``S`` = (s11, s12, s22)."""
+    s11, s12, s22 = S
+    return -0.5 * mahalanobis_squared(innovation, S) - 0.5 * torch.log(s11 * s22 - s12 * s12) - math.log(2 * math.pi)
 
 
 def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):

@@ -10,7 +10,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from failsafe_nav.sim.kinematics import unicycle_step
-from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
+from failsafe_nav.sim.maps.base import MapGenerator
 from failsafe_nav.sim.sensor import observe_landmarks
 from failsafe_nav.sim.start_goal import EndpointRules, sample_endpoints
 
@@ -207,7 +207,3 @@ class LandmarkNavEnv(EnvBase):
         out.set("done", collision.clone())
         out.set("terminated", collision.clone())
         return out
-
-    def maps(self) -> MapBatch:
-        """The current maps (truth), for recorders and metrics."""
-        return MapBatch.without_endpoints(self.landmarks.clone(), self.landmark_mask.clone(), self.bounds.clone())
