@@ -64,7 +64,8 @@ def gaussian_log_likelihood(innovation: tuple[torch.Tensor, torch.Tensor], S) ->
 
 def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):
     """EKF correction of landmark ``means`` (..., 2) and ``cov`` (..., 3): ``K = Sigma H^T S^-1``,
-    ``mu += K nu``, ``Sigma -= K H Sigma`` (symmetrised)."""
+    ``mu += K nu``, ``Sigma -= K H Sigma`` (symmetrised). Returns the five updated entries
+    (x, y, a, b, c) as separate tensors."""
     s11, s12, s22 = S
     p11, p12, p21, p22 = P
     det = s11 * s22 - s12 * s12
@@ -74,25 +75,29 @@ def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):
     k21 = (p12 * s22 - p22 * s12) / det
     k22 = (p22 * s11 - p12 * s12) / det
     n1, n2 = innovation
-    new_means = torch.stack((means[..., 0] + k11 * n1 + k12 * n2, means[..., 1] + k21 * n1 + k22 * n2), -1)
     a, b, c = cov.unbind(-1)
-    new_a = a - (k11 * p11 + k12 * p21)
-    new_b = b - 0.5 * ((k11 * p12 + k12 * p22) + (k21 * p11 + k22 * p21))
-    new_c = c - (k21 * p12 + k22 * p22)
-    return new_means, torch.stack((new_a, new_b, new_c), -1)
+    return (
+        means[..., 0] + k11 * n1 + k12 * n2,
+        means[..., 1] + k21 * n1 + k22 * n2,
+        a - (k11 * p11 + k12 * p21),
+        b - 0.5 * ((k11 * p12 + k12 * p22) + (k21 * p11 + k22 * p21)),
+        c - (k21 * p12 + k22 * p22),
+    )
 
 
 def initialise_landmark(poses: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor, range_var: float, bearing_var: float):
-    """Inverse measurement model: mean (..., 2) and covariance ``H^-1 R H^-T`` (..., 3) of a
-    landmark first seen at ``rng`` (m), ``bearing`` (rad) from ``poses`` (..., 3)."""
+    """Inverse measurement model: mean and covariance ``H^-1 R H^-T`` of a landmark first seen at
+    ``rng`` (m), ``bearing`` (rad) from ``poses`` (..., 3), as the five entries (x, y, a, b, c)."""
     angle = poses[..., 2] + bearing
     cos, sin = torch.cos(angle), torch.sin(angle)
-    means = torch.stack((poses[..., 0] + rng * cos, poses[..., 1] + rng * sin), -1)
     r2 = rng.clamp_min(MIN_RANGE) ** 2
-    a = cos * cos * range_var + r2 * sin * sin * bearing_var + COVARIANCE_FLOOR
-    b = cos * sin * (range_var - r2 * bearing_var)
-    c = sin * sin * range_var + r2 * cos * cos * bearing_var + COVARIANCE_FLOOR
-    return means, torch.stack((a, b, c), -1)
+    return (
+        poses[..., 0] + rng * cos,
+        poses[..., 1] + rng * sin,
+        cos * cos * range_var + r2 * sin * sin * bearing_var + COVARIANCE_FLOOR,
+        cos * sin * (range_var - r2 * bearing_var),
+        sin * sin * range_var + r2 * cos * cos * bearing_var + COVARIANCE_FLOOR,
+    )
 
 
 def normalise_log_weights(log_weights: torch.Tensor) -> torch.Tensor:

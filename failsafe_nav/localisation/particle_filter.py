@@ -169,15 +169,15 @@ class ParticleFilterLocaliser(Localiser):
         r_hat, b_hat, H = fs.predict_measurement(poses, means)
         S, P = fs.innovation_covariance(H, cov, self.range_var, self.bearing_var)
         innovation = (z_r - r_hat, fs.wrap_angle(z_b - b_hat))
-        updated_means, updated_cov = fs.ekf_update(means, cov, innovation, S, P)
+        updated = fs.ekf_update(means, cov, innovation, S, P)
         loglik = fs.gaussian_log_likelihood(innovation, S)
-        fresh_means, fresh_cov = fs.initialise_landmark(poses, z_r, z_b, self.range_var, self.bearing_var)
+        fresh = fs.initialise_landmark(poses, z_r, z_b, self.range_var, self.bearing_var)
 
         known = valid & seen
         new = valid & ~seen
-        updated = torch.where(known[..., None], torch.cat([updated_means, updated_cov], -1), stored)
-        updated = torch.where(new[..., None], torch.cat([fresh_means, fresh_cov], -1), updated)
-        flat.index_copy_(0, rows, updated.reshape(-1, 5))
+        # entry by entry on contiguous (N, P) tensors, then one stack into the packed layout
+        merged = [torch.where(new, f, torch.where(known, u, o)) for f, u, o in zip(fresh, updated, stored.unbind(-1))]
+        flat.index_copy_(0, rows, torch.stack(merged, -1).reshape(-1, 5))
         self.landmarks[..., -1, :] = 0.0
 
         contribution = torch.where(known, loglik, torch.zeros_like(loglik))
