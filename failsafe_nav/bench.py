@@ -84,7 +84,7 @@ def _scan(batch: int, slots: int, visible_per_env: int, gen: torch.Generator):
     return rng, bearing, visible
 
 
-def particle_update_figures(batch: int, particles: int, steps: int, slots: int = 40, visible_per_env: int = 5) -> dict:
+def particle_update_figures(batch: int, particles: int, steps: int, slots: int = 40, visible_per_env: int = 5, compile: bool = False) -> dict:
     """Microseconds per particle-observation of the vectorised filter step (motion, EKF updates,
     weights; resampling off, as in the reference figure) on synthetic scans with
     ``visible_per_env`` landmarks in view."""
@@ -93,7 +93,7 @@ def particle_update_figures(batch: int, particles: int, steps: int, slots: int =
     from failsafe_nav.localisation import ParticleFilterLocaliser
 
     gen = torch.Generator().manual_seed(0)
-    pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0)
+    pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0, compile=compile)
     start = torch.zeros(batch, 3)
     pf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
     odometry = torch.tensor([[1.0, 0.0]]).expand(batch, 2)
@@ -143,6 +143,14 @@ def particle_filter_figures(quick: bool) -> dict:
             figures[f"us_per_particle_observation_{key}"] = update["us_per_particle_observation"]
             figures[f"speedup_vs_reference_{key}"] = figures["reference_us_per_particle_observation_P100"] / update["us_per_particle_observation"]
             figures[f"chain_particle_filter_steps_per_s_{key}"] = chain
+    compiled = particle_update_figures(256, 100, steps, compile=True)  # the first (compiling) call is the warm-up
+    figures["us_per_particle_observation_B256_P100_compiled"] = compiled["us_per_particle_observation"]
+    figures["speedup_vs_reference_B256_P100_compiled"] = (
+        figures["reference_us_per_particle_observation_P100"] / compiled["us_per_particle_observation"]
+    )
+    figures["chain_particle_filter_steps_per_s_B256_P100_compiled"] = chain_rate(
+        load_config(["localiser=particle_filter", "localiser.compile=true"]), 256, steps
+    )
     return figures
 
 

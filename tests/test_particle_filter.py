@@ -162,3 +162,16 @@ def test_matches_the_per_particle_reference_step_by_step(association, resampling
                     np.testing.assert_allclose([[a, c_b], [c_b, c]], cov, atol=1e-4)
         resampled += int(all(abs(w - 1 / particles) < 1e-6 for w in refs[0].weights()))
     assert resampled > 3  # resampling was exercised
+
+
+def test_compiled_update_matches_eager():
+    landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
+    eager_scene, compiled_scene = LoopScene(4, landmarks, seed=6, turn_every=6), LoopScene(4, landmarks, seed=6, turn_every=6)
+    eager = make_filter(4, 16, len(landmarks), eager_scene.pose.clone(), seed=1)
+    compiled = make_filter(4, 16, len(landmarks), compiled_scene.pose.clone(), seed=1, compile=True)
+    for _ in range(40):
+        eager.update(eager_scene.step())
+        compiled.update(compiled_scene.step())
+    assert compiled._compiled is not None  # it compiled here rather than falling back
+    torch.testing.assert_close(compiled.poses, eager.poses, atol=1e-4, rtol=0)
+    torch.testing.assert_close(compiled.landmarks, eager.landmarks, atol=1e-4, rtol=1e-4)

@@ -138,6 +138,7 @@ class ParticleFilterConfig:
     initial_position_std: float = checked(0.0, non_negative())  # m
     initial_heading_std: float = checked(0.0, non_negative())  # rad
     seed: int = "${seed}"  # type: ignore[assignment]
+    compile: bool = False  # torch.compile the update: ~3x faster steps after ~30 s of compilation
 
 
 @dataclass

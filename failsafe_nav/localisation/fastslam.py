@@ -100,6 +100,27 @@ def initialise_landmark(poses: torch.Tensor, rng: torch.Tensor, bearing: torch.T
     )
 
 
+def landmark_update(poses, stored, z_range, z_bearing, valid, range_var: float, bearing_var: float):
+    """One EKF step for every (observation, particle) pair: ``stored`` (N, P, 5) landmark entries
+    (x, y, a, b, c) at the targeted map slots, ``poses`` (N, P, 3), measurement ``z_range``,
+    ``z_bearing`` (N, 1), ``valid`` (N, P). Known landmarks get the EKF correction, unknown ones the
+    inverse-measurement initialisation. Returns the new entries (N, P, 5), the log-likelihood
+    gain (N, P) of known landmarks, and the mask of landmarks initialised now (N, P)."""
+    means, cov = stored[..., :2], stored[..., 2:]
+    seen = cov[..., 0] > 0
+    _, _, H = predicted = predict_measurement(poses, means)
+    S, P = innovation_covariance(H, cov, range_var, bearing_var)
+    innovation = (z_range - predicted[0], wrap_angle(z_bearing - predicted[1]))
+    updated = ekf_update(means, cov, innovation, S, P)
+    loglik = gaussian_log_likelihood(innovation, S)
+    fresh = initialise_landmark(poses, z_range, z_bearing, range_var, bearing_var)
+    known = valid & seen
+    new = valid & ~seen
+    # entry by entry on contiguous (N, P) tensors, then one stack into the packed layout
+    merged = [torch.where(new, f, torch.where(known, u, o)) for f, u, o in zip(fresh, updated, stored.unbind(-1))]
+    return torch.stack(merged, -1), torch.where(known, loglik, torch.zeros_like(loglik)), new
+
+
 def normalise_log_weights(log_weights: torch.Tensor) -> torch.Tensor:
     """Shift (B, P) log weights so that they sum to one; all -inf rows become uniform."""
     total = torch.logsumexp(log_weights, dim=-1, keepdim=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 from tensordict import TensorDictBase
@@ -51,6 +52,7 @@ class ParticleFilterLocaliser(Localiser):
         initial_position_std: float = 0.0,
         initial_heading_std: float = 0.0,
         seed: int = 0,
+        compile: bool = False,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
@@ -64,6 +66,9 @@ class ParticleFilterLocaliser(Localiser):
         self.initial_position_std, self.initial_heading_std = float(initial_position_std), float(initial_heading_std)
         self.seed = int(seed)
         self.rng: torch.Generator | None = None
+        # Fuses the ~150 elementwise kernels of the update (about 3x faster on a CPU) at the
+        # price of ~30 s of compilation in the first step.
+        self._compiled = torch.compile(fs.landmark_update, dynamic=True) if compile else None
         for name, shape in (("poses", (0, 0, 3)), ("log_weights", (0, 0)), ("landmarks", (0, 0, 0, 5))):
             self.register_buffer(name, torch.zeros(shape), persistent=False)
         # known association: env landmark slot -> map slot, allocated on first sight, so the
@@ -164,26 +169,23 @@ class ParticleFilterLocaliser(Localiser):
         rows = ((env[:, None] * p + particle) * (self.num_slots + 1) + target).reshape(-1)
         flat = self.landmarks.view(-1, 5)
         stored = flat.index_select(0, rows).view(len(env), p, 5)  # (N, P, 5)
-        means, cov = stored[..., :2], stored[..., 2:]
-        seen = cov[..., 0] > 0
-        r_hat, b_hat, H = fs.predict_measurement(poses, means)
-        S, P = fs.innovation_covariance(H, cov, self.range_var, self.bearing_var)
-        innovation = (z_r - r_hat, fs.wrap_angle(z_b - b_hat))
-        updated = fs.ekf_update(means, cov, innovation, S, P)
-        loglik = fs.gaussian_log_likelihood(innovation, S)
-        fresh = fs.initialise_landmark(poses, z_r, z_b, self.range_var, self.bearing_var)
-
-        known = valid & seen
-        new = valid & ~seen
-        # entry by entry on contiguous (N, P) tensors, then one stack into the packed layout
-        merged = [torch.where(new, f, torch.where(known, u, o)) for f, u, o in zip(fresh, updated, stored.unbind(-1))]
-        flat.index_copy_(0, rows, torch.stack(merged, -1).reshape(-1, 5))
+        merged, contribution, new = self._landmark_update(poses, stored, z_r, z_b, valid, self.range_var, self.bearing_var)
+        flat.index_copy_(0, rows, merged.reshape(-1, 5))
         self.landmarks[..., -1, :] = 0.0
-
-        contribution = torch.where(known, loglik, torch.zeros_like(loglik))
         if new_loglik is not None:
             contribution = contribution + torch.where(new, new_loglik, 0.0)
         return gained.index_add_(0, env, contribution)
+
+    def _landmark_update(self, *args):
+        """:func:`fastslam.landmark_update`, compiled when ``compile`` is set; if compilation fails
+        (no C++ compiler, unsupported backend) the filter warns once and stays eager."""
+        if self._compiled is not None:
+            try:
+                return self._compiled(*args)
+            except Exception as err:  # noqa: BLE001  (any backend failure means: run eagerly)
+                warnings.warn(f"torch.compile of the particle-filter update failed ({type(err).__name__}: {err}); running eagerly")
+                self._compiled = None
+        return fs.landmark_update(*args)
 
     @staticmethod
     def _rank_within_env(flags: torch.Tensor, first_of_env: torch.Tensor) -> torch.Tensor:
