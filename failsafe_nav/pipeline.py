@@ -51,6 +51,15 @@ def make_base_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None
     )
 
 
+def seed_env(env: TransformedEnv, seed: int) -> None:
+    """Seed the simulator and every transform that draws random numbers (``reseed``), so that a
+    seed fixes the whole chain: TorchRL's ``TransformedEnv.set_seed`` seeds the base env only."""
+    env.set_seed(seed)
+    for transform in env.transform:
+        if hasattr(transform, "reseed"):
+            transform.reseed(seed)
+
+
 def make_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
     """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
     reward -> episode return. ``num_envs``/``seed``/``device`` override the config's."""

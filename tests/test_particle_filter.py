@@ -175,3 +175,19 @@ def test_compiled_update_matches_eager():
     assert compiled._compiled is not None  # it compiled here rather than falling back
     torch.testing.assert_close(compiled.poses, eager.poses, atol=1e-4, rtol=0)
     torch.testing.assert_close(compiled.landmarks, eager.landmarks, atol=1e-4, rtol=1e-4)
+
+
+def test_seeded_evaluation_under_the_filter_repeats_exactly():
+    from failsafe_nav import load_config, make_env
+    from failsafe_nav.agents.scripted import GoalSeekingPolicy
+    from failsafe_nav.evaluation import run_episodes
+
+    cfg = load_config(["localiser=particle_filter", "localiser.num_particles=20"])
+    env = make_env(cfg, num_envs=6)
+    policy = GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt)
+    first = run_episodes(env, policy, seed=3, max_steps=60)
+    run_episodes(env, policy, seed=4, max_steps=60)  # consumes the filter's random stream
+    again = run_episodes(env, policy, seed=3, max_steps=60)
+    for key, value in first.items():
+        assert torch.equal(value, again[key]), key
+    assert float(first["position_error_mean"].mean()) > 0

@@ -9,6 +9,8 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from failsafe_nav.pipeline import seed_env
+
 OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout")
 
 
@@ -36,7 +38,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int) -> dict
     straight_distance (m, start to goal), position_error_mean / _rmse / _max (m, estimate vs
     truth over the episode's steps), lost_steps.
     """
-    env.set_seed(seed)
+    seed_env(env, seed)
     td = env.reset()
     batch = env.batch_size[0]
     device = td.device

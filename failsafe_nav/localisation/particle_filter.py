@@ -76,6 +76,12 @@ class ParticleFilterLocaliser(Localiser):
         self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
         self.register_buffer("slots_used", torch.zeros(0, dtype=torch.long), persistent=False)
 
+    def reseed(self, seed: int) -> None:
+        """Restart the filter's random stream (motion noise, resampling draws) from ``seed``."""
+        self.seed = int(seed)
+        if self.rng is not None:
+            self.rng.manual_seed(self.seed)
+
     def extra_specs(self):
         return {"pose_uncertainty": Unbounded((1,)), "effective_sample_size": Unbounded((1,))}
 
