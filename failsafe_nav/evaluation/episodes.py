@@ -42,7 +42,10 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int) -> dict
     td = env.reset()
     batch = env.batch_size[0]
     device = td.device
-    zeros = lambda dtype=torch.float32: torch.zeros(batch, dtype=dtype, device=device)  # noqa: E731
+
+    def zeros(dtype=torch.float32):
+        return torch.zeros(batch, dtype=dtype, device=device)
+
     finished = zeros(torch.bool)
     outcome, ret, length = zeros(torch.long), zeros(), zeros()
     error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()

@@ -108,9 +108,9 @@ def landmark_update(poses, stored, z_range, z_bearing, valid, range_var: float, 
     gain (N, P) of known landmarks, and the mask of landmarks initialised now (N, P)."""
     means, cov = stored[..., :2], stored[..., 2:]
     seen = cov[..., 0] > 0
-    _, _, H = predicted = predict_measurement(poses, means)
+    r_hat, b_hat, H = predict_measurement(poses, means)
     S, P = innovation_covariance(H, cov, range_var, bearing_var)
-    innovation = (z_range - predicted[0], wrap_angle(z_bearing - predicted[1]))
+    innovation = (z_range - r_hat, wrap_angle(z_bearing - b_hat))
     updated = ekf_update(means, cov, innovation, S, P)
     loglik = gaussian_log_likelihood(innovation, S)
     fresh = initialise_landmark(poses, z_range, z_bearing, range_var, bearing_var)
