@@ -8,6 +8,8 @@ defaults:
   - agent: dqn
   - train: default
   - logger: csv
+  - eval: default
+  - recorder: rerun
   - _self_
 
 seed: 0
@@ -18,8 +20,12 @@ hydra:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.override_dirname}
+    # the job's overrides, e.g. localiser=particle_filter,reward=baseline,seed=1 (hashed when too long)
+    subdir: ${sweep_subdir:${hydra.job.override_dirname}}
+  callbacks:
+    sweep_summary:
+      _target_: failsafe_nav.sweep.SweepSummary
   job:
     config:
       override_dirname:
-        exclude_keys: [seed]
+        exclude_keys: [experiment]

@@ -9,7 +9,10 @@ from omegaconf import DictConfig
 
 from failsafe_nav.config import schema  # noqa: F401  (registers the schemas)
 from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.config.resolvers import register_resolvers
 from failsafe_nav.config.validate import validate
+
+register_resolvers()
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "conf"
 

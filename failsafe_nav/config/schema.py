@@ -8,7 +8,7 @@ that :func:`failsafe_nav.config.validate` runs at start-up.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -183,14 +183,35 @@ class TrainConfig:
     init_random_frames: int = checked(10_000, at_least(0))
     updates_per_batch: int = checked(8, at_least(0))
     eval_every_frames: int = checked(125_000, at_least(0))  # 0: only at the end
-    eval_episodes: int = checked(200, at_least(1))
+    eval_episodes: int = checked(200, at_least(1))  # validation episodes
     eval_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
-    test_seed: int = 54321  # held-out episodes of the final metrics.json
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True
     num_threads: int = checked(1, at_least(0))  # torch threads; 0 keeps torch's default
+
+
+@dataclass
+class EvalConfig:
+    """The held-out evaluation: at the end of training and in ``failsafe_nav.evaluate``."""
+
+    episodes: int = checked(100, at_least(1))
+    seed: int = 54321  # held-out episodes, distinct from train.eval_seed
+    trace_episodes: int = checked(5, at_least(0))  # first episodes kept step by step (trajectories.npz)
+    # extra localisers to evaluate the final policy under, name -> localiser config; fill it with
+    # a defaults entry such as ``/localiser@eval.under.particle_filter: particle_filter``
+    under: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RecorderConfig:
+    """Rerun recordings of the first evaluation episodes (``recordings/*.rrd``)."""
+
+    backend: str = checked("rerun", one_of("rerun", "none"))
+    episodes: int = checked(5, at_least(0))
+    particles: bool = True  # log the particle cloud each step
+    rays: bool = True  # log a ray to every visible landmark each step
 
 
 @dataclass
@@ -210,6 +231,9 @@ class Config:
     agent: DQNConfig = field(default_factory=DQNConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    checkpoint: Optional[str] = None  # failsafe_nav.evaluate: a run dir or a checkpoint file
 
 
 SCHEMAS = {
@@ -223,6 +247,8 @@ SCHEMAS = {
     "agent": {"dqn": DQNConfig},
     "train": {"default": TrainConfig},
     "logger": {"default": LoggerConfig},
+    "eval": {"default": EvalConfig},
+    "recorder": {"default": RecorderConfig},
 }
 
 

@@ -31,8 +31,10 @@ def classify(final: TensorDictBase) -> torch.Tensor:
 
 
 @torch.no_grad()
-def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int) -> dict[str, torch.Tensor]:
+def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None) -> dict[str, torch.Tensor]:
     """One episode per env row from seed ``seed``; per-episode records (B,) on the CPU.
+    ``trace`` (an :class:`~failsafe_nav.evaluation.trace.EpisodeTrace`) records the first rows
+    step by step.
 
     Records: outcome (index into OUTCOMES), return, length (steps), path_length (m, true),
     straight_distance (m, start to goal), position_error_mean / _rmse / _max (m, estimate vs
@@ -50,6 +52,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int) -> dict
     outcome, ret, length = zeros(torch.long), zeros(), zeros()
     error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
+    if trace is not None:
+        trace.start(env, td)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(max_steps):
             td = env.step(policy(td))
@@ -66,6 +70,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int) -> dict
             outcome = torch.where(done, classify(now), outcome)
             ret = torch.where(done, now["episode_reward"].squeeze(-1), ret)
             finished |= done
+            if trace is not None:
+                trace.step(now, active.bool())
             if bool(finished.all()):
                 break
             td = step_mdp(td)
@@ -124,7 +130,7 @@ def wilson_interval(rate: float, n: int, z: float = 1.96) -> tuple[float, float]
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def evaluate_policy(env: TransformedEnv, policy, seed: int, max_steps: int) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
+def evaluate_policy(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
     """Summary and per-episode records of one seeded batch of episodes."""
-    records = run_episodes(env, policy, seed, max_steps)
+    records = run_episodes(env, policy, seed, max_steps, trace)
     return summarise(records), records

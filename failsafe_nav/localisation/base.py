@@ -42,6 +42,14 @@ class Localiser(Transform, abc.ABC):
     def outputs(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
         """The current estimate: ``pose_estimate`` (B, 3) and the extra outputs."""
 
+    def particle_poses(self) -> torch.Tensor | None:
+        """The particle cloud (B, P, 3) for recorders, where the localiser keeps one."""
+        return None
+
+    def estimated_landmarks(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The localiser's own map, means (B, M, 2) m and known mask (B, M), where it keeps one."""
+        return None
+
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
         for key, value in self.outputs(tensordict).items():
             tensordict.set(key, value)

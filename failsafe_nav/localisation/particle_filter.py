@@ -275,6 +275,9 @@ class ParticleFilterLocaliser(Localiser):
             "effective_sample_size": fs.effective_sample_size(self.log_weights)[:, None],
         }
 
+    def particle_poses(self) -> torch.Tensor:
+        return self.poses
+
     def estimated_landmarks(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Each env's map from its most likely particle: means (B, M, 2) and known mask (B, M),
         in map-slot order (with known association, ``slot_of`` maps env slots to map slots)."""

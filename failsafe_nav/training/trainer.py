@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import json
 import logging
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ from tqdm import tqdm
 
 from failsafe_nav.agents import make_dqn
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
+from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 
@@ -62,11 +62,13 @@ def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
 class Trainer:
     """Trains a DQN navigator for ``cfg`` and writes everything under ``output_dir``:
     ``logs/`` (TorchRL logger), ``checkpoints/latest.pt`` (the last state, to resume from),
-    ``checkpoints/best.pt`` (the weights with the best validation success), ``metrics.json``
-    and ``config.yaml``.
+    ``checkpoints/best.pt`` (the weights with the best validation success), ``config.yaml`` and
+    the held-out evaluation of :func:`~failsafe_nav.evaluation.held_out.evaluate_to_dir`
+    (``metrics.json``, ``episodes.csv``, ``trajectories.npz``, ``recordings/``), repeated under
+    every localiser of ``eval.under`` in ``eval_under/<name>/``.
 
     Validation episodes (``train.eval_seed``) pick the weights; ``metrics.json`` reports them on
-    held-out test episodes (``train.test_seed``), so the selection does not flatter the figures.
+    held-out episodes (``eval.seed``), so the selection does not flatter the figures.
     """
 
     def __init__(self, cfg: DictConfig, output_dir: str | Path):
@@ -107,11 +109,20 @@ class Trainer:
             "updates": self.updates,
         }
 
-    def evaluate(self, seed: int | None = None) -> dict[str, float]:
-        """Greedy evaluation on the validation episodes (``train.eval_seed``) or on ``seed``."""
+    def evaluate(self) -> dict[str, float]:
+        """Greedy evaluation on the validation episodes (``train.eval_seed``)."""
         self.agent.actor.eval()
-        seed = self.cfg.train.eval_seed if seed is None else seed
-        summary, _ = evaluate_policy(self.eval_env, self.agent.actor, seed, self.cfg.env.max_steps)
+        summary, _ = evaluate_policy(self.eval_env, self.agent.actor, self.cfg.train.eval_seed, self.cfg.env.max_steps)
+        self.agent.actor.train()
+        return summary
+
+    def final_evaluation(self, extra: dict) -> dict:
+        """The held-out evaluation of the current weights into the run dir (and ``eval_under/``)."""
+        self.agent.actor.eval()
+        under = evaluate_under(self.cfg, self.agent.actor, self.output_dir, self.device)
+        if under:
+            extra = {**extra, "under": under}
+        summary = evaluate_to_dir(self.cfg, self.agent.actor, self.output_dir, self.device, extra)
         self.agent.actor.train()
         return summary
 
@@ -198,12 +209,9 @@ class Trainer:
             self.validate()
         if cfg.keep_best:
             self.agent.actor.load_state_dict(self.best["actor"])
-        summary = self.evaluate(cfg.test_seed)
-        summary.update({
+        return self.final_evaluation({
             "selected_frames": self.best["frames"] if cfg.keep_best else self.frames,
             "validation_success_rate": self.best["score"][0],
             "train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": elapsed,
             "train_frames_per_s": self.frames / elapsed,
         })
-        (self.output_dir / "metrics.json").write_text(json.dumps(summary, indent=2))
-        return summary

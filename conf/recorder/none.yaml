@@ -1,0 +1,7 @@
+# No recordings.
+defaults:
+  - default_schema
+  - _self_
+
+backend: none
+episodes: 0

@@ -1,0 +1,70 @@
+"""``python -m failsafe_nav.evaluate checkpoint=PATH [overrides]``: evaluate a trained policy.
+
+``checkpoint`` is a training run dir (its ``best.pt``, else ``latest.pt``) or a checkpoint file.
+The env, map, localiser and reward come from this command's config and overrides, so a policy
+trained with ground truth can be evaluated under the particle filter.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import hydra
+from omegaconf import DictConfig
+
+from failsafe_nav.cli import CheckpointError, hydra_task
+
+log = logging.getLogger(__name__)
+
+COMPARED = ("localiser", "map", "reward")
+
+
+def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
+    """The config sections where evaluation differs from training, as readable lines."""
+    lines = []
+    for section in COMPARED:
+        trained = checkpoint_config.get(section, {}).get("_target_", "?").rsplit(".", 1)[-1]
+        now = cfg[section].get("_target_", "?").rsplit(".", 1)[-1]
+        if trained != now:
+            lines.append(f"{section}: trained with {trained}, evaluated with {now}")
+    return lines
+
+
+@hydra_task
+def evaluate(cfg: DictConfig, output_dir: str) -> dict:
+    import torch
+
+    from failsafe_nav.evaluation.held_out import evaluate_to_dir
+    from failsafe_nav.pipeline import make_env, resolve_device
+    from failsafe_nav.policy import load_policy
+    from failsafe_nav.training.checkpoint import BEST, load_checkpoint
+
+    if not cfg.checkpoint:
+        raise CheckpointError("checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE")
+    device = resolve_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    try:
+        state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
+    except (FileNotFoundError, RuntimeError, EOFError) as err:
+        raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
+    for line in trained_with(state.get("config", {}), cfg):
+        log.info(line)
+    probe = make_env(cfg, num_envs=1, device=device)
+    try:
+        policy = load_policy(cfg.checkpoint, env=probe, device=device)
+    except ValueError as err:
+        raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
+    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint)})
+    rates = "  ".join(f"{key.removesuffix('_rate')} {summary[key]:.1%}" for key in
+                      ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
+    print(f"{summary['episodes']} episodes: {rates}\n"
+          f"position error mean {summary['position_error_mean']:.3f} m, RMSE {summary['position_error_rmse']:.3f} m, "
+          f"max {summary['position_error_max']:.3f} m; SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
+          f"outputs: {output_dir} (metrics.json, episodes.csv, recordings/)")
+    return summary
+
+
+main = hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")(evaluate)
+
+if __name__ == "__main__":
+    main()

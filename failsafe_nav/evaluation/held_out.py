@@ -1,0 +1,84 @@
+"""A held-out evaluation written to a folder: metrics.json, episodes.csv, trajectories.npz, recordings/."""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from failsafe_nav.evaluation.episodes import OUTCOMES, evaluate_policy
+from failsafe_nav.evaluation.trace import EpisodeTrace
+from failsafe_nav.pipeline import make_env
+
+log = logging.getLogger(__name__)
+
+METRICS = "metrics.json"
+EPISODES = "episodes.csv"
+TRAJECTORIES = "trajectories.npz"
+RECORDINGS = "recordings"
+UNDER = "eval_under"  # run_dir/eval_under/<localiser name>/ holds the extra evaluations
+
+
+def make_recorder(cfg: DictConfig):
+    if cfg.recorder.backend == "none" or cfg.recorder.episodes == 0:
+        return None
+    from failsafe_nav.recording import RerunRecorder
+
+    r = cfg.recorder
+    return RerunRecorder(r.episodes, particles=r.particles, rays=r.rays, landmark_radius=cfg.env.landmark_radius)
+
+
+def with_localiser(cfg: DictConfig, localiser: DictConfig) -> DictConfig:
+    """``cfg`` with its localiser replaced (interpolations such as ``${env.dt}`` resolve in it)."""
+    out = cfg.copy()
+    with open_dict(out):
+        out.localiser = localiser
+    return out
+
+
+def write_episodes_csv(records: dict[str, torch.Tensor], path: Path) -> None:
+    columns = [key for key in records if key != "outcome"]
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["episode", "outcome", *columns])
+        for i in range(len(records["outcome"])):
+            writer.writerow([i, OUTCOMES[int(records["outcome"][i])], *(f"{float(records[c][i]):.6g}" for c in columns)])
+
+
+def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None) -> dict:
+    """``cfg.eval.episodes`` seeded greedy episodes (``cfg.eval.seed``) of ``policy`` in the chain of
+    ``cfg``; writes the summary (plus ``extra`` and the config) to ``metrics.json``, one row per
+    episode to ``episodes.csv``, the first ``eval.trace_episodes`` step by step to
+    ``trajectories.npz`` and the first ``recorder.episodes`` to ``recordings/episode_<i>.rrd``."""
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    recorder = make_recorder(cfg)
+    traced = max(cfg.eval.trace_episodes, recorder.episodes if recorder is not None else 0)
+    env = make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.seed, device=device)
+    trace = EpisodeTrace(traced) if traced else None
+    summary, records = evaluate_policy(env, policy, cfg.eval.seed, cfg.env.max_steps, trace)
+    summary.update(extra or {})
+    config = OmegaConf.to_container(cfg, resolve=True)
+    (output_dir / METRICS).write_text(json.dumps({**summary, "config": config}, indent=2))
+    write_episodes_csv(records, output_dir / EPISODES)
+    if trace is not None:
+        trace.save(output_dir / TRAJECTORIES)
+        if recorder is not None:
+            recorder.write(trace, records["outcome"], output_dir / RECORDINGS)
+    env.close()
+    return summary
+
+
+def evaluate_under(cfg: DictConfig, policy, run_dir: str | Path, device=None) -> dict[str, dict]:
+    """The same evaluation under each localiser of ``cfg.eval.under``, into ``run_dir/eval_under/<name>/``."""
+    results = {}
+    for name, localiser in cfg.eval.under.items():
+        results[name] = evaluate_to_dir(with_localiser(cfg, localiser), policy, Path(run_dir) / UNDER / name, device)
+        log.info("under %s: success %.2f collision %.2f lost %.2f position RMSE %.3f m", name,
+                 results[name]["success_rate"], results[name]["collision_rate"], results[name]["lost_rate"],
+                 results[name]["position_error_rmse"])
+    return results

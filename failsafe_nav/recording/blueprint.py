@@ -1,0 +1,23 @@
+"""The layout a recording opens with: the map large, time series and the event log beside it."""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+
+def default_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/world", name="map (blue: truth, red: estimate)"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/metrics/localisation", name="localisation error and spread (m)"),
+                rrb.TimeSeriesView(origin="/metrics/filter", name="effective sample size"),
+                rrb.TimeSeriesView(origin="/metrics/reward", name="reward"),
+                rrb.TextLogView(origin="/events", name="events"),
+                row_shares=[3, 2, 2, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="expanded"),
+        collapse_panels=True,
+    )

@@ -1,0 +1,78 @@
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from failsafe_nav import load_config
+from failsafe_nav.training.trainer import Trainer
+from tests.conftest import quiet_overrides
+
+EVAL = ["eval.episodes=6", "eval.trace_episodes=2", "recorder.episodes=2"]
+
+
+def run_cli(module: str, *args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("run")
+    cfg = load_config(quiet_overrides(run_dir, *EVAL, "+experiment=paper_ablation"))
+    summary = Trainer(cfg, run_dir).train()
+    return run_dir, summary
+
+
+def test_training_writes_the_held_out_evaluation_and_the_particle_filter_one(trained_run):
+    run_dir, summary = trained_run
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    for key in ("success_rate", "collision_rate", "lost_rate", "timeout_rate"):
+        low, high = metrics[f"{key}_ci95"]
+        assert low <= metrics[key] <= high
+    assert metrics["episodes"] == 6 and metrics["position_error_rmse"] == 0.0  # trained with ground truth
+    assert metrics["config"]["localiser"]["_target_"].endswith("GroundTruthLocaliser")
+    under = json.loads((run_dir / "eval_under" / "particle_filter" / "metrics.json").read_text())
+    assert under["config"]["localiser"]["_target_"].endswith("ParticleFilterLocaliser")
+    assert under["position_error_rmse"] > 0
+    assert metrics["under"]["particle_filter"]["success_rate"] == under["success_rate"]
+    assert len(list((run_dir / "recordings").glob("*.rrd"))) == 2
+
+
+def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    out = tmp_path / "eval"
+    result = run_cli("failsafe_nav.evaluate", f"checkpoint={run_dir}", "localiser=particle_filter", *EVAL, f"hydra.run.dir={out}")
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    required = ["success_rate", "collision_rate", "lost_rate", "timeout_rate", "position_error_mean", "position_error_rmse",
+                "position_error_max", "lost_step_fraction", "path_length", "spl", "mean_return", "episodes", "config"]
+    assert set(required) <= set(metrics)
+    assert metrics["config"]["localiser"]["_target_"].endswith("ParticleFilterLocaliser")
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert len(rows) == 6
+    rates = sum(row["outcome"] == "success" for row in rows) / 6
+    assert rates == pytest.approx(metrics["success_rate"])
+    # the same seeded episodes as the run's own evaluation under the particle filter
+    under = json.loads((run_dir / "eval_under" / "particle_filter" / "metrics.json").read_text())
+    assert metrics["success_rate"] == under["success_rate"]
+    assert metrics["position_error_rmse"] == pytest.approx(under["position_error_rmse"])
+    assert sorted(p.name for p in (out / "recordings").iterdir()) == ["episode_000.rrd", "episode_001.rrd"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["checkpoint=/no/such/run"], "config error: checkpoint=/no/such/run: checkpoint /no/such/run does not exist"),
+        ([], "config error: checkpoint is required"),
+        (["env.n_bins=12"], "the env has 26 and 5"),
+    ],
+)
+def test_evaluate_errors_are_one_line(trained_run, tmp_path, args, message):
+    run_dir, _ = trained_run
+    if args == ["env.n_bins=12"]:
+        args = [f"checkpoint={run_dir}", *args]
+    result = run_cli("failsafe_nav.evaluate", *args, f"hydra.run.dir={tmp_path / 'eval'}")
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
