@@ -1,0 +1,103 @@
+"""Finding the runs of a sweep, grouping them by arm and aggregating their metrics over seeds."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from failsafe_nav.evaluation.held_out import METRICS, UNDER
+
+AS_TRAINED = "as trained"
+# reported per arm: mean and standard deviation over seeds
+REPORTED = ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "position_error_rmse",
+            "position_error_max", "path_length", "spl", "mean_return")
+IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
+
+
+@dataclass
+class Run:
+    """One training job: its dir, its overrides and its evaluations (name -> metrics)."""
+
+    path: Path
+    overrides: list[str]
+    evaluations: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def seed(self) -> str:
+        return next((o.split("=", 1)[1] for o in self.overrides if o.split("=", 1)[0] == "seed"), "0")
+
+    @property
+    def arm_overrides(self) -> tuple[str, ...]:
+        return tuple(sorted(o for o in self.overrides if o.split("=", 1)[0].lstrip("+~") not in IGNORED_OVERRIDES))
+
+
+@dataclass
+class SweepRuns:
+    complete: list[Run]
+    incomplete: dict[Path, str]  # run dir -> why
+
+
+def find_runs(sweep_dir: str | Path) -> SweepRuns:
+    """Every training run below ``sweep_dir`` (a Hydra job dir, or a dir with ``config.yaml`` and
+    ``checkpoints/``); complete ones have a ``metrics.json`` and no ``error.txt``."""
+    sweep_dir = Path(sweep_dir)
+    candidates = {p.parent.parent for p in sweep_dir.rglob(".hydra/overrides.yaml")}
+    candidates |= {p.parent for p in sweep_dir.rglob("config.yaml") if (p.parent / "checkpoints").is_dir()}
+    complete, incomplete = [], {}
+    for path in sorted(candidates):
+        if (path / "error.txt").is_file():
+            incomplete[path] = (path / "error.txt").read_text().strip()
+            continue
+        if not (path / METRICS).is_file():
+            incomplete[path] = f"no {METRICS} (still running, or stopped before its final evaluation)"
+            continue
+        overrides_file = path / ".hydra" / "overrides.yaml"
+        overrides = (yaml.safe_load(overrides_file.read_text()) or []) if overrides_file.is_file() else [path.name]
+        run = Run(path, list(overrides))
+        try:
+            run.evaluations[AS_TRAINED] = json.loads((path / METRICS).read_text())
+            for metrics in sorted((path / UNDER).glob(f"*/{METRICS}")):
+                run.evaluations[metrics.parent.name] = json.loads(metrics.read_text())
+        except json.JSONDecodeError as err:
+            incomplete[path] = f"unreadable metrics ({err})"
+            continue
+        complete.append(run)
+    return SweepRuns(complete, incomplete)
+
+
+def arm_labels(runs: list[Run]) -> dict[tuple[str, ...], str]:
+    """A short label per arm: the overrides that differ between arms (all of them if one arm)."""
+    arms = sorted({run.arm_overrides for run in runs})
+    common = set.intersection(*(set(arm) for arm in arms)) if len(arms) > 1 else set()
+    return {arm: ",".join(o for o in arm if o not in common) or "default" for arm in arms}
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (0 for one value)."""
+    n = len(values)
+    mean = sum(values) / n
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
+    return mean, std
+
+
+def aggregate(runs: list[Run]) -> list[dict]:
+    """One row per (arm, evaluation): seeds, and mean/std over seeds of every REPORTED metric."""
+    labels = arm_labels(runs)
+    groups: dict[tuple[tuple[str, ...], str], list[Run]] = defaultdict(list)
+    for run in runs:
+        for evaluation in run.evaluations:
+            groups[(run.arm_overrides, evaluation)].append(run)
+    rows = []
+    for (arm, evaluation), members in sorted(groups.items(), key=lambda item: (item[0][1] != AS_TRAINED, item[0])):
+        row = {"arm": labels[arm], "evaluation": evaluation, "seeds": len(members),
+               "seed_list": " ".join(sorted(run.seed for run in members)),
+               "episodes": sum(run.evaluations[evaluation]["episodes"] for run in members)}
+        for key in REPORTED:
+            row[f"{key}_mean"], row[f"{key}_std"] = mean_std([run.evaluations[evaluation][key] for run in members])
+        rows.append(row)
+    return rows

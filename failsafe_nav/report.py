@@ -1,0 +1,96 @@
+"""``python -m failsafe_nav.report SWEEP_DIR``: tables and plots across the arms and seeds of a sweep.
+
+Writes ``SWEEP_DIR/report/`` (``report.md``, ``report.csv``, ``learning_curves.png``,
+``trajectories_<evaluation>.png``). With incomplete runs it lists them, reports the complete
+ones into ``report_partial/`` (a complete report is never overwritten by a partial one) and exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
+
+EXIT_INCOMPLETE = 1
+PERCENT = {"success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "spl"}
+
+
+def cell(row: dict, key: str) -> str:
+    mean, std = row[f"{key}_mean"], row[f"{key}_std"]
+    if key in PERCENT:
+        return f"{100 * mean:.1f} ± {100 * std:.1f}"
+    return f"{mean:.2f} ± {std:.2f}"
+
+
+def markdown_table(rows: list[dict], evaluation: str) -> str:
+    chosen = [row for row in rows if row["evaluation"] == evaluation]
+    headers = ["arm", "seeds", "success %", "collision %", "lost %", "false goal %", "timeout %", "RMSE m", "max err m",
+               "path m", "SPL %", "return"]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for row in chosen:
+        lines.append("| " + " | ".join([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)]) + " |")
+    return "\n".join(lines)
+
+
+def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int) -> list[Path]:
+    from failsafe_nav.evaluation.plots import plot_learning_curves, plot_trajectories
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = aggregate(runs)
+    with (out_dir / "report.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    evaluations = list(dict.fromkeys(row["evaluation"] for row in rows))
+    written = [out_dir / "report.csv"]
+    lines = [f"# Report: {sweep_dir}", "",
+             f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
+             "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m).", ""]
+    for evaluation in evaluations:
+        title = "Evaluated with the localiser each arm trained with" if evaluation == AS_TRAINED else f"Evaluated under {evaluation}"
+        lines += [f"## {title}", "", markdown_table(rows, evaluation), ""]
+        figure = plot_trajectories(runs, evaluation, episode, out_dir / f"trajectories_{evaluation.replace(' ', '_')}.png")
+        if figure is not None:
+            lines += [f"![episode {episode}, {evaluation}]({figure.name})", ""]
+            written.append(figure)
+    curves = plot_learning_curves(runs, out_dir / "learning_curves.png")
+    if curves is not None:
+        lines += ["## Learning curves", "", f"![learning curves]({curves.name})", ""]
+        written.append(curves)
+    lines += ["## Runs", ""] + [f"- `{run.path.relative_to(sweep_dir)}`" for run in runs]
+    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
+    return [out_dir / "report.md", *written]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m failsafe_nav.report", description=__doc__.splitlines()[0])
+    parser.add_argument("sweep_dir", type=Path, help="a multirun sweep dir (or any dir holding training runs)")
+    parser.add_argument("--out", type=Path, default=None, help="where to write (default: SWEEP_DIR/report)")
+    parser.add_argument("--episode", type=int, default=0, help="which traced evaluation episode to draw")
+    args = parser.parse_args(argv)
+    if not args.sweep_dir.is_dir():
+        print(f"report: {args.sweep_dir} is not a directory", file=sys.stderr)
+        return 2
+    found = find_runs(args.sweep_dir)
+    if found.incomplete:
+        print(f"report: {len(found.incomplete)} incomplete run(s), left out:", file=sys.stderr)
+        for path, why in found.incomplete.items():
+            print(f"  {path}: {why}", file=sys.stderr)
+    if not found.complete:
+        print(f"report: no complete training runs below {args.sweep_dir}; nothing written", file=sys.stderr)
+        return 2
+    out_dir = args.out or args.sweep_dir / ("report_partial" if found.incomplete else "report")
+    try:
+        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode)
+    except IndexError as err:
+        print(f"report: {err}", file=sys.stderr)
+        return 2
+    print(f"report of {len(found.complete)} runs: " + ", ".join(str(p) for p in written))
+    return EXIT_INCOMPLETE if found.incomplete else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

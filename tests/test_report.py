@@ -1,0 +1,93 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from failsafe_nav.report import main as report
+
+RATES = {"success_rate": 0.0, "collision_rate": 0.0, "lost_rate": 0.0, "false_goal_rate": 0.0, "timeout_rate": 0.0}
+
+
+def metrics(success: float, rmse: float) -> dict:
+    return {**RATES, "success_rate": success, "collision_rate": 1 - success, "position_error_rmse": rmse,
+            "position_error_max": 2 * rmse, "path_length": 10.0, "spl": success / 2, "mean_return": 100 * success, "episodes": 50}
+
+
+def write_trace(path, steps: int = 4):
+    pose = np.zeros((steps + 1, 1, 3), np.float32)
+    pose[:, 0, 0] = np.arange(steps + 1)
+    np.savez(path, lengths=np.array([steps]), pose=pose, pose_estimate=pose + 0.1,
+             success=np.eye(1, steps + 1, steps, dtype=bool).T, collision=np.zeros((steps + 1, 1), bool),
+             static_landmarks=np.array([[[2.0, 1.0]]], np.float32), static_landmark_mask=np.array([[True]]),
+             static_goal=np.array([[4.0, 0.0]], np.float32), static_bounds=np.array([[-5, -5, 10, 10]], np.float32))
+
+
+def write_run(root, overrides: list[str], trained: dict, under: dict | None = None, finished: bool = True):
+    run = root / ",".join(o.lstrip("+") for o in overrides)
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+    (run / ".hydra" / "config.yaml").write_text("seed: 0\n")
+    if not finished:
+        return run
+    (run / "metrics.json").write_text(json.dumps(trained))
+    write_trace(run / "trajectories.npz")
+    if under is not None:
+        (run / "eval_under" / "particle_filter").mkdir(parents=True)
+        (run / "eval_under" / "particle_filter" / "metrics.json").write_text(json.dumps(under))
+        write_trace(run / "eval_under" / "particle_filter" / "trajectories.npz")
+    scalars = run / "logs" / "train" / "scalars" / "train"
+    scalars.mkdir(parents=True)
+    (scalars / "episodes.csv").write_text("256,10\n512,25\n768,40\n")
+    (scalars / "episode_return.csv").write_text("256,-100\n512,50\n768,200\n")
+    return run
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    for seed, (a, b) in enumerate([(0.8, 0.6), (0.6, 0.2)]):
+        write_run(tmp_path, ["localiser=particle_filter", "reward=failsafe", f"seed={seed}", "+experiment=paper_ablation"],
+                  metrics(a, 0.2), metrics(a, 0.2))
+        write_run(tmp_path, ["localiser=particle_filter", "reward=baseline", f"seed={seed}", "+experiment=paper_ablation"],
+                  metrics(b, 0.5), metrics(b, 0.5))
+    return tmp_path
+
+
+def test_report_aggregates_arms_over_seeds(sweep):
+    assert report([str(sweep)]) == 0
+    rows = list(csv.DictReader((sweep / "report" / "report.csv").open()))
+    by_arm = {(row["arm"], row["evaluation"]): row for row in rows}
+    assert set(by_arm) == {("reward=baseline", "as trained"), ("reward=failsafe", "as trained"),
+                           ("reward=baseline", "particle_filter"), ("reward=failsafe", "particle_filter")}
+    failsafe = by_arm["reward=failsafe", "particle_filter"]
+    assert failsafe["seeds"] == "2" and failsafe["seed_list"] == "0 1" and failsafe["episodes"] == "100"
+    assert float(failsafe["success_rate_mean"]) == pytest.approx(0.7)
+    assert float(failsafe["success_rate_std"]) == pytest.approx(np.std([0.8, 0.6], ddof=1))
+    assert float(by_arm["reward=baseline", "as trained"]["position_error_rmse_mean"]) == pytest.approx(0.5)
+    text = (sweep / "report" / "report.md").read_text()
+    assert "| reward=failsafe | 2 | 70.0 ± 14.1 |" in text
+    for name in ("learning_curves.png", "trajectories_as_trained.png", "trajectories_particle_filter.png"):
+        assert (sweep / "report" / name).stat().st_size > 10_000
+
+
+def test_incomplete_runs_are_listed_and_never_overwrite_a_report(sweep, capsys):
+    assert report([str(sweep)]) == 0
+    complete = (sweep / "report" / "report.md").read_text()
+    write_run(sweep, ["localiser=ground_truth", "reward=failsafe", "seed=0"], {}, finished=False)
+    failed = write_run(sweep, ["localiser=ground_truth", "reward=baseline", "seed=0"], {}, finished=False)
+    (failed / "error.txt").write_text("config error: env.dt=-1.0 is not allowed: expected a number > 0\n")
+    assert report([str(sweep)]) == 1
+    err = capsys.readouterr().err
+    assert "2 incomplete run(s)" in err and "no metrics.json" in err and "env.dt=-1.0 is not allowed" in err
+    assert (sweep / "report" / "report.md").read_text() == complete
+    partial = (sweep / "report_partial" / "report.md").read_text()
+    assert "reward=failsafe" in partial and "ground_truth" not in partial
+
+
+def test_no_runs_writes_nothing(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert report([str(tmp_path / "empty")]) == 2
+    assert "no complete training runs" in capsys.readouterr().err
+    assert list((tmp_path / "empty").iterdir()) == []
+    assert report([str(tmp_path / "missing")]) == 2
