@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
-import hydra
-from omegaconf import DictConfig
+import sys
 
-from failsafe_nav.cli import hydra_task
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from failsafe_nav.cli import CheckpointError, check_writable, hydra_task
+
+# what resume= may change; everything else continues with the run's own config
+RESUMABLE_OVERRIDES = ("train.total_frames", "train.progress_bar")
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
@@ -27,11 +33,48 @@ def format_summary(summary: dict, output_dir: str) -> str:
     return "\n".join(lines)
 
 
+def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
+    """The config and full checkpoint of the run dir ``cfg.resume``, with the few overrides that
+    may change on resume applied; any other override is an error."""
+    from failsafe_nav.pipeline import resolve_device
+    from failsafe_nav.training.checkpoint import LATEST, load_checkpoint
+
+    given = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "resume"]
+    refused = [o for o in given if o.split("=", 1)[0] not in RESUMABLE_OVERRIDES]
+    if refused:
+        raise CheckpointError(f"resume={cfg.resume} continues that run's own config; only {', '.join(RESUMABLE_OVERRIDES)} "
+                              f"may change (got {' '.join(refused)})")
+    try:
+        state = load_checkpoint(cfg.resume, "cpu", prefer=LATEST)
+    except (FileNotFoundError, RuntimeError, EOFError) as err:
+        raise CheckpointError(f"resume={cfg.resume}: {err}") from None
+    if "resume" not in state:
+        raise CheckpointError(f"resume={cfg.resume}: its latest.pt holds weights only, not a resumable training state")
+    saved = OmegaConf.create(state["config"])
+    for key in RESUMABLE_OVERRIDES:
+        if any(o.split("=", 1)[0] == key for o in given):
+            OmegaConf.update(saved, key, OmegaConf.select(cfg, key))
+    device = resolve_device(saved.device)
+    if device.type != "cpu":
+        state = load_checkpoint(cfg.resume, device, prefer=LATEST)
+    return saved, state
+
+
 @hydra_task
 def train(cfg: DictConfig, output_dir: str) -> dict:
-    from failsafe_nav.training.trainer import Trainer
+    from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 
-    summary = Trainer(cfg, output_dir).train()
+    state = None
+    if cfg.resume:
+        run_dir = cfg.resume
+        cfg, state = resume_config(cfg, list(HydraConfig.get().overrides.task))
+        check_writable(run_dir)
+        output_dir = run_dir
+    try:
+        summary = Trainer(cfg, output_dir, resume=state).train()
+    except TrainingInterrupted as stop:
+        print(stop, file=sys.stderr)
+        sys.exit(128 + stop.signum)
     print(format_summary(summary, output_dir))
     return summary
 

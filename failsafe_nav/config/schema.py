@@ -187,6 +187,7 @@ class TrainConfig:
     eval_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
+    checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer, so resume loses nothing
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True
     num_threads: int = checked(1, at_least(0))  # torch threads; 0 keeps torch's default
@@ -234,6 +235,7 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     recorder: RecorderConfig = field(default_factory=RecorderConfig)
     checkpoint: Optional[str] = None  # failsafe_nav.evaluate: a run dir or a checkpoint file
+    resume: Optional[str] = None  # failsafe_nav.train: a run dir to continue in place
 
 
 SCHEMAS = {

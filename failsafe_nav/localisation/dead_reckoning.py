@@ -13,6 +13,8 @@ class DeadReckoningLocaliser(Localiser):
     """Integrates the commanded (v m/s, w rad/s) in ``odometry`` over ``dt`` s with the exact
     unicycle model. Ignores landmarks entirely: the lower bound any real localiser must beat."""
 
+    RUNTIME_STATE = ("estimate",)
+
     def __init__(self, dt: float = 0.25):
         super().__init__()
         self.dt = float(dt)

@@ -37,6 +37,8 @@ class ParticleFilterLocaliser(Localiser):
     :meth:`estimated_landmarks` gives each env's map from its most likely particle.
     """
 
+    RUNTIME_STATE = ("rng", "poses", "log_weights", "landmarks", "slot_of", "slots_used")
+
     def __init__(
         self,
         num_particles: int = 100,

@@ -31,6 +31,9 @@ class LandmarkNavEnv(EnvBase):
     ``bounds`` (buffers, batch first).
     """
 
+    # what a checkpoint copies to continue mid-episode (failsafe_nav.training.snapshot)
+    RUNTIME_STATE = ("pose", "goal", "landmarks", "landmark_mask", "bounds", "_pool", "_pool_next", "_last", "rng")
+
     def __init__(
         self,
         map_generator: MapGenerator,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import signal
 import time
 from pathlib import Path
 
@@ -21,6 +22,10 @@ from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
+from failsafe_nav.training.logs import truncate_csv_logs
+from failsafe_nav.training.snapshot import (
+    env_state, load_env_state, load_replay_state, load_rng_state, replay_state, rng_state,
+)
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +46,15 @@ def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDic
     for key in ("done", "terminated"):
         out.set(("next", key), data.get(("next", key)).gather(-2, last[..., None]))
     return out
+
+
+class TrainingInterrupted(Exception):
+    """Training stopped on a signal after writing a checkpoint that ``resume=`` continues from."""
+
+    def __init__(self, signum: int, frames: int, run_dir: Path):
+        self.signum, self.frames, self.run_dir = signum, frames, run_dir
+        super().__init__(f"interrupted by {signal.Signals(signum).name} at {frames} frames; checkpoint written, "
+                         f"continue with: python -m failsafe_nav.train resume={run_dir}")
 
 
 def whole_batches(frames: int, frames_per_batch: int) -> int:
@@ -69,9 +83,14 @@ class Trainer:
 
     Validation episodes (``train.eval_seed``) pick the weights; ``metrics.json`` reports them on
     held-out episodes (``eval.seed``), so the selection does not flatter the figures.
+
+    ``latest.pt`` holds everything needed to continue exactly (``resume``): weights, target
+    network, optimiser, exploration, counters, the runtime state of every env and of the
+    collector mid-episode, RNG states, the replay buffer (``train.checkpoint_replay_buffer``) and
+    the validation history. SIGINT and SIGTERM write it at the end of the current batch and stop.
     """
 
-    def __init__(self, cfg: DictConfig, output_dir: str | Path):
+    def __init__(self, cfg: DictConfig, output_dir: str | Path, resume: dict | None = None):
         self.cfg = cfg
         self.output_dir = Path(output_dir)
         self.output_dir.mkdir(parents=True, exist_ok=True)
@@ -91,16 +110,29 @@ class Trainer:
         self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
         self.best: dict | None = None
         self.validated_at = -1
-        self.frames = 0
-        self.episodes = 0
-        self.updates = 0
+        self.frames = self.episodes = self.updates = self.batches = 0
+        self.elapsed = 0.0
+        self.window: dict[str, list[torch.Tensor]] = self._empty_window()
+        self.losses: list[torch.Tensor] = []
+        self.collector: Collector | None = None
+        self._resume = resume
+        self._stop_signal: int | None = None
+        if resume is not None:
+            self._load_counters(resume)
+            if self.cfg.logger.backend == "csv":
+                truncate_csv_logs(self.output_dir / "logs", self.frames)
         self.logger = None
         if cfg.logger.backend != "none":
             self.logger = get_logger(cfg.logger.backend, logger_name=str(self.output_dir / "logs"), experiment_name="train")
         (self.output_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
 
-    def checkpoint_state(self) -> dict:
-        return {
+    @staticmethod
+    def _empty_window() -> dict[str, list[torch.Tensor]]:
+        return {key: [] for key in ("return", "length", *OUTCOMES)}
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def checkpoint_state(self, full: bool = False) -> dict:
+        state = {
             "config": OmegaConf.to_container(self.cfg, resolve=True),
             "actor": self.agent.actor.state_dict(),
             "agent": self.agent.state_dict(),
@@ -108,6 +140,49 @@ class Trainer:
             "episodes": self.episodes,
             "updates": self.updates,
         }
+        if full:
+            state["resume"] = {
+                "batches": self.batches, "elapsed": self.elapsed, "best": self.best, "validated_at": self.validated_at,
+                "window": self.window, "losses": self.losses, "rng": rng_state(), "env": env_state(self.env),
+                "carrier": self.collector._carrier.clone() if self.collector is not None else None,
+                "replay": replay_state(self.buffer) if self.cfg.train.checkpoint_replay_buffer else None,
+            }
+        return state
+
+    def save(self) -> Path:
+        """Write the full resumable state to ``checkpoints/latest.pt`` (atomically)."""
+        return save_checkpoint(self.checkpoint_state(full=True), self.output_dir)
+
+    def _load_counters(self, state: dict) -> None:
+        self.agent.load_state_dict(state["agent"])
+        self.frames, self.episodes, self.updates = state["frames"], state["episodes"], state["updates"]
+        extra = state["resume"]
+        self.batches, self.elapsed, self.best = extra["batches"], extra["elapsed"], extra["best"]
+        self.validated_at, self.window, self.losses = extra["validated_at"], extra["window"], extra["losses"]
+        if extra["replay"] is not None:
+            load_replay_state(self.buffer, extra["replay"])
+
+    def _continue_collection(self, collector: Collector) -> None:
+        """Put the envs, the collector's current step and the RNGs where the checkpoint left them."""
+        extra = self._resume["resume"]
+        load_env_state(self.env, extra["env"])
+        if extra["carrier"] is not None:
+            collector._carrier = extra["carrier"]
+        load_rng_state(extra["rng"])
+
+    # -- signals ---------------------------------------------------------------------------
+    def request_stop(self, signum: int = signal.SIGINT, frame=None) -> None:
+        """Stop after the current batch, with a checkpoint; a second request stops at once."""
+        if self._stop_signal is not None:
+            raise KeyboardInterrupt
+        self._stop_signal = signum
+        log.warning("%s received: writing a checkpoint after this batch (again to stop at once)", signal.Signals(signum).name)
+
+    def _install_signal_handlers(self) -> dict:
+        try:
+            return {sig: signal.signal(sig, self.request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        except ValueError:  # not the main thread: leave the handlers alone
+            return {}
 
     def evaluate(self) -> dict[str, float]:
         """Greedy evaluation on the validation episodes (``train.eval_seed``)."""
@@ -155,56 +230,68 @@ class Trainer:
 
     def train(self) -> dict[str, float]:
         cfg = self.cfg.train
-        collector = Collector(
+        total = whole_batches(cfg.total_frames, cfg.frames_per_batch)
+        if self.frames >= total:
+            log.info("the checkpoint is at %d frames, train.total_frames=%d: nothing left to train", self.frames, cfg.total_frames)
+        self.collector = collector = Collector(
             self.env, self.agent.policy, frames_per_batch=cfg.frames_per_batch,
-            total_frames=whole_batches(cfg.total_frames, cfg.frames_per_batch),
-            init_random_frames=whole_batches(cfg.init_random_frames, cfg.frames_per_batch),
+            total_frames=max(total - self.frames, cfg.frames_per_batch),
+            init_random_frames=max(whole_batches(cfg.init_random_frames, cfg.frames_per_batch) - self.frames, 0),
             device=self.device, auto_register_policy_transforms=False,
         )
-        window: dict[str, list[torch.Tensor]] = {key: [] for key in ("return", "length", *OUTCOMES)}
-        losses: list[torch.Tensor] = []
-        next_eval = cfg.eval_every_frames or None
-        next_checkpoint = cfg.checkpoint_every_frames or None
-        bar = tqdm(total=cfg.total_frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True)
-        started, last_log, last_frames = time.perf_counter(), time.perf_counter(), 0
+        if self._resume is not None:
+            self._continue_collection(collector)
+        every_eval, every_checkpoint = cfg.eval_every_frames, cfg.checkpoint_every_frames
+        next_eval = (self.frames // every_eval + 1) * every_eval if every_eval else None
+        next_checkpoint = (self.frames // every_checkpoint + 1) * every_checkpoint if every_checkpoint else None
+        bar = tqdm(total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True)
+        previous_handlers = self._install_signal_handlers()
+        started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
         scale = self.cfg.agent.reward_scale
-        for batch_index, data in enumerate(collector):
-            self.frames += data.numel()
-            stats = episode_stats(data.reshape(-1))
-            self.episodes += len(stats["return"])
-            for key, value in stats.items():
-                window[key].append(value)
-            if self.multi_step is not None:
-                # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
-                data = n_step_transitions(data, self.multi_step)
-            data = data.reshape(-1)
-            self.buffer.extend(data.select(*self.replay_keys))
-            self.agent.exploration.step(data.numel())
-            if self.frames >= cfg.init_random_frames:
-                for _ in range(cfg.updates_per_batch):
-                    sample = self.buffer.sample()
-                    sample.set(("next", "reward"), sample.get(("next", "reward")) * scale)
-                    losses.append(self.agent.update(sample)["loss"])
-                    self.updates += 1
-            bar.update(data.numel())
-            if (batch_index + 1) % cfg.log_every_batches == 0:
-                now = time.perf_counter()
-                scalars = self._log(window, losses, (self.frames - last_frames) / (now - last_log))
-                last_log, last_frames = now, self.frames
-                if "success_rate" in scalars:
-                    bar.set_postfix(success=f"{scalars['success_rate']:.2f}", ret=f"{scalars['episode_return']:.0f}", eps=f"{scalars['epsilon']:.2f}")
-                window = {key: [] for key in window}
-                losses = []
-            if next_eval is not None and self.frames >= next_eval:
-                self.validate()
-                next_eval += cfg.eval_every_frames
-            if next_checkpoint is not None and self.frames >= next_checkpoint:
-                save_checkpoint(self.checkpoint_state(), self.output_dir)
-                next_checkpoint += cfg.checkpoint_every_frames
-        bar.close()
-        collector.shutdown()
-        elapsed = time.perf_counter() - started
-        save_checkpoint(self.checkpoint_state(), self.output_dir)
+        try:
+            for data in collector if self.frames < total else ():
+                self.frames += data.numel()
+                self.batches += 1
+                stats = episode_stats(data.reshape(-1))
+                self.episodes += len(stats["return"])
+                for key, value in stats.items():
+                    self.window[key].append(value)
+                if self.multi_step is not None:
+                    # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
+                    data = n_step_transitions(data, self.multi_step)
+                data = data.reshape(-1)
+                self.buffer.extend(data.select(*self.replay_keys))
+                self.agent.exploration.step(data.numel())
+                if self.frames >= cfg.init_random_frames:
+                    for _ in range(cfg.updates_per_batch):
+                        sample = self.buffer.sample()
+                        sample.set(("next", "reward"), sample.get(("next", "reward")) * scale)
+                        self.losses.append(self.agent.update(sample)["loss"])
+                        self.updates += 1
+                bar.update(data.numel())
+                if self.batches % cfg.log_every_batches == 0:
+                    now = time.perf_counter()
+                    scalars = self._log(self.window, self.losses, (self.frames - last_frames) / (now - last_log))
+                    last_log, last_frames = now, self.frames
+                    if "success_rate" in scalars:
+                        bar.set_postfix(success=f"{scalars['success_rate']:.2f}", ret=f"{scalars['episode_return']:.0f}", eps=f"{scalars['epsilon']:.2f}")
+                    self.window, self.losses = self._empty_window(), []
+                if next_eval is not None and self.frames >= next_eval:
+                    self.validate()
+                    next_eval += every_eval
+                self.elapsed = time.perf_counter() - started
+                if next_checkpoint is not None and self.frames >= next_checkpoint:
+                    self.save()
+                    next_checkpoint += every_checkpoint
+                if self._stop_signal is not None:
+                    self.save()
+                    raise TrainingInterrupted(self._stop_signal, self.frames, self.output_dir)
+            self.save()  # before the collector shuts down: it holds the envs' current step
+        finally:
+            for sig, handler in previous_handlers.items():
+                signal.signal(sig, handler)
+            bar.close()
+            collector.shutdown()
         if self.validated_at != self.frames:
             self.validate()
         if cfg.keep_best:
@@ -212,6 +299,6 @@ class Trainer:
         return self.final_evaluation({
             "selected_frames": self.best["frames"] if cfg.keep_best else self.frames,
             "validation_success_rate": self.best["score"][0],
-            "train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": elapsed,
-            "train_frames_per_s": self.frames / elapsed,
+            "train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": self.elapsed,
+            "train_frames_per_s": self.frames / max(self.elapsed, 1e-9),
         })

@@ -1,0 +1,88 @@
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from failsafe_nav import load_config
+from failsafe_nav.training.checkpoint import load_checkpoint
+from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
+from tests.conftest import quiet_overrides
+
+RUN = ["train.total_frames=3072", "train.eval_every_frames=1024", "train.checkpoint_every_frames=1024",
+       "eval.episodes=8", "recorder=none", "train.log_every_batches=1"]
+
+
+def read_logs(run_dir) -> dict[str, str]:
+    scalars = run_dir / "logs" / "train" / "scalars"
+    return {str(p.relative_to(scalars)): p.read_text() for p in sorted(scalars.rglob("*.csv")) if p.name != "frames_per_s.csv"}
+
+
+def stop_at(trainer: Trainer, frames: int) -> None:
+    """Deliver SIGTERM to the trainer once ``frames`` frames are collected, as a signal would."""
+    extend = trainer.buffer.extend
+
+    def extend_then_maybe_stop(data):
+        out = extend(data)
+        if trainer.frames >= frames and trainer._stop_signal is None:
+            trainer.request_stop(signal.SIGTERM)
+        return out
+
+    trainer.buffer.extend = extend_then_maybe_stop
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("straight")
+    trainer = Trainer(load_config(quiet_overrides(run_dir, *RUN)), run_dir)
+    return run_dir, trainer, trainer.train()
+
+
+@pytest.mark.parametrize("interrupt_at", [768, 1280])  # mid-interval: not on a checkpoint boundary
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, uninterrupted, interrupt_at):
+    straight_dir, straight, straight_summary = uninterrupted
+    cfg = load_config(quiet_overrides(tmp_path, *RUN))
+    first = Trainer(cfg, tmp_path)
+    stop_at(first, interrupt_at)
+    with pytest.raises(TrainingInterrupted, match=f"SIGTERM at {interrupt_at} frames"):
+        first.train()
+    state = load_checkpoint(tmp_path)
+    assert state["frames"] == interrupt_at and len(state["resume"]["replay"]["data"]) == interrupt_at
+
+    resumed = Trainer(cfg, tmp_path, resume=state)
+    summary = resumed.train()
+    assert (resumed.frames, resumed.episodes, resumed.updates) == (straight.frames, straight.episodes, straight.updates)
+    assert len(resumed.buffer) == len(straight.buffer) == 3072
+    size = len(straight.buffer)
+    assert torch.equal(resumed.buffer.storage[:size]["observation"], straight.buffer.storage[:size]["observation"])
+    for key in ("success_rate", "collision_rate", "mean_return", "position_error_rmse", "selected_frames", "train_episodes"):
+        assert summary[key] == straight_summary[key], key
+    assert read_logs(tmp_path) == read_logs(straight_dir)  # the CSV log continued, no repeated steps
+
+
+def test_sigint_writes_a_checkpoint_and_the_cli_resumes_in_place(tmp_path):
+    run_dir = tmp_path / "run"
+    args = [sys.executable, "-m", "failsafe_nav.train", *quiet_overrides(tmp_path, "train.total_frames=200000", "recorder=none",
+                                                                         "train.log_every_batches=1", "eval.episodes=8"),
+            f"hydra.run.dir={run_dir}"]
+    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = run_dir / "logs" / "train" / "scalars" / "train" / "episodes.csv"
+    deadline = time.monotonic() + 120
+    while not (log.is_file() and log.read_text().count("\n") >= 3) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 128 + signal.SIGINT, err[-2000:]
+    assert "interrupted by SIGINT at" in err and f"resume={run_dir}" in err
+    frames = load_checkpoint(run_dir)["frames"]
+    assert frames >= 3 * 256
+
+    result = subprocess.run([sys.executable, "-m", "failsafe_nav.train", f"resume={run_dir}", f"train.total_frames={frames + 512}",
+                             f"hydra.run.dir={tmp_path / 'resume_job'}"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    steps = [int(line.split(",")[0]) for line in log.read_text().splitlines()]
+    assert steps == sorted(set(steps)) and steps[-1] == frames + 512
+    assert json.loads((run_dir / "metrics.json").read_text())["train_frames"] == frames + 512
