@@ -23,8 +23,10 @@ hydra:
     # the job's overrides, e.g. localiser=particle_filter,reward=baseline,seed=1 (hashed when too long)
     subdir: ${sweep_subdir:${hydra.job.override_dirname}}
   callbacks:
+    output_dir_check:
+      _target_: failsafe_nav.callbacks.OutputDirCheck
     sweep_summary:
-      _target_: failsafe_nav.sweep.SweepSummary
+      _target_: failsafe_nav.callbacks.SweepSummary
   job:
     config:
       override_dirname:

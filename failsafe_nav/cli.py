@@ -3,7 +3,7 @@
 A bad value, a bad map file or a missing checkpoint prints one line naming the key or the file and
 exits with status 2, before any work starts; ``FAILSAFE_NAV_DEBUG=1`` shows the traceback too.
 In a multirun the failing job writes its message to ``error.txt`` in its own dir and returns, so
-the other jobs still run; :class:`failsafe_nav.sweep.SweepSummary` lists the failures at the end
+the other jobs still run; :class:`failsafe_nav.callbacks.SweepSummary` lists the failures at the end
 and makes the sweep exit non-zero.
 """
 
@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import InstantiationException
 from hydra.types import RunMode
 
 from failsafe_nav.config import ConfigError, validate
@@ -31,7 +32,7 @@ class CheckpointError(ConfigError):
 USER_ERRORS = (ConfigError, MapFileError)
 
 
-def check_writable(folder: str | Path) -> None:
+def check_writable(folder: str | Path, key: str = "hydra.run.dir") -> None:
     """Fail before any work when ``folder`` cannot hold the run's outputs."""
     folder = Path(folder)
     try:
@@ -40,7 +41,7 @@ def check_writable(folder: str | Path) -> None:
         probe.write_text("")
         probe.unlink()
     except OSError as err:
-        raise ConfigError(f"output dir {folder} is not writable ({err.strerror}): choose another with hydra.run.dir=...") from None
+        raise ConfigError(f"output dir {folder} is not writable ({err.strerror}): choose another with {key}=...") from None
 
 
 def hydra_task(task):
@@ -52,9 +53,14 @@ def hydra_task(task):
         hydra_cfg = HydraConfig.get()
         output_dir = hydra_cfg.runtime.output_dir
         try:
-            validate(cfg)
-            check_writable(output_dir)
-            return task(cfg, output_dir)
+            try:
+                validate(cfg)
+                check_writable(output_dir)
+                return task(cfg, output_dir)
+            except InstantiationException as err:  # a user error raised by a config's _target_
+                if isinstance(err.__cause__, USER_ERRORS):
+                    raise err.__cause__ from None
+                raise
         except USER_ERRORS as err:
             if os.environ.get("FAILSAFE_NAV_DEBUG"):
                 raise

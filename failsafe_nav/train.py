@@ -68,7 +68,7 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
     if cfg.resume:
         run_dir = cfg.resume
         cfg, state = resume_config(cfg, list(HydraConfig.get().overrides.task))
-        check_writable(run_dir)
+        check_writable(run_dir, "resume")
         output_dir = run_dir
     try:
         summary = Trainer(cfg, output_dir, resume=state).train()

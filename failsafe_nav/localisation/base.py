@@ -10,6 +10,24 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 MEASUREMENT_KEYS = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
+NUMERIC_INPUTS = ("odometry", "landmark_range", "landmark_bearing")
+
+
+class NonFiniteInputError(ValueError):
+    """NaN or Inf arrived in the localiser's inputs; it is never passed on to the estimate."""
+
+
+def check_finite(tensordict: TensorDictBase, keys, where: str) -> None:
+    """Raise :class:`NonFiniteInputError` naming the key and the env rows that hold NaN or Inf."""
+    for key in keys:
+        value = tensordict.get(key)
+        finite = torch.isfinite(value)
+        if not bool(finite.all()):
+            rows = (~finite).reshape(value.shape[0], -1).any(-1).nonzero().squeeze(-1).tolist()
+            raise NonFiniteInputError(
+                f"{where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; "
+                "the simulator or a transform before the localiser produced it"
+            )
 
 
 class Localiser(Transform, abc.ABC):
@@ -62,6 +80,7 @@ class Localiser(Transform, abc.ABC):
             rows = torch.arange(batch, device=tensordict_reset.device)
         else:
             rows = reset.reshape(batch).nonzero().squeeze(-1)
+        check_finite(tensordict_reset, ("pose",), f"{type(self).__name__} reset")
         self.initialise(rows, tensordict_reset.get("pose")[rows], tensordict_reset)
         return self._write(tensordict_reset)
 
@@ -70,6 +89,7 @@ class Localiser(Transform, abc.ABC):
         return False
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        check_finite(next_tensordict, NUMERIC_INPUTS, type(self).__name__)
         self.update(next_tensordict)
         return self._write(next_tensordict)
 

@@ -57,6 +57,13 @@ class TrainingInterrupted(Exception):
                          f"continue with: python -m failsafe_nav.train resume={run_dir}")
 
 
+def check_transitions(data: TensorDictBase) -> None:
+    """Refuse transitions with NaN or Inf before they reach the replay buffer."""
+    for key in ("observation", ("next", "observation"), ("next", "reward")):
+        if not bool(torch.isfinite(data.get(key)).all()):
+            raise FloatingPointError(f"non-finite {key!r} in a collected batch: refusing to store it in the replay buffer")
+
+
 def whole_batches(frames: int, frames_per_batch: int) -> int:
     """``frames`` rounded up to whole collector batches."""
     return -(-frames // frames_per_batch) * frames_per_batch
@@ -260,6 +267,7 @@ class Trainer:
                     # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
                     data = n_step_transitions(data, self.multi_step)
                 data = data.reshape(-1)
+                check_transitions(data)
                 self.buffer.extend(data.select(*self.replay_keys))
                 self.agent.exploration.step(data.numel())
                 if self.frames >= cfg.init_random_frames:
