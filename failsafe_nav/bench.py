@@ -161,6 +161,7 @@ def training_rate(frames: int) -> dict[str, float]:
     cfg = load_config([
         f"train.total_frames={frames}", "train.init_random_frames=2560", "train.eval_every_frames=0",
         "train.checkpoint_every_frames=0", "train.eval_episodes=10", "train.progress_bar=false", "logger=none",
+        "eval.episodes=10", "recorder=none",
     ])
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, tmp)
@@ -173,7 +174,14 @@ def training_rate(frames: int) -> dict[str, float]:
         for _ in range(updates):
             trainer.agent.update(batch)
         update_ms = (time.perf_counter() - start) / updates * 1e3
+        start = time.perf_counter()
+        path = trainer.save()  # the full resumable checkpoint, replay buffer included
+        save_s = time.perf_counter() - start
+        checkpoint_mb = path.stat().st_size / 1e6
     return {
+        "checkpoint_save_s": save_s,
+        "checkpoint_mb": checkpoint_mb,
+        "checkpoint_bytes_per_buffered_frame": checkpoint_mb * 1e6 / len(trainer.buffer),
         "frames_per_s": summary["train_frames_per_s"],
         "wall_s_incl_final_eval": total,
         "update_ms": update_ms,

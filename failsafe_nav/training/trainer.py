@@ -151,7 +151,7 @@ class Trainer:
             state["resume"] = {
                 "batches": self.batches, "elapsed": self.elapsed, "best": self.best, "validated_at": self.validated_at,
                 "window": self.window, "losses": self.losses, "rng": rng_state(), "env": env_state(self.env),
-                "carrier": self.collector._carrier.clone() if self.collector is not None else None,
+                "carrier": carrier.clone() if (carrier := getattr(self.collector, "_carrier", None)) is not None else None,
                 "replay": replay_state(self.buffer) if self.cfg.train.checkpoint_replay_buffer else None,
             }
         return state
