@@ -25,10 +25,6 @@ ERROR_FILE = "error.txt"
 EXIT_USAGE = 2
 
 
-class CheckpointError(ConfigError):
-    """A checkpoint that is missing, unreadable or does not fit the configured env."""
-
-
 USER_ERRORS = (ConfigError, MapFileError)
 
 

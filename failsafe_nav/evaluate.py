@@ -12,7 +12,8 @@ import logging
 import hydra
 from omegaconf import DictConfig
 
-from failsafe_nav.cli import CheckpointError, hydra_task
+from failsafe_nav.cli import hydra_task
+from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,9 @@
-"""``python -m failsafe_nav.train [overrides]``: train a DQN navigator (Hydra entry point)."""
+"""``python -m failsafe_nav.train [overrides]``: train a DQN navigator (Hydra entry point).
+
+``resume=RUN_DIR`` continues a run in place; a run whose output dir already holds its own
+checkpoint (a requeued cluster job, the same sweep started again) continues from it
+(``train.auto_resume``).
+"""
 
 from __future__ import annotations
 
@@ -6,12 +11,9 @@ import sys
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from failsafe_nav.cli import CheckpointError, check_writable, hydra_task
-
-# what resume= may change; everything else continues with the run's own config
-RESUMABLE_OVERRIDES = ("train.total_frames", "train.progress_bar")
+from failsafe_nav.cli import check_writable, hydra_task
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
@@ -33,43 +35,17 @@ def format_summary(summary: dict, output_dir: str) -> str:
     return "\n".join(lines)
 
 
-def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
-    """The config and full checkpoint of the run dir ``cfg.resume``, with the few overrides that
-    may change on resume applied; any other override is an error."""
-    from failsafe_nav.pipeline import resolve_device
-    from failsafe_nav.training.checkpoint import LATEST, load_checkpoint
-
-    given = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "resume"]
-    refused = [o for o in given if o.split("=", 1)[0] not in RESUMABLE_OVERRIDES]
-    if refused:
-        raise CheckpointError(f"resume={cfg.resume} continues that run's own config; only {', '.join(RESUMABLE_OVERRIDES)} "
-                              f"may change (got {' '.join(refused)})")
-    try:
-        state = load_checkpoint(cfg.resume, "cpu", prefer=LATEST)
-    except (FileNotFoundError, RuntimeError, EOFError) as err:
-        raise CheckpointError(f"resume={cfg.resume}: {err}") from None
-    if "resume" not in state:
-        raise CheckpointError(f"resume={cfg.resume}: its latest.pt holds weights only, not a resumable training state")
-    saved = OmegaConf.create(state["config"])
-    for key in RESUMABLE_OVERRIDES:
-        if any(o.split("=", 1)[0] == key for o in given):
-            OmegaConf.update(saved, key, OmegaConf.select(cfg, key))
-    device = resolve_device(saved.device)
-    if device.type != "cpu":
-        state = load_checkpoint(cfg.resume, device, prefer=LATEST)
-    return saved, state
-
-
 @hydra_task
 def train(cfg: DictConfig, output_dir: str) -> dict:
+    from failsafe_nav.training.resume import existing_run, resume_config
     from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 
-    state = None
     if cfg.resume:
-        run_dir = cfg.resume
+        output_dir = cfg.resume
         cfg, state = resume_config(cfg, list(HydraConfig.get().overrides.task))
-        check_writable(run_dir, "resume")
-        output_dir = run_dir
+        check_writable(output_dir, "resume")
+    else:
+        state = existing_run(cfg, output_dir) if cfg.train.auto_resume else None
     try:
         summary = Trainer(cfg, output_dir, resume=state).train()
     except TrainingInterrupted as stop:

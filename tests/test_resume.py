@@ -11,6 +11,7 @@ from failsafe_nav import load_config
 from failsafe_nav.training.checkpoint import load_checkpoint
 from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 from tests.conftest import quiet_overrides
+from tests.test_evaluate import run_cli
 
 RUN = ["train.total_frames=3072", "train.eval_every_frames=1024", "train.checkpoint_every_frames=1024",
        "eval.episodes=8", "recorder=none", "train.log_every_batches=1"]
@@ -63,12 +64,11 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, unint
     assert read_logs(tmp_path) == read_logs(straight_dir)  # the CSV log continued, no repeated steps
 
 
-def test_sigint_writes_a_checkpoint_and_the_cli_resumes_in_place(tmp_path):
+def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp_path):
     run_dir = tmp_path / "run"
-    args = [sys.executable, "-m", "failsafe_nav.train", *quiet_overrides(tmp_path, "train.total_frames=200000", "recorder=none",
-                                                                         "train.log_every_batches=1", "eval.episodes=8"),
-            f"hydra.run.dir={run_dir}"]
-    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    overrides = [*quiet_overrides(tmp_path, "recorder=none", "train.log_every_batches=1", "eval.episodes=8"), f"hydra.run.dir={run_dir}"]
+    process = subprocess.Popen([sys.executable, "-m", "failsafe_nav.train", *overrides, "train.total_frames=200000"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     log = run_dir / "logs" / "train" / "scalars" / "train" / "episodes.csv"
     deadline = time.monotonic() + 120
     while not (log.is_file() and log.read_text().count("\n") >= 3) and time.monotonic() < deadline:
@@ -80,9 +80,21 @@ def test_sigint_writes_a_checkpoint_and_the_cli_resumes_in_place(tmp_path):
     frames = load_checkpoint(run_dir)["frames"]
     assert frames >= 3 * 256
 
-    result = subprocess.run([sys.executable, "-m", "failsafe_nav.train", f"resume={run_dir}", f"train.total_frames={frames + 512}",
-                             f"hydra.run.dir={tmp_path / 'resume_job'}"], capture_output=True, text=True, timeout=300)
+    def steps():
+        return [int(line.split(",")[0]) for line in log.read_text().splitlines()]
+
+    # the same command again (a requeued cluster job) continues from the checkpoint in its dir
+    rerun = run_cli("failsafe_nav.train", *overrides, f"train.total_frames={frames + 512}")
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert steps() == sorted(set(steps())) and steps()[-1] == frames + 512
+    # resume= names the run from anywhere
+    result = run_cli("failsafe_nav.train", f"resume={run_dir}", f"train.total_frames={frames + 1024}",
+                     f"hydra.run.dir={tmp_path / 'resume_job'}")
     assert result.returncode == 0, result.stderr[-2000:]
-    steps = [int(line.split(",")[0]) for line in log.read_text().splitlines()]
-    assert steps == sorted(set(steps)) and steps[-1] == frames + 512
-    assert json.loads((run_dir / "metrics.json").read_text())["train_frames"] == frames + 512
+    assert steps() == sorted(set(steps())) and steps()[-1] == frames + 1024
+    assert json.loads((run_dir / "metrics.json").read_text())["train_frames"] == frames + 1024
+    # a different run is never written over the one in that dir
+    other = run_cli("failsafe_nav.train", *overrides, "train.total_frames=512", "env.dt=0.1")
+    assert other.returncode == 2
+    assert f"output dir {run_dir} holds another run" in other.stderr and "env.dt: 0.25 -> 0.1" in other.stderr
+    assert load_checkpoint(run_dir)["frames"] == frames + 1024

@@ -188,6 +188,7 @@ class TrainConfig:
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
     checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer, so resume loses nothing
+    auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True
     num_threads: int = checked(1, at_least(0))  # torch threads; 0 keeps torch's default

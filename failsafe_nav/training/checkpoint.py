@@ -7,8 +7,14 @@ from pathlib import Path
 
 import torch
 
+from failsafe_nav.config.checks import ConfigError
+
 LATEST = "latest.pt"
 BEST = "best.pt"
+
+
+class CheckpointError(ConfigError):
+    """A checkpoint that is missing, unreadable, or does not fit the configured run."""
 
 
 def checkpoint_dir(run_dir: str | Path) -> Path:

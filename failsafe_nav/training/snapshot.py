@@ -30,12 +30,21 @@ def capture(obj) -> dict:
     return {name: _copy(getattr(obj, name)) for name in obj.RUNTIME_STATE}
 
 
-def restore(obj, state: dict) -> None:
+def _to(value, device):
+    if isinstance(value, (torch.Tensor, TensorDictBase)):
+        return value.to(device)
+    if isinstance(value, dict):
+        return {key: _to(item, device) for key, item in value.items()}
+    return value
+
+
+def restore(obj, state: dict, device: torch.device | None = None) -> None:
+    """Put ``state`` (from :func:`capture`, possibly loaded on the CPU) back, on ``device``."""
     for name, value in state.items():
         if isinstance(value, dict) and "generator_state" in value:
             getattr(obj, name).set_state(value["generator_state"])
         else:
-            setattr(obj, name, _copy(value))
+            setattr(obj, name, _copy(_to(value, device)) if device is not None else _copy(value))
 
 
 def env_state(env: TransformedEnv) -> dict:
@@ -47,18 +56,21 @@ def env_state(env: TransformedEnv) -> dict:
 
 
 def load_env_state(env: TransformedEnv, state: dict) -> None:
-    restore(env.base_env, state["base"])
+    restore(env.base_env, state["base"], env.device)
     transforms = list(env.transform)
     for index, transform_state in state["transforms"].items():
-        restore(transforms[int(index)], transform_state)
+        restore(transforms[int(index)], transform_state, env.device)
 
 
 def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    cuda = torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None
+    return {"torch": torch.get_rng_state(), "cuda": cuda, "numpy": np.random.get_state(), "python": random.getstate()}
 
 
 def load_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
+    if state.get("cuda") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
 

@@ -174,7 +174,7 @@ class Trainer:
         extra = self._resume["resume"]
         load_env_state(self.env, extra["env"])
         if extra["carrier"] is not None:
-            collector._carrier = extra["carrier"]
+            collector._carrier = extra["carrier"].to(self.device)
         load_rng_state(extra["rng"])
 
     # -- signals ---------------------------------------------------------------------------

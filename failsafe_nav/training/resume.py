@@ -1,0 +1,72 @@
+"""Continuing a run from its ``latest.pt``: named with ``resume=RUN_DIR``, or found in the output dir
+of a rerun (a cluster job requeued after preemption, the same multirun started again)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from failsafe_nav.training.checkpoint import LATEST, CheckpointError, checkpoint_dir, load_checkpoint
+
+# what may differ between a run and its continuation; everything else is the run's own config
+RESUMABLE_OVERRIDES = ("train.total_frames", "train.progress_bar")
+
+
+def load_resumable(run_dir: str | Path, what: str) -> dict:
+    """The full training state of ``run_dir``'s ``latest.pt`` (``what`` names it in errors)."""
+    try:
+        state = load_checkpoint(run_dir, "cpu", prefer=LATEST)
+    except (FileNotFoundError, RuntimeError, EOFError) as err:
+        raise CheckpointError(f"{what}: {err}") from None
+    if "resume" not in state:
+        raise CheckpointError(f"{what}: its latest.pt holds weights only, not a resumable training state")
+    return state
+
+
+def flatten(tree: dict, prefix: str = "") -> dict[str, object]:
+    out = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        out.update(flatten(value, name + ".") if isinstance(value, dict) else {name: value})
+    return out
+
+
+def config_differences(saved: dict, current: dict) -> list[str]:
+    """``key: saved -> current`` for every leaf that differs, ignoring RESUMABLE_OVERRIDES."""
+    a, b = flatten(saved), flatten(current)
+    return [f"{k}: {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b))
+            if k not in RESUMABLE_OVERRIDES and a.get(k) != b.get(k)]
+
+
+def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
+    """The config and state of the run dir ``cfg.resume`` with the allowed ``overrides`` applied;
+    any other override is an error."""
+    given = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "resume"]
+    refused = [o for o in given if o.split("=", 1)[0] not in RESUMABLE_OVERRIDES]
+    if refused:
+        raise CheckpointError(f"resume={cfg.resume} continues that run's own config; only {', '.join(RESUMABLE_OVERRIDES)} "
+                              f"may change (got {' '.join(refused)})")
+    state = load_resumable(cfg.resume, f"resume={cfg.resume}")
+    saved = OmegaConf.create(state["config"])
+    for key in RESUMABLE_OVERRIDES:
+        if any(o.split("=", 1)[0] == key for o in given):
+            OmegaConf.update(saved, key, OmegaConf.select(cfg, key))
+    return saved, state
+
+
+def existing_run(cfg: DictConfig, output_dir: str | Path) -> dict | None:
+    """The state to continue from when ``output_dir`` already holds this run (same config up to
+    RESUMABLE_OVERRIDES); None when it holds none. A different run there is an error: it is never
+    overwritten."""
+    if not (checkpoint_dir(output_dir) / LATEST).is_file():
+        return None
+    state = load_resumable(output_dir, f"output dir {output_dir}")
+    current = OmegaConf.to_container(cfg, resolve=True)
+    differences = config_differences(state["config"], current)
+    if differences:
+        raise CheckpointError(
+            f"output dir {output_dir} holds another run ({len(differences)} config difference(s), first "
+            f"{differences[0]}): choose a new output dir, or continue it with resume={output_dir}"
+        )
+    return state
