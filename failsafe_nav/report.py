@@ -15,7 +15,7 @@ from pathlib import Path
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
 
 EXIT_INCOMPLETE = 1
-PERCENT = {"success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "spl"}
+PERCENT = {"success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction", "spl"}
 
 
 def cell(row: dict, key: str) -> str:
@@ -27,8 +27,8 @@ def cell(row: dict, key: str) -> str:
 
 def markdown_table(rows: list[dict], evaluation: str) -> str:
     chosen = [row for row in rows if row["evaluation"] == evaluation]
-    headers = ["arm", "seeds", "success %", "collision %", "lost %", "false goal %", "timeout %", "RMSE m", "max err m",
-               "path m", "SPL %", "return"]
+    headers = ["arm", "seeds", "success %", "collision %", "lost %", "false goal %", "timeout %", "lost steps %", "RMSE m",
+               "max err m", "path m", "SPL %", "return"]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for row in chosen:
         lines.append("| " + " | ".join([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)]) + " |")
@@ -48,7 +48,10 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int) -> list[Pat
     written = [out_dir / "report.csv"]
     lines = [f"# Report: {sweep_dir}", "",
              f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
-             "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m).", ""]
+             "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m). "
+             "Outcomes: success (truly at the goal), collision, lost (ended by too few landmarks in view), "
+             "false goal (believed at the goal, truly not), timeout; lost steps: share of all steps with "
+             "too few landmarks in view.", ""]
     for evaluation in evaluations:
         title = "Evaluated with the localiser each arm trained with" if evaluation == AS_TRAINED else f"Evaluated under {evaluation}"
         lines += [f"## {title}", "", markdown_table(rows, evaluation), ""]

@@ -12,7 +12,7 @@ RATES = {"success_rate": 0.0, "collision_rate": 0.0, "lost_rate": 0.0, "false_go
 
 def metrics(success: float, rmse: float) -> dict:
     return {**RATES, "success_rate": success, "collision_rate": 1 - success, "position_error_rmse": rmse,
-            "position_error_max": 2 * rmse, "path_length": 10.0, "spl": success / 2, "mean_return": 100 * success, "episodes": 50}
+            "position_error_max": 2 * rmse, "lost_step_fraction": 0.1, "path_length": 10.0, "spl": success / 2, "mean_return": 100 * success, "episodes": 50}
 
 
 def write_trace(path, steps: int = 4):
@@ -20,6 +20,7 @@ def write_trace(path, steps: int = 4):
     pose[:, 0, 0] = np.arange(steps + 1)
     np.savez(path, lengths=np.array([steps]), pose=pose, pose_estimate=pose + 0.1,
              success=np.eye(1, steps + 1, steps, dtype=bool).T, collision=np.zeros((steps + 1, 1), bool),
+             lost=np.zeros((steps + 1, 1), bool),
              static_landmarks=np.array([[[2.0, 1.0]]], np.float32), static_landmark_mask=np.array([[True]]),
              static_goal=np.array([[4.0, 0.0]], np.float32), static_bounds=np.array([[-5, -5, 10, 10]], np.float32))
 

@@ -14,8 +14,8 @@ from failsafe_nav.evaluation.held_out import METRICS, UNDER
 
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
-REPORTED = ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "position_error_rmse",
-            "position_error_max", "path_length", "spl", "mean_return")
+REPORTED = ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction",
+            "position_error_rmse", "position_error_max", "path_length", "spl", "mean_return")
 IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
 
 

@@ -69,6 +69,19 @@ def trace_file(run: Run, evaluation: str) -> Path:
     return run.path / TRAJECTORIES if evaluation == AS_TRAINED else run.path / UNDER / evaluation / TRAJECTORIES
 
 
+def episode_outcome(data: dict[str, np.ndarray]) -> str:
+    """How a traced episode ended, in the words of OUTCOMES (lost: the last step had too few
+    landmarks in view; false goal: believed at the goal, truly not)."""
+    for flag, name in (("success", "success"), ("collision", "collision"), ("reached_goal", "false goal")):
+        if flag in data and data[flag][-1]:
+            return name
+    if data["lost"][-1]:
+        if "terminated" not in data:  # traces written before terminated was recorded
+            return "lost or timeout"
+        return "lost" if data["terminated"][-1] else "timeout"
+    return "timeout"
+
+
 def plot_trajectories(runs: list[Run], evaluation: str, episode: int, path: Path, landmark_radius: float = 1.0) -> Path | None:
     """The same evaluation episode for each arm (first seed): landmarks and their discs, goal,
     true path (blue) and estimated path (red) with the estimated landmarks (red crosses)."""
@@ -94,7 +107,7 @@ def plot_trajectories(runs: list[Run], evaluation: str, episode: int, path: Path
             ax.scatter(*data["estimated_landmarks"][-1][known].T, marker="x", c="tab:red", s=18, lw=1, label="estimated landmarks")
         ax.scatter(*data["pose"][0, :2], marker="o", c="k", s=25, zorder=3, label="start")
         ax.scatter(*data["goal"], marker="*", c="tab:green", s=160, zorder=3, label="goal")
-        outcome = "success" if data["success"][-1] else ("collision" if data["collision"][-1] else "failure")
+        outcome = episode_outcome(data)
         ax.set_title(f"{title}\n{outcome} after {len(data['pose']) - 1} steps", fontsize=8)
         ax.set_aspect("equal")
         x0, y0, x1, y1 = data["bounds"]
@@ -104,7 +117,7 @@ def plot_trajectories(runs: list[Run], evaluation: str, episode: int, path: Path
     axes[0][0].legend(fontsize=7, loc="lower left")
     where = "under its training localiser" if evaluation == AS_TRAINED else f"under the {evaluation.replace('_', ' ')}"
     fig.suptitle(f"Evaluation episode {episode} {where}", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -11,7 +11,7 @@ from torchrl.envs import TransformedEnv
 
 from failsafe_nav.localisation.base import Localiser
 
-FLAGS = ("lost", "collision", "reached_goal", "success", "done")
+FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated")
 OPTIONAL_SCALARS = ("pose_uncertainty", "effective_sample_size")
 
 
