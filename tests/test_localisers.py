@@ -42,3 +42,17 @@ def test_dead_reckoning_partial_reset_restarts_only_flagged_rows():
     after = env.transform[0].estimate
     torch.testing.assert_close(after[[0, 2, 3]], before[[0, 2, 3]], atol=0, rtol=0)
     torch.testing.assert_close(after[1], out["pose"][1], atol=0, rtol=0)
+
+
+def test_false_goals_end_truly_outside_the_tolerance_and_successes_inside():
+    from failsafe_nav.agents.scripted import GoalSeekingPolicy
+    from failsafe_nav.evaluation import OUTCOMES, evaluate_policy
+
+    cfg = load_config(["localiser=dead_reckoning", "env.motion_noise.w_std=0.2", "map=scatter"])
+    env = make_env(cfg, num_envs=64, seed=0)
+    summary, records = evaluate_policy(env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 3, cfg.env.max_steps)
+    gap, outcome = records["final_goal_distance"], records["outcome"]
+    success, false_goal = outcome == OUTCOMES.index("success"), outcome == OUTCOMES.index("false_goal")
+    assert success.sum() >= 3 and false_goal.sum() >= 3
+    assert (gap[success] < cfg.reward.goal_tolerance).all() and (gap[false_goal] >= cfg.reward.goal_tolerance).all()
+    assert summary["false_goal_distance_mean"] == float(gap[false_goal].mean())

@@ -37,8 +37,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     step by step.
 
     Records: outcome (index into OUTCOMES), return, length (steps), path_length (m, true),
-    straight_distance (m, start to goal), position_error_mean / _rmse / _max (m, estimate vs
-    truth over the episode's steps), lost_steps.
+    straight_distance (m, start to goal), final_goal_distance (m, true, when it ended),
+    position_error_mean / _rmse / _max (m, estimate vs truth over the episode's steps), lost_steps.
     """
     seed_env(env, seed)
     td = env.reset()
@@ -49,7 +49,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         return torch.zeros(batch, dtype=dtype, device=device)
 
     finished = zeros(torch.bool)
-    outcome, ret, length = zeros(torch.long), zeros(), zeros()
+    outcome, ret, length, final_gap = zeros(torch.long), zeros(), zeros(), zeros()
     error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
     if trace is not None:
@@ -69,6 +69,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             done = now["done"].squeeze(-1) & ~finished
             outcome = torch.where(done, classify(now), outcome)
             ret = torch.where(done, now["episode_reward"].squeeze(-1), ret)
+            gap = torch.linalg.vector_norm(now["goal"] - now["pose"][:, :2], dim=-1)
+            final_gap = torch.where(done, gap, final_gap)
             finished |= done
             if trace is not None:
                 trace.step(now, active.bool())
@@ -82,6 +84,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         "length": length,
         "path_length": path,
         "straight_distance": torch.linalg.vector_norm(goal - start, dim=-1),
+        "final_goal_distance": final_gap,
         "position_error_mean": error_sum / steps,
         "position_error_rmse": (error_sq / steps).sqrt(),
         "position_error_max": error_max,
@@ -106,6 +109,7 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
     shortest = records["straight_distance"]
     spl = success * shortest / torch.maximum(records["path_length"], shortest).clamp_min(1e-6)
     total_steps = records["length"].sum().clamp_min(1)
+    false_goal = records["outcome"] == OUTCOMES.index("false_goal")
     summary.update(
         {
             "mean_return": float(records["return"].mean()),
@@ -116,6 +120,8 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
             "position_error_rmse": float(((records["position_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()),
             "position_error_max": float(records["position_error_max"].max()),
             "lost_step_fraction": float(records["lost_steps"].sum() / total_steps),
+            # how far from the goal the robot truly was when it believed it had arrived (m)
+            "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean()) if false_goal.any() else 0.0,
         }
     )
     return summary
