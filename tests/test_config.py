@@ -59,6 +59,10 @@ def test_the_config_keys_users_rely_on_exist(cfg):
         ("env.min_goal_distance=30", "env.min_goal_distance"),
         ("train.frames_per_batch=100", "train.frames_per_batch"),
         ("map=scatter map.min_landmarks=60", "map.min_landmarks"),
+        ("reward.r_lost=nan", "reward.r_lost"),
+        ("env.angular_velocities=[0.0,inf]", "env.angular_velocities"),
+        ("eval.episodes=0", "eval.episodes"),
+        ("recorder.episodes=-1", "recorder.episodes"),
     ],
 )
 def test_bad_values_name_the_key(override, key):

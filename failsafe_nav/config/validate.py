@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
@@ -35,8 +36,15 @@ def _check_node(node: DictConfig, path: str) -> None:
                     f"{where}{name}={node[name]!r} is greater than {where}{other}={node[other]!r}: expected min <= max"
                 )
     for name, child in node.items_ex(resolve=False):
+        key = f"{path}.{name}" if path else str(name)
         if isinstance(child, DictConfig):
-            _check_node(child, f"{path}.{name}" if path else str(name))
+            _check_node(child, key)
+        elif isinstance(child, ListConfig):
+            values = list(child)
+            if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+                raise ConfigError(f"{key}={values!r} is not allowed: expected finite numbers")
+        elif isinstance(child, float) and not math.isfinite(child):
+            raise ConfigError(f"{key}={child!r} is not allowed: expected a finite number")
 
 
 def validate(cfg: DictConfig) -> DictConfig:
