@@ -1,23 +1,58 @@
 """``python -m failsafe_nav.evaluate checkpoint=PATH [overrides]``: evaluate a trained policy.
 
 ``checkpoint`` is a training run dir (its ``best.pt``, else ``latest.pt``) or a checkpoint file.
-The env, map, localiser and reward come from this command's config and overrides, so a policy
-trained with ground truth can be evaluated under the particle filter.
+The config is the training run's own overrides (its ``.hydra/overrides.yaml``, so the same maps,
+env and reward) followed by this command's, which win: ``localiser=particle_filter`` evaluates a
+policy trained with ground truth under the particle filter.
 """
 
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import hydra
+import yaml
+from hydra import compose
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from failsafe_nav.cli import hydra_task
+from failsafe_nav.config import validate
 from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
 
 COMPARED = ("localiser", "map", "reward")
+NOT_INHERITED = ("hydra", "resume", "checkpoint")  # training overrides an evaluation does not take over
+
+
+def override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def training_overrides(checkpoint: str) -> list[str] | None:
+    """The overrides the checkpoint's training run was started with, None outside a Hydra run dir."""
+    path = Path(checkpoint)
+    run_dir = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
+    saved = run_dir / ".hydra" / "overrides.yaml"
+    if not saved.is_file():
+        return None
+    return [o for o in yaml.safe_load(saved.read_text()) or [] if override_key(o).split(".")[0] not in NOT_INHERITED]
+
+
+def evaluation_config(cfg: DictConfig) -> tuple[DictConfig, list[str]]:
+    """This command's config recomposed on top of the training run's overrides."""
+    inherited = training_overrides(cfg.checkpoint)
+    if not inherited:
+        if inherited is None:
+            log.info("no .hydra/overrides.yaml beside %s: evaluating with this command's config only", cfg.checkpoint)
+        return cfg, []
+    given = list(HydraConfig.get().overrides.task)
+    mine = {override_key(o) for o in given}
+    inherited = [o for o in inherited if override_key(o) not in mine]
+    log.info("training run's overrides taken over: %s", " ".join(inherited))
+    return validate(compose(config_name="evaluate", overrides=[*inherited, *given])), inherited
 
 
 def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
@@ -42,7 +77,10 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
 
     if not cfg.checkpoint:
         raise CheckpointError("checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE")
+    cfg, inherited = evaluation_config(cfg)
     device = resolve_device(cfg.device)
+    if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
+        torch.set_num_threads(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
@@ -55,7 +93,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
         policy = load_policy(cfg.checkpoint, env=probe, device=device)
     except ValueError as err:
         raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
-    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint)})
+    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint), "training_overrides": inherited})
     rates = "  ".join(f"{key.removesuffix('_rate')} {summary[key]:.1%}" for key in
                       ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
     print(f"{summary['episodes']} episodes: {rates}\n"

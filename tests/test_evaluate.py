@@ -76,3 +76,20 @@ def test_evaluate_errors_are_one_line(trained_run, tmp_path, args, message):
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_evaluate_takes_over_the_training_runs_overrides(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    (run_dir / ".hydra").mkdir(exist_ok=True)
+    (run_dir / ".hydra" / "overrides.yaml").write_text("- map=corridor\n- env.max_steps=60\n- hydra.run.dir=elsewhere\n")
+    try:
+        out = tmp_path / "eval"
+        result = run_cli("failsafe_nav.evaluate", f"checkpoint={run_dir}", "env.max_steps=40", *EVAL, f"hydra.run.dir={out}")
+        assert result.returncode == 0, result.stderr
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["training_overrides"] == ["map=corridor"]
+        assert metrics["config"]["map"]["_target_"].endswith("CorridorMap")
+        assert metrics["config"]["env"]["max_steps"] == 40  # this command's override wins
+        assert metrics["mean_length"] <= 40
+    finally:
+        (run_dir / ".hydra" / "overrides.yaml").unlink()
