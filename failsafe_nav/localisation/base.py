@@ -18,9 +18,15 @@ class NonFiniteInputError(ValueError):
 
 
 def check_finite(tensordict: TensorDictBase, keys, where: str) -> None:
-    """Raise :class:`NonFiniteInputError` naming the key and the env rows that hold NaN or Inf."""
-    for key in keys:
-        value = tensordict.get(key)
+    """Raise :class:`NonFiniteInputError` naming the key and the env rows that hold NaN or Inf.
+
+    The common case costs one sync: NaN and Inf survive a sum, so only a non-finite total of all
+    inputs triggers the search for the culprit.
+    """
+    values = [tensordict.get(key) for key in keys]
+    if bool(torch.isfinite(sum(value.sum() for value in values))):
+        return
+    for key, value in zip(keys, values):
         finite = torch.isfinite(value)
         if not bool(finite.all()):
             rows = (~finite).reshape(value.shape[0], -1).any(-1).nonzero().squeeze(-1).tolist()
