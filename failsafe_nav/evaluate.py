@@ -72,7 +72,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
 
     from failsafe_nav.evaluation.held_out import evaluate_to_dir
     from failsafe_nav.pipeline import make_env, resolve_device
-    from failsafe_nav.policy import load_policy
+    from failsafe_nav.policy import policy_from_checkpoint
     from failsafe_nav.training.checkpoint import BEST, load_checkpoint
 
     if not cfg.checkpoint:
@@ -90,7 +90,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
         log.info(line)
     probe = make_env(cfg, num_envs=1, device=device)
     try:
-        policy = load_policy(cfg.checkpoint, env=probe, device=device)
+        policy = policy_from_checkpoint(state, env=probe, device=device)
     except ValueError as err:
         raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
     summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint), "training_overrides": inherited})

@@ -15,7 +15,11 @@ def load_policy(checkpoint_path, env=None, device="cpu"):
 
     With ``env``, the observation size and action count are checked against it.
     """
-    state = load_checkpoint(checkpoint_path, device, prefer=BEST)
+    return policy_from_checkpoint(load_checkpoint(checkpoint_path, device, prefer=BEST), env, device)
+
+
+def policy_from_checkpoint(state: dict, env=None, device="cpu"):
+    """The greedy QValueActor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
     cfg = OmegaConf.create(state["config"])
     observation_size = 2 * cfg.env.n_bins + 2
     num_actions = len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities)

@@ -37,6 +37,7 @@ class EpisodeTrace:
     def __init__(self, episodes: int):
         self.episodes = int(episodes)
         self._frames: list[dict[str, np.ndarray]] = []
+        self._stacked: dict[str, np.ndarray] | None = None
         self.static: dict[str, np.ndarray] = {}
         self.lengths = np.zeros(0, dtype=np.int64)
         self._localiser: Localiser | None = None
@@ -79,9 +80,12 @@ class EpisodeTrace:
             if estimated is not None:
                 frame["estimated_landmarks"], frame["estimated_known"] = estimated[0][:k], estimated[1][:k]
         self._frames.append({key: value.detach().cpu().numpy().copy() for key, value in frame.items()})
+        self._stacked = None
 
     def frames(self) -> dict[str, np.ndarray]:
-        return {key: np.stack([frame[key] for frame in self._frames]) for key in self._frames[0]}
+        if self._stacked is None:  # stacked once, shared by episode() and save()
+            self._stacked = {key: np.stack([frame[key] for frame in self._frames]) for key in self._frames[0]}
+        return self._stacked
 
     def episode(self, index: int) -> dict[str, np.ndarray]:
         """Frames 0 .. length of one episode plus its static arrays (no batch dim)."""
