@@ -48,7 +48,7 @@ def test_open_space_no_update_uncertainty_grows_and_estimate_follows_dead_reckon
         pf.update(TensorDict({"odometry": command, "landmark_range": torch.zeros(1, 4),
                               "landmark_bearing": torch.zeros(1, 4), "landmark_visible": torch.zeros(1, 4, dtype=torch.bool)}, [1]))
         dead = unicycle_step(dead, command[:, 0], command[:, 1], DT)
-        out = pf.outputs(None)
+        out = pf.belief(None)
         spreads.append(float(out["pose_uncertainty"]))
         assert torch.equal(pf.log_weights, weights)
         assert float(out["effective_sample_size"]) == pytest.approx(2000, rel=1e-4)
@@ -92,7 +92,7 @@ def test_long_runs_stay_finite(dense):
     for _ in range(2000):
         measured = scene.step()
         pf.update(measured)
-    out = pf.outputs(None)
+    out = pf.belief(None)
     for tensor in (pf.poses, pf.log_weights, pf.landmarks, *out.values()):
         assert bool(torch.isfinite(tensor).all())
 
@@ -128,13 +128,17 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
     assert not pf.landmark_seen[1].any() and bool((pf.poses[1] == 0).all()) and int(pf.slots_used[1]) == 0
 
 
-@pytest.mark.parametrize("association", ["known", "nearest"])
-@pytest.mark.parametrize("resampling", ["systematic", "stratified"])
-def test_matches_the_per_particle_reference_step_by_step(association, resampling):
+@pytest.mark.parametrize("proposal,association,resampling", [
+    ("fastslam1", "known", "systematic"), ("fastslam1", "known", "stratified"),
+    ("fastslam1", "nearest", "systematic"), ("fastslam1", "nearest", "stratified"),
+    ("fastslam2", "known", "systematic"), ("fastslam2", "nearest", "stratified"),
+])
+def test_matches_the_per_particle_reference_step_by_step(proposal, association, resampling):
     landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
     batch, particles = 2, 12
     scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
-    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, resampling=resampling, association=association)
+    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, resampling=resampling, association=association,
+                  proposal=proposal)
     pf = make_filter(batch, particles, len(landmarks), scene.pose.clone(), **kwargs)
     refs = [ReferenceFastSLAM(scene.pose[b].double().numpy(), particles, DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
     gen = torch.Generator().manual_seed(9)
@@ -150,7 +154,9 @@ def test_matches_the_per_particle_reference_step_by_step(association, resampling
             poses = np.array([p.pose for p in ref.particles])
             np.testing.assert_allclose(pf.poses[b].numpy(), poses, atol=1e-4, err_msg=f"poses at step {t}")
             np.testing.assert_allclose(pf.log_weights[b].exp().numpy(), ref.weights(), atol=1e-4, err_msg=f"weights at step {t}")
-            np.testing.assert_allclose(pf.outputs(None)["pose_estimate"][b].numpy(), ref.estimate(), atol=1e-4)
+            out = pf.belief(None)
+            np.testing.assert_allclose(out["pose_estimate"][b].numpy(), ref.estimate(), atol=1e-4)
+            np.testing.assert_allclose(out["pose_covariance"][b].numpy(), ref.covariance(), atol=1e-5, rtol=1e-4)
             def map_slot(slot):
                 return int(pf.slot_of[b, slot]) if association == "known" else slot
 

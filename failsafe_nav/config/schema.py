@@ -120,6 +120,9 @@ class GroundTruthConfig:
 class DeadReckoningConfig:
     _target_: str = "failsafe_nav.localisation.DeadReckoningLocaliser"
     dt: float = "${env.dt}"  # type: ignore[assignment]
+    v_std: float = "${env.motion_noise.v_std}"  # type: ignore[assignment]  # the assumed noise behind pose_covariance
+    w_std: float = "${env.motion_noise.w_std}"  # type: ignore[assignment]
+    motion_noise_scale: float = checked(1.0, non_negative())  # assumed odometry noise relative to v_std, w_std
 
 
 @dataclass
@@ -139,6 +142,8 @@ class ParticleFilterConfig:
     initial_heading_std: float = checked(0.0, non_negative())  # rad
     seed: int = "${seed}"  # type: ignore[assignment]
     compile: bool = False  # torch.compile the update: ~3x faster steps after ~30 s of compilation
+    proposal: str = checked("fastslam1", one_of("fastslam1", "fastslam2"))
+    motion_noise_scale: float = checked(1.0, non_negative())  # assumed odometry noise relative to v_std, w_std
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""The localiser interface: a TorchRL transform that writes ``pose_estimate``."""
+"""The localiser interface: a TorchRL transform that writes ``pose_estimate``, its
+``pose_covariance`` and ``pose_uncertainty``."""
 
 from __future__ import annotations
 
@@ -17,7 +18,10 @@ class NonFiniteInputError(ValueError):
     """NaN or Inf arrived in the localiser's inputs; it is never passed on to the estimate."""
 
 
-def check_finite(tensordict: TensorDictBase, keys, where: str) -> None:
+INPUT_CAUSE = "the simulator or a transform before the localiser produced it"
+
+
+def check_finite(tensordict: TensorDictBase, keys, where: str, cause: str = INPUT_CAUSE) -> None:
     """Raise :class:`NonFiniteInputError` naming the key and the env rows that hold NaN or Inf.
 
     The common case costs one sync: NaN and Inf survive a sum, so only a non-finite total of all
@@ -32,23 +36,35 @@ def check_finite(tensordict: TensorDictBase, keys, where: str) -> None:
             rows = (~finite).reshape(value.shape[0], -1).any(-1).nonzero().squeeze(-1).tolist()
             raise NonFiniteInputError(
                 f"{where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; "
-                "the simulator or a transform before the localiser produced it"
+                f"{cause}"
             )
 
 
-class Localiser(Transform, abc.ABC):
-    """Estimates the robot pose (x m, y m, heading rad) from what the robot senses.
+def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:
+    """sqrt of the trace of the position block of ``covariance`` (B, 3, 3): (B, 1) in m."""
+    trace = covariance[:, 0, 0] + covariance[:, 1, 1]
+    return trace.clamp_min(0).sqrt()[:, None]
 
-    Subclasses implement :meth:`initialise` (re-initialise the given rows at a known start pose)
-    and :meth:`update` (one step from odometry and measurements), and may add outputs via
-    :meth:`extra_specs`. State lives in the module, one row per env; only rows being reset are
-    re-initialised. The map frame is anchored at the start pose, which every robot knows.
+
+class Localiser(Transform, abc.ABC):
+    """Estimates the robot pose (x m, y m, heading rad) and how sure it is, from what the robot senses.
+
+    Subclasses implement :meth:`initialise` (re-initialise the given rows at a known start pose),
+    :meth:`update` (one step from odometry and measurements) and :meth:`outputs` (``pose_estimate``
+    (B, 3) and ``pose_covariance`` (B, 3, 3) of x m, y m, heading rad, plus their extra outputs
+    declared by :meth:`extra_specs`). Every localiser writes ``pose_uncertainty`` (B, 1, m: sqrt of
+    the trace of the position block of the covariance) from that covariance. State lives in the
+    module, one row per env; only rows being reset are re-initialised. The map frame is anchored
+    at the start pose, which every robot knows.
     """
 
     out_key = "pose_estimate"
+    covariance_key = "pose_covariance"
+    uncertainty_key = "pose_uncertainty"
 
     def __init__(self):
-        super().__init__(in_keys=list(MEASUREMENT_KEYS), out_keys=[self.out_key, *self.extra_specs()])
+        super().__init__(in_keys=list(MEASUREMENT_KEYS),
+                         out_keys=[self.out_key, self.covariance_key, self.uncertainty_key, *self.extra_specs()])
 
     def extra_specs(self) -> dict[str, Unbounded]:
         """Extra per-env outputs: key -> spec with the trailing shape (batch dims are added)."""
@@ -74,9 +90,17 @@ class Localiser(Transform, abc.ABC):
         """The localiser's own map, means (B, M, 2) m and known mask (B, M), where it keeps one."""
         return None
 
+    def belief(self, tensordict: TensorDictBase | None) -> dict[str, torch.Tensor]:
+        """:meth:`outputs` plus ``pose_uncertainty`` (B, 1, m) computed from ``pose_covariance``."""
+        outputs = self.outputs(tensordict)
+        outputs[self.uncertainty_key] = position_uncertainty(outputs[self.covariance_key])
+        return outputs
+
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
-        for key, value in self.outputs(tensordict).items():
+        for key, value in self.belief(tensordict).items():
             tensordict.set(key, value)
+        check_finite(tensordict, (self.out_key, self.covariance_key), f"{type(self).__name__} output",
+                     "the localiser's own arithmetic produced it (check its noise settings)")
         return tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -106,6 +130,8 @@ class Localiser(Transform, abc.ABC):
         batch = observation_spec.shape
         device = observation_spec.device
         observation_spec[self.out_key] = Unbounded((*batch, 3), device=device)
+        observation_spec[self.covariance_key] = Unbounded((*batch, 3, 3), device=device)
+        observation_spec[self.uncertainty_key] = Unbounded((*batch, 1), device=device)
         for key, spec in self.extra_specs().items():
             observation_spec[key] = spec.expand(*batch, *spec.shape).to(device)
         return observation_spec

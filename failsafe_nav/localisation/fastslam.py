@@ -159,10 +159,59 @@ def resample_indices(log_weights: torch.Tensor, positions: torch.Tensor) -> torc
 
 
 def weighted_pose(poses: torch.Tensor, log_weights: torch.Tensor):
-    """Weighted mean position, circular weighted mean heading (B, 3), and position spread (B,)
-    = sqrt(trace of the weighted position covariance), in m."""
+    """Weighted mean position and circular weighted mean heading (B, 3), and the weighted
+    covariance (B, 3, 3) of (x, y, heading) about that mean, heading residuals wrapped to [-pi, pi)."""
     w = log_weights.exp()
     xy = (w[..., None] * poses[..., :2]).sum(1)
     heading = torch.atan2((w * torch.sin(poses[..., 2])).sum(1), (w * torch.cos(poses[..., 2])).sum(1))
-    spread = (w * (poses[..., :2] - xy[:, None]).square().sum(-1)).sum(1).clamp_min(0).sqrt()
-    return torch.cat([xy, heading[:, None]], -1), spread
+    mean = torch.cat([xy, heading[:, None]], -1)
+    residual = torch.cat([poses[..., :2] - xy[:, None], wrap_angle(poses[..., 2:] - heading[:, None, None])], -1)
+    covariance = torch.einsum("bp,bpi,bpj->bij", w, residual, residual)
+    return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
+
+
+def pose_jacobian(H):
+    """Jacobian (..., 2, 3) of (range, bearing) w.r.t. the robot pose, from the landmark one ``H``."""
+    h11, h12, h21, h22 = H
+    zero = torch.zeros_like(h11)
+    return torch.stack([torch.stack([-h11, -h12, zero], -1), torch.stack([-h21, -h22, zero - 1], -1)], -2)
+
+
+def proposal_terms(A: torch.Tensor, innovation, S):
+    """One observation's share of the FastSLAM 2.0 proposal in control-noise space.
+
+    ``A`` (..., 2, 2) is d(range, bearing)/d(control noise) = H_pose V; ``S`` (s11, s12, s22) the
+    innovation covariance with the landmark's uncertainty; ``innovation`` (nu_r, nu_b). Returns
+    the information ``A^T S^-1 A`` as (g11, g12, g22), ``A^T S^-1 nu`` (..., 2), ``nu^T S^-1 nu``
+    and ``log det S``, each summed over the observations of a particle by the caller."""
+    s11, s12, s22 = S
+    det = s11 * s22 - s12 * s12
+    i11, i12, i22 = s22 / det, -s12 / det, s11 / det  # S^-1
+    a11, a12, a21, a22 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
+    # columns of S^-1 A
+    b11, b21 = i11 * a11 + i12 * a21, i12 * a11 + i22 * a21
+    b12, b22 = i11 * a12 + i12 * a22, i12 * a12 + i22 * a22
+    g11, g12, g22 = a11 * b11 + a21 * b21, a11 * b12 + a21 * b22, a12 * b12 + a22 * b22
+    n1, n2 = innovation
+    eta = torch.stack([b11 * n1 + b21 * n2, b12 * n1 + b22 * n2], -1)
+    quad = mahalanobis_squared(innovation, S)
+    return torch.stack([g11, g12, g22], -1), eta, quad, torch.log(det)
+
+
+def sample_proposal(information, eta, v_var: float, w_var: float, noise):
+    """Draw control noise from the FastSLAM 2.0 proposal N(C eta, C), ``C = (M^-1 + G)^-1`` with
+    ``M = diag(v_var, w_var)`` and summed information ``G`` (g11, g12, g22) (..., 3): written as
+    ``(I + M G)^-1 M`` so that a zero noise variance needs no inverse. ``noise`` (..., 2) are
+    standard normals. Returns the draw (..., 2), ``eta^T C eta`` and ``log det (I + M G)``."""
+    g11, g12, g22 = information.unbind(-1)
+    det = (1 + v_var * g11) * (1 + w_var * g22) - v_var * w_var * g12 * g12
+    c11 = (1 + w_var * g22) * v_var / det
+    c12 = -g12 * v_var * w_var / det
+    c22 = (1 + v_var * g11) * w_var / det
+    e1, e2 = eta.unbind(-1)
+    mean1, mean2 = c11 * e1 + c12 * e2, c12 * e1 + c22 * e2
+    l11 = c11.clamp_min(0).sqrt()
+    l21 = torch.where(l11 > 0, c12 / l11.clamp_min(1e-30), torch.zeros_like(c12))
+    l22 = (c22 - l21 * l21).clamp_min(0).sqrt()
+    draw = torch.stack([mean1 + l11 * noise[..., 0], mean2 + l21 * noise[..., 0] + l22 * noise[..., 1]], -1)
+    return draw, e1 * mean1 + e2 * mean2, torch.log(det)

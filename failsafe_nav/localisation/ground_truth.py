@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import torch
+
 from failsafe_nav.localisation.base import Localiser
 
 
 class GroundTruthLocaliser(Localiser):
-    """Copies the true ``pose`` into ``pose_estimate`` (what most mapless-navigation work assumes)."""
+    """Copies the true ``pose`` into ``pose_estimate`` (what most mapless-navigation work assumes).
+    Its ``pose_covariance`` is zero: the estimate is exact, so that is the honest uncertainty."""
 
     def __init__(self):
         super().__init__()
@@ -19,4 +22,5 @@ class GroundTruthLocaliser(Localiser):
         pass
 
     def outputs(self, tensordict):
-        return {self.out_key: tensordict.get("pose").clone()}
+        pose = tensordict.get("pose")
+        return {self.out_key: pose.clone(), self.covariance_key: torch.zeros(*pose.shape, 3, dtype=pose.dtype, device=pose.device)}

@@ -1,4 +1,4 @@
-"""Rao-Blackwellized particle filter (FastSLAM 1.0) localiser, vectorised over envs x particles x landmarks."""
+"""Rao-Blackwellized particle filter (FastSLAM 1.0 or 2.0) localiser, vectorised over envs x particles x landmarks."""
 
 from __future__ import annotations
 
@@ -11,25 +11,34 @@ from torchrl.data import Unbounded
 
 from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step
 
 CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
 
 
+PROPOSALS = ("fastslam1", "fastslam2")
+
+
 class ParticleFilterLocaliser(Localiser):
-    """FastSLAM 1.0: ``num_particles`` pose hypotheses per env, each with its own map of
+    """FastSLAM: ``num_particles`` pose hypotheses per env, each with its own map of
     landmark Gaussians (mean in m, 2x2 covariance in m^2) refined by per-landmark EKFs.
 
     Landmarks are not known in advance: each is initialised from its first observation. Data
     association is by landmark slot (``association="known"``) or by maximum likelihood with a
     Mahalanobis gate (``"nearest"``; a new landmark when none passes). Motion samples each
-    particle from ``odometry`` with the filter's assumed noise ``v_std`` (m/s), ``w_std`` (rad/s);
-    weights come from the innovation likelihood (``range_std`` m, ``bearing_std`` rad) of
-    already-known landmarks, so with nothing in range they do not change: the filter coasts on
-    odometry, as the paper describes. Resampling (systematic, stratified or multinomial) when the
-    effective sample size drops below ``resample_threshold * num_particles``.
+    particle from ``odometry`` with the filter's assumed noise ``v_std`` (m/s), ``w_std`` (rad/s),
+    both times ``motion_noise_scale``; weights come from the innovation likelihood (``range_std``
+    m, ``bearing_std`` rad) of already-known landmarks, so with nothing in range they do not
+    change: the filter coasts on odometry, as the paper describes. ``proposal="fastslam2"``
+    draws each particle's control noise from the Gaussian that also includes this step's
+    observations of its known landmarks, linearised at the noise-free motion, and weights it by
+    the joint marginal likelihood of those observations (Montemerlo et al. 2003). Resampling
+    (systematic, stratified or multinomial) when the effective sample size drops below
+    ``resample_threshold * num_particles``.
 
-    Writes ``pose_estimate`` (weighted mean, circular mean heading), ``pose_uncertainty`` (B, 1,
-    m: sqrt of the trace of the weighted position covariance) and ``effective_sample_size`` (B, 1).
+    Writes ``pose_estimate`` (weighted mean, circular mean heading), ``pose_covariance`` (B, 3,
+    3: the weighted particle covariance, heading residuals wrapped about the circular mean) and
+    ``effective_sample_size`` (B, 1).
     State (buffers, batch first): ``poses`` (B, P, 3), ``log_weights`` (B, P) and ``landmarks``
     (B, P, M + 1, 5): per slot the mean (x, y) and covariance (a, b, c) packed together so that
     a resampling or an update moves one tensor; a slot is known iff its variance ``a`` > 0. Views:
@@ -55,13 +64,20 @@ class ParticleFilterLocaliser(Localiser):
         initial_heading_std: float = 0.0,
         seed: int = 0,
         compile: bool = False,
+        proposal: str = "fastslam1",
+        motion_noise_scale: float = 1.0,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
             raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
+        if proposal not in PROPOSALS:
+            raise ValueError(f"proposal must be one of {', '.join(PROPOSALS)}, got {proposal!r}")
+        if motion_noise_scale < 0:
+            raise ValueError(f"motion_noise_scale must be >= 0, got {motion_noise_scale}")
         fs.resampling_positions(resampling, torch.zeros(1, 1))  # fail early on a bad scheme name
         self.num_particles, self.dt = int(num_particles), float(dt)
-        self.v_std, self.w_std = float(v_std), float(w_std)
+        self.proposal = proposal
+        self.v_std, self.w_std = float(v_std) * motion_noise_scale, float(w_std) * motion_noise_scale
         self.range_var, self.bearing_var = float(range_std) ** 2, float(bearing_std) ** 2
         self.resample_threshold, self.resampling, self.association = float(resample_threshold), resampling, association
         self.max_landmarks = int(max_landmarks)
@@ -85,7 +101,7 @@ class ParticleFilterLocaliser(Localiser):
             self.rng.manual_seed(self.seed)
 
     def extra_specs(self):
-        return {"pose_uncertainty": Unbounded((1,)), "effective_sample_size": Unbounded((1,))}
+        return {"effective_sample_size": Unbounded((1,))}
 
     # -- state -----------------------------------------------------------------------------
     def _initialised(self, batch: int) -> bool:
@@ -145,34 +161,54 @@ class ParticleFilterLocaliser(Localiser):
     def step(self, odometry, rng, bearing, visible, noise, uniforms) -> None:
         """One deterministic filter step given its random draws: motion ``noise`` (B, P, 2)
         standard normals and resampling ``uniforms`` (B, P) in [0, 1)."""
-        self.poses = fs.sample_motion(self.poses, odometry, noise, self.v_std, self.w_std, self.dt)
-        gained = self.measurement_update(rng, bearing, visible)
+        if self.proposal == "fastslam1":
+            self.poses = fs.sample_motion(self.poses, odometry, noise, self.v_std, self.w_std, self.dt)
+            gained = self.measurement_update(rng, bearing, visible)
+        else:
+            gained = self.fastslam2_update(odometry, rng, bearing, visible, noise)
         self.log_weights = fs.normalise_log_weights(self.log_weights + gained)
         self.resample(uniforms)
+
+    def _observations(self, rng, bearing, visible):
+        """The flat list of the batch's N observations (env-major, slot order within an env):
+        env (N,), slot (N,), range and bearing (N, 1), and each one's first sibling in its env."""
+        env, slot = visible.nonzero(as_tuple=True)
+        return env, slot, rng[env, slot][:, None], bearing[env, slot][:, None], torch.searchsorted(env, env)
+
+    def _targets(self, env, slot, poses, z_r, z_b, first_of_env):
+        """Map slots (N, P) the observations go to, their validity, and the log-likelihood that a
+        new landmark adds to its particle's weight (nearest association only, else None)."""
+        p = self.num_particles
+        if self.association == "known":
+            target = self._map_slots(env, slot, first_of_env)[:, None].expand(-1, p)
+            return target, torch.ones_like(target, dtype=torch.bool), None
+        target, valid = self._associate(env, poses, z_r, z_b, first_of_env)
+        new_loglik = -0.5 * CHI2_2DOF_99 - 0.5 * math.log(self.range_var * self.bearing_var) - math.log(2 * math.pi)
+        return target, valid, new_loglik
 
     def measurement_update(self, rng: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
         """Update the maps with this scan; return each particle's log-likelihood gain (B, P).
 
-        Works on the flat list of the N observations of the whole batch (env-major, slot order
-        within an env), so the cost is N x P whatever the spread of landmark counts over envs.
+        Works on the flat list of the N observations of the whole batch, so the cost is N x P
+        whatever the spread of landmark counts over envs.
         """
         batch, p = self.poses.shape[:2]
-        env, slot = visible.nonzero(as_tuple=True)  # (N,)
         gained = torch.zeros(batch, p, device=self.poses.device)
+        env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
         if len(env) == 0:
             return gained
-        z_r, z_b = rng[env, slot][:, None], bearing[env, slot][:, None]  # (N, 1)
         poses = self.poses[env]  # (N, P, 3)
-        particle = torch.arange(p, device=env.device)[None, :]
-        first_of_env = torch.searchsorted(env, env)  # index of each observation's first sibling
-        if self.association == "known":
-            target = self._map_slots(env, slot, first_of_env)[:, None].expand(-1, p)
-            valid = torch.ones_like(target, dtype=torch.bool)
-            new_loglik = None
-        else:
-            target, valid = self._associate(env, poses, z_r, z_b, first_of_env)
-            new_loglik = -0.5 * CHI2_2DOF_99 - 0.5 * math.log(self.range_var * self.bearing_var) - math.log(2 * math.pi)
+        target, valid, new_loglik = self._targets(env, slot, poses, z_r, z_b, first_of_env)
+        contribution, new = self._update_maps(env, target, valid, poses, z_r, z_b)
+        if new_loglik is not None:
+            contribution = contribution + torch.where(new, new_loglik, 0.0)
+        return gained.index_add_(0, env, contribution)
 
+    def _update_maps(self, env, target, valid, poses, z_r, z_b):
+        """EKF-update (or initialise) the targeted landmarks of every particle from ``poses``
+        (N, P, 3); returns the innovation log-likelihoods (N, P) and the new-landmark mask."""
+        p = self.num_particles
+        particle = torch.arange(p, device=env.device)[None, :]
         # flat row index of (env, particle, slot) in the (B * P * (M + 1), 5) view of the maps
         rows = ((env[:, None] * p + particle) * (self.num_slots + 1) + target).reshape(-1)
         flat = self.landmarks.view(-1, 5)
@@ -180,9 +216,47 @@ class ParticleFilterLocaliser(Localiser):
         merged, contribution, new = self._landmark_update(poses, stored, z_r, z_b, valid, self.range_var, self.bearing_var)
         flat.index_copy_(0, rows, merged.reshape(-1, 5))
         self.landmarks[..., -1, :] = 0.0
-        if new_loglik is not None:
-            contribution = contribution + torch.where(new, new_loglik, 0.0)
-        return gained.index_add_(0, env, contribution)
+        return contribution, new
+
+    def fastslam2_update(self, odometry, rng, bearing, visible, noise) -> torch.Tensor:
+        """FastSLAM 2.0: move every particle by control noise drawn from the proposal that includes
+        this step's observations of its known landmarks, then update its map; return each
+        particle's log weight gain (B, P): the joint marginal likelihood of those observations
+        (and, with nearest association, the new-landmark term)."""
+        batch, p = self.poses.shape[:2]
+        v, w = odometry[:, None, 0].expand(batch, p), odometry[:, None, 1].expand(batch, p)
+        predicted = unicycle_step(self.poses, v, w, self.dt)
+        _, V = unicycle_jacobians(self.poses, v, w, self.dt)  # (B, P, 3, 2)
+        information = torch.zeros(batch, p, 3, device=self.poses.device)
+        eta = torch.zeros(batch, p, 2, device=self.poses.device)
+        quad = torch.zeros(batch, p, device=self.poses.device)
+        log_det = torch.zeros(batch, p, device=self.poses.device)
+        count = torch.zeros(batch, p, device=self.poses.device)
+        env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
+        if len(env):
+            target, valid, new_loglik = self._targets(env, slot, predicted[env], z_r, z_b, first_of_env)
+            particle = torch.arange(p, device=env.device)[None, :]
+            stored = self.landmarks[env[:, None], particle, target]  # (N, P, 5)
+            known = valid & (stored[..., 2] > 0)
+            r_hat, b_hat, H = fs.predict_measurement(predicted[env], stored[..., :2])
+            S, _ = fs.innovation_covariance(H, stored[..., 2:], self.range_var, self.bearing_var)
+            innovation = (z_r - r_hat, fs.wrap_angle(z_b - b_hat))
+            A = fs.pose_jacobian(H) @ V[env]  # (N, P, 2, 2)
+            g, e, q, d = fs.proposal_terms(A, innovation, S)
+            mask = known.to(g.dtype)
+            information.index_add_(0, env, g * mask[..., None])
+            eta.index_add_(0, env, e * mask[..., None])
+            quad.index_add_(0, env, torch.where(known, q, 0.0))
+            log_det.index_add_(0, env, torch.where(known, d, 0.0))
+            count.index_add_(0, env, mask)
+        draw, explained, log_det_proposal = fs.sample_proposal(information, eta, self.v_std**2, self.w_std**2, noise)
+        self.poses = unicycle_step(self.poses, v + draw[..., 0], w + draw[..., 1], self.dt)
+        gained = -0.5 * (quad - explained) - 0.5 * (log_det + log_det_proposal) - count * math.log(2 * math.pi)
+        if len(env):
+            _, new = self._update_maps(env, target, valid, self.poses[env], z_r, z_b)
+            if new_loglik is not None:
+                gained = gained.index_add_(0, env, torch.where(new, new_loglik, 0.0))
+        return gained
 
     def _landmark_update(self, *args):
         """:func:`fastslam.landmark_update`, compiled when ``compile`` is set; if compilation fails
@@ -270,10 +344,10 @@ class ParticleFilterLocaliser(Localiser):
 
     # -- outputs -------------------------------------------------------------------------------
     def outputs(self, tensordict):
-        estimate, spread = fs.weighted_pose(self.poses, self.log_weights)
+        estimate, covariance = fs.weighted_pose(self.poses, self.log_weights)
         return {
             self.out_key: estimate,
-            "pose_uncertainty": spread[:, None],
+            self.covariance_key: covariance,
             "effective_sample_size": fs.effective_sample_size(self.log_weights)[:, None],
         }
 

@@ -1,4 +1,4 @@
-"""A plain per-particle FastSLAM 1.0: loops, NumPy, one landmark at a time.
+"""A plain per-particle FastSLAM (1.0 and 2.0): loops, NumPy, one landmark at a time.
 
 Only for checking :class:`ParticleFilterLocaliser` step by step (tests) and measuring it
 (benchmark): given the same random draws both must agree to 1e-4. Never used in training.
@@ -40,11 +40,28 @@ class ReferenceParticle:
         self.landmarks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
+def _control_jacobian(pose, v, w, dt, step=1e-6):
+    """d pose / d (v, w) by central differences: independent of the closed form under test."""
+    columns = []
+    for dv, dw in ((step, 0.0), (0.0, step)):
+        ahead, behind = _move(pose, v + dv, w + dw, dt), _move(pose, v - dv, w - dw, dt)
+        delta = ahead - behind
+        delta[2] = _wrap(delta[2])
+        columns.append(delta / (2 * step))
+    return np.stack(columns, 1)
+
+
+def _gaussian_log_pdf(residual, covariance):
+    _, log_det = np.linalg.slogdet(covariance)
+    return float(-0.5 * residual @ np.linalg.solve(covariance, residual) - 0.5 * log_det - 0.5 * len(residual) * math.log(2 * math.pi))
+
+
 class ReferenceFastSLAM:
-    """FastSLAM 1.0 for one env, particle by particle."""
+    """FastSLAM 1.0 or 2.0 (``proposal``) for one env, particle by particle."""
 
     def __init__(self, start_pose, num_particles, dt, v_std, w_std, range_std, bearing_std,
-                 resample_threshold=0.5, resampling="systematic", association="known", max_landmarks=64):
+                 resample_threshold=0.5, resampling="systematic", association="known", max_landmarks=64,
+                 proposal="fastslam1"):
         self.particles = [ReferenceParticle(start_pose) for _ in range(num_particles)]
         for p in self.particles:
             p.log_weight = -math.log(num_particles)
@@ -52,15 +69,19 @@ class ReferenceFastSLAM:
         self.R = np.diag([range_std**2, bearing_std**2])
         self.threshold, self.resampling, self.association = resample_threshold, resampling, association
         self.max_landmarks = max_landmarks
+        self.proposal = proposal
 
     def step(self, odometry, ranges, bearings, visible, noise, uniforms):
         """``noise`` (P, 2) standard normals for the motion, ``uniforms`` (P,) for resampling."""
         observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
         for i, p in enumerate(self.particles):
-            v = odometry[0] + self.v_std * noise[i][0]
-            w = odometry[1] + self.w_std * noise[i][1]
-            p.pose = _move(p.pose, v, w, self.dt)
-            targets = self._associate(p, observations)
+            if self.proposal == "fastslam2":
+                targets = self._fastslam2_move(p, odometry, observations, noise[i])
+            else:
+                v = odometry[0] + self.v_std * noise[i][0]
+                w = odometry[1] + self.w_std * noise[i][1]
+                p.pose = _move(p.pose, v, w, self.dt)
+                targets = self._associate(p, p.pose, observations)
             for (slot, z_r, z_b), (target, is_new) in zip(observations, targets):
                 if target is None:
                     continue
@@ -69,12 +90,47 @@ class ReferenceFastSLAM:
                     if self.association == "nearest":
                         p.log_weight += -0.5 * GATE - 0.5 * math.log(self.R[0, 0] * self.R[1, 1]) - math.log(2 * math.pi)
                 else:
-                    p.log_weight += self._ekf(p, target, z_r, z_b)
+                    loglik = self._ekf(p, target, z_r, z_b)
+                    if self.proposal == "fastslam1":
+                        p.log_weight += loglik
         self._normalise()
         if self.effective_sample_size() < self.threshold * len(self.particles):
             self._resample(uniforms)
 
-    def _associate(self, particle, observations):
+    def _fastslam2_move(self, particle, odometry, observations, noise):
+        """Sample the pose from N(mu, C) over the control noise, C = (M^-1 + A^T Q^-1 A)^-1, with
+        every observation of a known landmark stacked (dense matrices), and add the log of their
+        joint marginal N(z; z_hat, A M A^T + Q) to the weight. Returns the association."""
+        v, w = odometry
+        predicted = _move(particle.pose, v, w, self.dt)
+        targets = self._associate(particle, predicted, observations)
+        V = _control_jacobian(particle.pose, v, w, self.dt)
+        rows, residuals, blocks = [], [], []
+        for (_, z_r, z_b), (target, is_new) in zip(observations, targets):
+            if target is None or is_new:
+                continue
+            mean, cov = particle.landmarks[target]
+            z_hat, H_landmark = _predict(predicted, mean)
+            H_pose = np.hstack([-H_landmark, np.array([[0.0], [-1.0]])])
+            rows.append(H_pose @ V)
+            residuals.append([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
+            blocks.append(H_landmark @ cov @ H_landmark.T + self.R)
+        M = np.diag([self.v_std**2, self.w_std**2])
+        if rows:
+            A, r = np.vstack(rows), np.concatenate(residuals)
+            Q = np.zeros((len(r), len(r)))
+            for k, block in enumerate(blocks):
+                Q[2 * k:2 * k + 2, 2 * k:2 * k + 2] = block
+            C = np.linalg.inv(np.linalg.inv(M) + A.T @ np.linalg.solve(Q, A))
+            mu = C @ A.T @ np.linalg.solve(Q, r)
+            particle.log_weight += _gaussian_log_pdf(r, A @ M @ A.T + Q)
+        else:
+            C, mu = M, np.zeros(2)
+        draw = mu + np.linalg.cholesky(C) @ np.asarray(noise, dtype=np.float64)
+        particle.pose = _move(particle.pose, v + draw[0], w + draw[1], self.dt)
+        return targets
+
+    def _associate(self, particle, pose, observations):
         if self.association == "known":
             return [(slot, slot not in particle.landmarks) for slot, _, _ in observations]
         known = dict(particle.landmarks)
@@ -83,7 +139,7 @@ class ReferenceFastSLAM:
         for _, z_r, z_b in observations:
             best, best_slot = math.inf, None
             for slot, (mean, cov) in known.items():
-                z_hat, H = _predict(particle.pose, mean)
+                z_hat, H = _predict(pose, mean)
                 S = H @ cov @ H.T + self.R
                 nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
                 d = float(nu @ np.linalg.solve(S, nu))
@@ -152,3 +208,10 @@ class ReferenceFastSLAM:
         xy = (w[:, None] * poses[:, :2]).sum(0)
         heading = math.atan2(float((w * np.sin(poses[:, 2])).sum()), float((w * np.cos(poses[:, 2])).sum()))
         return np.array([xy[0], xy[1], heading])
+
+    def covariance(self):
+        """Weighted covariance of (x, y, heading) about :meth:`estimate`, heading residuals wrapped."""
+        w = self.weights()
+        mean = self.estimate()
+        residuals = np.array([[p.pose[0] - mean[0], p.pose[1] - mean[1], _wrap(p.pose[2] - mean[2])] for p in self.particles])
+        return (w[:, None, None] * residuals[:, :, None] * residuals[:, None, :]).sum(0)

@@ -28,3 +28,36 @@ def unicycle_step(pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: floa
     y = pose[..., 1] + chord * torch.sin(mid_heading)
     heading = wrap_angle(pose[..., 2] + turn)
     return torch.stack((x, y, heading), dim=-1)
+
+
+def _sinc_and_slope(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """sin(u) / u and its derivative (u cos u - sin u) / u^2, with the series near u = 0."""
+    small = u.abs() < 1e-3
+    safe = torch.where(small, torch.ones_like(u), u)
+    sinc = torch.where(small, 1 - u * u / 6, torch.sin(safe) / safe)
+    slope = torch.where(small, -u / 3, (safe * torch.cos(safe) - torch.sin(safe)) / (safe * safe))
+    return sinc, slope
+
+
+def unicycle_jacobians(pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Jacobians of :func:`unicycle_step` at ``pose`` (..., 3), ``v`` (m/s), ``w`` (rad/s) (...):
+    ``G`` (..., 3, 3) with respect to the pose and ``V`` (..., 3, 2) with respect to (v, w)."""
+    half_turn = 0.5 * w * dt
+    mid_heading = pose[..., 2] + half_turn
+    sinc, slope = _sinc_and_slope(half_turn)
+    chord = v * dt * sinc
+    cos, sin = torch.cos(mid_heading), torch.sin(mid_heading)
+    zero, one = torch.zeros_like(chord), torch.ones_like(chord)
+    G = torch.stack([
+        torch.stack([one, zero, -chord * sin], -1),
+        torch.stack([zero, one, chord * cos], -1),
+        torch.stack([zero, zero, one], -1),
+    ], -2)
+    dchord_dv = dt * sinc
+    dchord_dw = v * dt * slope * 0.5 * dt
+    V = torch.stack([
+        torch.stack([dchord_dv * cos, dchord_dw * cos - chord * sin * 0.5 * dt], -1),
+        torch.stack([dchord_dv * sin, dchord_dw * sin + chord * cos * 0.5 * dt], -1),
+        torch.stack([zero, zero + dt], -1),
+    ], -2)
+    return G, V
