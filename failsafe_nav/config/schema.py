@@ -147,6 +147,20 @@ class ParticleFilterConfig:
 
 
 @dataclass
+class EKFSLAMConfig:
+    _target_: str = "failsafe_nav.localisation.EKFSLAMLocaliser"
+    dt: float = "${env.dt}"  # type: ignore[assignment]
+    v_std: float = "${env.motion_noise.v_std}"  # type: ignore[assignment]  # the filter's assumed noise
+    w_std: float = "${env.motion_noise.w_std}"  # type: ignore[assignment]
+    range_std: float = "${env.sensor_noise.range_std}"  # type: ignore[assignment]
+    bearing_std: float = "${env.sensor_noise.bearing_std}"  # type: ignore[assignment]
+    association: str = checked("known", one_of("known", "nearest"))
+    max_landmarks: int = checked(0, at_least(0))  # map slots per env; 0 = the env's landmark slots
+    motion_noise_scale: float = checked(1.0, non_negative())  # assumed odometry noise relative to v_std, w_std
+    dtype: str = checked("float64", one_of("float32", "float64"))  # of the filter's state
+
+
+@dataclass
 class RewardConfig:
     _target_: str = "failsafe_nav.transforms.FailsafeReward"
     r_lost: float = -300.0
@@ -250,7 +264,10 @@ SCHEMAS = {
         "scatter": ScatterMapConfig, "clusters": ClustersMapConfig, "perimeter": PerimeterMapConfig,
         "corridor": CorridorMapConfig, "mixed": MixedMapConfig, "file": FileMapConfig,
     },
-    "localiser": {"ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig, "particle_filter": ParticleFilterConfig},
+    "localiser": {
+        "ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig,
+        "particle_filter": ParticleFilterConfig, "ekf_slam": EKFSLAMConfig,
+    },
     "reward": {"failsafe": RewardConfig},
     "agent": {"dqn": DQNConfig},
     "train": {"default": TrainConfig},

@@ -170,32 +170,42 @@ def weighted_pose(poses: torch.Tensor, log_weights: torch.Tensor):
     return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
 
 
-def pose_jacobian(H):
+def pose_jacobian(H) -> torch.Tensor:
     """Jacobian (..., 2, 3) of (range, bearing) w.r.t. the robot pose, from the landmark one ``H``."""
     h11, h12, h21, h22 = H
     zero = torch.zeros_like(h11)
     return torch.stack([torch.stack([-h11, -h12, zero], -1), torch.stack([-h21, -h22, zero - 1], -1)], -2)
 
 
-def proposal_terms(A: torch.Tensor, innovation, S):
+def noise_jacobian(H, V, dt: float):
+    """d(range, bearing) / d(control noise) = H_pose V as (a11, a12, a21, a22), from the landmark
+    Jacobian ``H`` (h11, h12, h21, h22) and the position rows of d pose / d(v, w) ``V``
+    (v11, v12, v21, v22); the heading row of ``V`` is (0, ``dt``)."""
+    h11, h12, h21, h22 = H
+    v11, v12, v21, v22 = V
+    return (-(h11 * v11 + h12 * v21), -(h11 * v12 + h12 * v22), -(h21 * v11 + h22 * v21), -(h21 * v12 + h22 * v22) - dt)
+
+
+def proposal_terms(A, innovation, S) -> torch.Tensor:
     """One observation's share of the FastSLAM 2.0 proposal in control-noise space.
 
-    ``A`` (..., 2, 2) is d(range, bearing)/d(control noise) = H_pose V; ``S`` (s11, s12, s22) the
+    ``A`` (a11, a12, a21, a22) is d(range, bearing)/d(control noise); ``S`` (s11, s12, s22) the
     innovation covariance with the landmark's uncertainty; ``innovation`` (nu_r, nu_b). Returns
-    the information ``A^T S^-1 A`` as (g11, g12, g22), ``A^T S^-1 nu`` (..., 2), ``nu^T S^-1 nu``
-    and ``log det S``, each summed over the observations of a particle by the caller."""
+    (..., 7): the information ``A^T S^-1 A`` as (g11, g12, g22), ``A^T S^-1 nu`` (2),
+    ``nu^T S^-1 nu`` and ``log det S``, to be summed over the observations of a particle."""
     s11, s12, s22 = S
     det = s11 * s22 - s12 * s12
     i11, i12, i22 = s22 / det, -s12 / det, s11 / det  # S^-1
-    a11, a12, a21, a22 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
+    a11, a12, a21, a22 = A
     # columns of S^-1 A
     b11, b21 = i11 * a11 + i12 * a21, i12 * a11 + i22 * a21
     b12, b22 = i11 * a12 + i12 * a22, i12 * a12 + i22 * a22
-    g11, g12, g22 = a11 * b11 + a21 * b21, a11 * b12 + a21 * b22, a12 * b12 + a22 * b22
     n1, n2 = innovation
-    eta = torch.stack([b11 * n1 + b21 * n2, b12 * n1 + b22 * n2], -1)
-    quad = mahalanobis_squared(innovation, S)
-    return torch.stack([g11, g12, g22], -1), eta, quad, torch.log(det)
+    quad = (i11 * n1 + 2 * i12 * n2) * n1 + i22 * n2 * n2
+    return torch.stack([
+        a11 * b11 + a21 * b21, a11 * b12 + a21 * b22, a12 * b12 + a22 * b22,
+        b11 * n1 + b21 * n2, b12 * n1 + b22 * n2, quad, torch.log(det),
+    ], -1)
 
 
 def sample_proposal(information, eta, v_var: float, w_var: float, noise):

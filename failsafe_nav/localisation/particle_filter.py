@@ -11,7 +11,7 @@ from torchrl.data import Unbounded
 
 from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.base import Localiser
-from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step
+from failsafe_nav.sim.kinematics import control_jacobian_entries, unicycle_step
 
 CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
 
@@ -226,12 +226,8 @@ class ParticleFilterLocaliser(Localiser):
         batch, p = self.poses.shape[:2]
         v, w = odometry[:, None, 0].expand(batch, p), odometry[:, None, 1].expand(batch, p)
         predicted = unicycle_step(self.poses, v, w, self.dt)
-        _, V = unicycle_jacobians(self.poses, v, w, self.dt)  # (B, P, 3, 2)
-        information = torch.zeros(batch, p, 3, device=self.poses.device)
-        eta = torch.zeros(batch, p, 2, device=self.poses.device)
-        quad = torch.zeros(batch, p, device=self.poses.device)
-        log_det = torch.zeros(batch, p, device=self.poses.device)
-        count = torch.zeros(batch, p, device=self.poses.device)
+        # per particle, summed over its known observations: information (3), eta (2), quad, log det S, count
+        terms = torch.zeros(batch, p, 8, device=self.poses.device)
         env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
         if len(env):
             target, valid, new_loglik = self._targets(env, slot, predicted[env], z_r, z_b, first_of_env)
@@ -241,17 +237,14 @@ class ParticleFilterLocaliser(Localiser):
             r_hat, b_hat, H = fs.predict_measurement(predicted[env], stored[..., :2])
             S, _ = fs.innovation_covariance(H, stored[..., 2:], self.range_var, self.bearing_var)
             innovation = (z_r - r_hat, fs.wrap_angle(z_b - b_hat))
-            A = fs.pose_jacobian(H) @ V[env]  # (N, P, 2, 2)
-            g, e, q, d = fs.proposal_terms(A, innovation, S)
-            mask = known.to(g.dtype)
-            information.index_add_(0, env, g * mask[..., None])
-            eta.index_add_(0, env, e * mask[..., None])
-            quad.index_add_(0, env, torch.where(known, q, 0.0))
-            log_det.index_add_(0, env, torch.where(known, d, 0.0))
-            count.index_add_(0, env, mask)
+            V, _, _, _ = control_jacobian_entries(self.poses, v, w, self.dt)
+            A = fs.noise_jacobian(H, tuple(entry[env] for entry in V), self.dt)
+            share = torch.cat([fs.proposal_terms(A, innovation, S), torch.ones_like(z_r.expand_as(r_hat))[..., None]], -1)
+            terms.index_add_(0, env, torch.where(known[..., None], share, 0.0))
+        information, eta, quad, log_det, count = terms.split([3, 2, 1, 1, 1], -1)
         draw, explained, log_det_proposal = fs.sample_proposal(information, eta, self.v_std**2, self.w_std**2, noise)
         self.poses = unicycle_step(self.poses, v + draw[..., 0], w + draw[..., 1], self.dt)
-        gained = -0.5 * (quad - explained) - 0.5 * (log_det + log_det_proposal) - count * math.log(2 * math.pi)
+        gained = -0.5 * (quad[..., 0] - explained) - 0.5 * (log_det[..., 0] + log_det_proposal) - count[..., 0] * math.log(2 * math.pi)
         if len(env):
             _, new = self._update_maps(env, target, valid, self.poses[env], z_r, z_b)
             if new_loglik is not None:

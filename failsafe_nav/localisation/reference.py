@@ -1,7 +1,9 @@
-"""A plain per-particle FastSLAM (1.0 and 2.0): loops, NumPy, one landmark at a time.
+"""Plain references: a per-particle FastSLAM (1.0 and 2.0) and a per-env dense EKF-SLAM, in
+loops and NumPy, one landmark at a time.
 
-Only for checking :class:`ParticleFilterLocaliser` step by step (tests) and measuring it
-(benchmark): given the same random draws both must agree to 1e-4. Never used in training.
+Only for checking :class:`ParticleFilterLocaliser` and :class:`EKFSLAMLocaliser` step by step
+(tests) and measuring them (benchmark): given the same inputs (and random draws) they must agree
+to 1e-4. Never used in training.
 """
 
 from __future__ import annotations
@@ -215,3 +217,119 @@ class ReferenceFastSLAM:
         mean = self.estimate()
         residuals = np.array([[p.pose[0] - mean[0], p.pose[1] - mean[1], _wrap(p.pose[2] - mean[2])] for p in self.particles])
         return (w[:, None, None] * residuals[:, :, None] * residuals[:, None, :]).sum(0)
+
+
+def _pose_jacobian(pose, v, w, dt, step=1e-6):
+    """d pose' / d pose of one unicycle step by central differences."""
+    columns = []
+    for i in range(3):
+        delta = np.zeros(3)
+        delta[i] = step
+        diff = _move(pose + delta, v, w, dt) - _move(pose - delta, v, w, dt)
+        diff[2] = _wrap(diff[2])
+        columns.append(diff / (2 * step))
+    return np.stack(columns, 1)
+
+
+class ReferenceEKFSLAM:
+    """EKF-SLAM for one env with dense matrices: predict, associate, one stacked correction in
+    Joseph form, then new landmarks appended one at a time. Map slots are allocated on first
+    sight (known association: in env-slot order of the scan)."""
+
+    def __init__(self, start_pose, dt, v_std, w_std, range_std, bearing_std, association="known", max_landmarks=64):
+        self.mean = np.array(start_pose, dtype=np.float64)
+        self.cov = np.zeros((3, 3))
+        self.dt, self.M = dt, np.diag([v_std**2, w_std**2])
+        self.R = np.diag([range_std**2, bearing_std**2])
+        self.association, self.max_landmarks = association, max_landmarks
+        self.slot_of: dict[int, int] = {}
+
+    @property
+    def landmarks(self) -> int:
+        return (len(self.mean) - 3) // 2
+
+    def step(self, odometry, ranges, bearings, visible):
+        v, w = odometry
+        G = np.eye(len(self.mean))
+        G[:3, :3] = _pose_jacobian(self.mean[:3], v, w, self.dt)
+        V = np.zeros((len(self.mean), 2))
+        V[:3] = _control_jacobian(self.mean[:3], v, w, self.dt)
+        self.mean[:3] = _move(self.mean[:3], v, w, self.dt)
+        self.cov = G @ self.cov @ G.T + V @ self.M @ V.T
+        observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
+        known, new = self._associate(observations)
+        self._correct(known)
+        for z_r, z_b in new:
+            self._add(z_r, z_b)
+
+    def _observation(self, slot):
+        """Predicted (range, bearing) of map ``slot`` and the dense Jacobian (2, n)."""
+        mean = self.mean[3 + 2 * slot: 5 + 2 * slot]
+        z_hat, H_landmark = _predict(self.mean[:3], mean)
+        H = np.zeros((2, len(self.mean)))
+        H[:, :2] = -H_landmark
+        H[1, 2] = -1.0
+        H[:, 3 + 2 * slot: 5 + 2 * slot] = H_landmark
+        return z_hat, H
+
+    def _associate(self, observations):
+        known, new = [], []
+        used = self.landmarks
+        for env_slot, z_r, z_b in observations:
+            if self.association == "known":
+                if env_slot in self.slot_of:
+                    known.append((self.slot_of[env_slot], z_r, z_b))
+                elif used < self.max_landmarks:
+                    self.slot_of[env_slot] = used
+                    used += 1
+                    new.append((z_r, z_b))
+                continue
+            best, best_slot = math.inf, None
+            for slot in range(self.landmarks):
+                z_hat, H = self._observation(slot)
+                S = H @ self.cov @ H.T + self.R
+                nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
+                d = float(nu @ np.linalg.solve(S, nu))
+                if d < best:
+                    best, best_slot = d, slot
+            if best < GATE:
+                known.append((best_slot, z_r, z_b))
+            elif used < self.max_landmarks:
+                used += 1
+                new.append((z_r, z_b))
+        return known, new
+
+    def _correct(self, known):
+        if not known:
+            return
+        rows, residuals = [], []
+        for slot, z_r, z_b in known:
+            z_hat, H = self._observation(slot)
+            rows.append(H)
+            residuals.append([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
+        H, nu = np.vstack(rows), np.concatenate(residuals)
+        R = np.kron(np.eye(len(known)), self.R)
+        S = H @ self.cov @ H.T + R
+        K = self.cov @ H.T @ np.linalg.inv(S)
+        self.mean = self.mean + K @ nu
+        self.mean[2] = _wrap(self.mean[2])
+        I_KH = np.eye(len(self.mean)) - K @ H
+        self.cov = I_KH @ self.cov @ I_KH.T + K @ R @ K.T
+
+    def _add(self, z_r, z_b):
+        x, y, th = self.mean[:3]
+        angle = th + z_b
+        c, s = math.cos(angle), math.sin(angle)
+        r = max(z_r, 1e-3)
+        G_pose = np.array([[1.0, 0.0, -z_r * s], [0.0, 1.0, z_r * c]])
+        G_z = np.array([[c, -r * s], [s, r * c]])
+        cross = G_pose @ self.cov[:3, :]
+        block = G_pose @ self.cov[:3, :3] @ G_pose.T + G_z @ self.R @ G_z.T
+        n = len(self.mean)
+        cov = np.zeros((n + 2, n + 2))
+        cov[:n, :n] = self.cov
+        cov[n:, :n] = cross
+        cov[:n, n:] = cross.T
+        cov[n:, n:] = block
+        self.cov = cov
+        self.mean = np.concatenate([self.mean, [x + z_r * c, y + z_r * s]])

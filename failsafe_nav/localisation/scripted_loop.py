@@ -56,24 +56,29 @@ class LoopErrors:
     particle_filter: float  # mean position error (m) over every step and robot
     dead_reckoning: float
     particle_filter_max: float
+    ekf_slam: float
 
 
 def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, seed: int = 1) -> LoopErrors:
-    """Mean position error of the particle filter and of dead reckoning on the same loops."""
-    from failsafe_nav.localisation.particle_filter import ParticleFilterLocaliser
+    """Mean position error of the particle filter, EKF-SLAM and dead reckoning on the same loops."""
+    from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
 
     landmarks = loop_landmarks()
     scene = LoopScene(batch, landmarks, seed=seed)
-    pf = ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed)
-    pf.initialise(torch.arange(batch), scene.pose.clone(), TensorDict({"landmark_range": torch.zeros(batch, len(landmarks))}, [batch]))
-    dead = scene.pose.clone()
-    pf_error, dr_error = [], []
+    localisers = {
+        "particle_filter": ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed),
+        "ekf_slam": EKFSLAMLocaliser(dt=scene.dt),
+        "dead_reckoning": DeadReckoningLocaliser(dt=scene.dt),
+    }
+    empty = TensorDict({"landmark_range": torch.zeros(batch, len(landmarks))}, [batch])
+    for localiser in localisers.values():
+        localiser.initialise(torch.arange(batch), scene.pose.clone(), empty)
+    errors = {name: [] for name in localisers}
     for _ in range(steps):
         measured = scene.step()
-        pf.update(measured)
-        odometry = measured["odometry"]
-        dead = unicycle_step(dead, odometry[:, 0], odometry[:, 1], scene.dt)
-        pf_error.append((pf.outputs(measured)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
-        dr_error.append((dead[:, :2] - scene.pose[:, :2]).norm(dim=-1))
-    pf_all = torch.stack(pf_error)
-    return LoopErrors(float(pf_all.mean()), float(torch.stack(dr_error).mean()), float(pf_all.max()))
+        for name, localiser in localisers.items():
+            localiser.update(measured)
+            errors[name].append((localiser.outputs(measured)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
+    stacked = {name: torch.stack(value) for name, value in errors.items()}
+    return LoopErrors(float(stacked["particle_filter"].mean()), float(stacked["dead_reckoning"].mean()),
+                      float(stacked["particle_filter"].max()), float(stacked["ekf_slam"].mean()))

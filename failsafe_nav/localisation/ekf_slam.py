@@ -1,0 +1,340 @@
+"""EKF-SLAM localiser: one Gaussian over (pose, landmark map) per env, batched over envs.
+
+Per env the state is (x, y, heading, m_1x, m_1y, ..., m_Mx, m_My) with its full covariance. A
+step predicts with the unicycle model, associates this scan with the known landmarks, corrects
+with all of their observations at once (one joint update linearised at the prediction, in
+Joseph form), then adds the landmarks seen for the first time with their cross-covariances
+(Thrun, Burgard and Fox, *Probabilistic Robotics*, ch. 10; Sola, *Simultaneous localization and
+mapping with the extended Kalman filter*, 2014). Map slots are allocated on first sight so the
+used slots form a prefix; the heavy algebra runs on the prefix any env of the batch uses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+
+from failsafe_nav.localisation import fastslam as fs
+from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_angle
+
+CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
+POSE = 3  # state entries of the pose
+
+
+def landmark_columns(slots: torch.Tensor) -> torch.Tensor:
+    """State indices (..., 2) of the x and y of map ``slots`` (...)."""
+    first = POSE + 2 * slots
+    return torch.stack([first, first + 1], -1)
+
+
+def observation_model(pose: torch.Tensor, landmark: torch.Tensor):
+    """Predicted (range m, bearing rad) (..., 2) of ``landmark`` (..., 2) from ``pose`` (..., 3) and
+    the Jacobians w.r.t. the pose (..., 2, 3) and the landmark (..., 2, 2)."""
+    r_hat, b_hat, H = fs.predict_measurement(pose, landmark)
+    h11, h12, h21, h22 = H
+    H_landmark = torch.stack([torch.stack([h11, h12], -1), torch.stack([h21, h22], -1)], -2)
+    return torch.stack([r_hat, b_hat], -1), fs.pose_jacobian(H), H_landmark
+
+
+def times_h_transpose(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
+    """``matrix H^T`` (B, n, 2K) for the sparse stacked Jacobian ``H`` (2K, n) whose block k
+    is ``H_pose`` (B, K, 2, 3) on the pose and ``H_landmark`` (B, K, 2, 2) on state ``columns``
+    (B, K, 2); ``matrix`` is (B, n, n)."""
+    batch, n = matrix.shape[:2]
+    k = columns.shape[1]
+    picked = matrix.gather(2, columns.reshape(batch, 1, 2 * k).expand(batch, n, 2 * k)).view(batch, n, k, 2)
+    out = torch.einsum("bnc,bkrc->bnkr", matrix[:, :, :POSE], H_pose) + torch.einsum("bnkc,bkrc->bnkr", picked, H_landmark)
+    return out.reshape(batch, n, 2 * k)
+
+
+def h_times(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
+    """``H matrix`` (B, 2K, m) for ``matrix`` (B, n, m) and the sparse ``H`` of :func:`times_h_transpose`."""
+    batch, _, m = matrix.shape
+    k = columns.shape[1]
+    picked = matrix.gather(1, columns.reshape(batch, 2 * k, 1).expand(batch, 2 * k, m)).view(batch, k, 2, m)
+    out = torch.einsum("bkrc,bcm->bkrm", H_pose, matrix[:, :POSE]) + torch.einsum("bkrc,bkcm->bkrm", H_landmark, picked)
+    return out.reshape(batch, 2 * k, m)
+
+
+def joseph_update(mean, covariance, innovation, H_pose, H_landmark, columns, noise):
+    """One joint EKF correction of ``mean`` (B, n) and ``covariance`` (B, n, n) by the stacked
+    ``innovation`` (B, 2K), Jacobian blocks (see :func:`times_h_transpose`) and diagonal
+    measurement variances ``noise`` (B, 2K). Rows whose Jacobian is zero (padding) change nothing.
+    ``Sigma' = (I - K H) Sigma (I - K H)^T + K R K^T``: symmetric and positive semi-definite
+    whatever rounding does to the gain ``K``."""
+    cross = times_h_transpose(covariance, H_pose, H_landmark, columns)  # Sigma H^T (B, n, 2K)
+    S = h_times(cross, H_pose, H_landmark, columns) + torch.diag_embed(noise)
+    S = 0.5 * (S + S.transpose(-1, -2))
+    cholesky = torch.linalg.cholesky(S)
+    gain = torch.cholesky_solve(cross.transpose(-1, -2), cholesky).transpose(-1, -2)  # (B, n, 2K)
+    mean = mean + (gain @ innovation[..., None]).squeeze(-1)
+    reduced = covariance - gain @ cross.transpose(-1, -2)  # (I - K H) Sigma
+    reduced_ht = times_h_transpose(reduced, H_pose, H_landmark, columns)  # (I - K H) Sigma H^T
+    covariance = reduced - reduced_ht @ gain.transpose(-1, -2) + (gain * noise[:, None, :]) @ gain.transpose(-1, -2)
+    return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
+
+
+def inverse_observation(pose: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor):
+    """A landmark's position (..., 2) from ``pose`` (..., 3) and its (range, bearing) (...), and the
+    Jacobians of that position w.r.t. the pose (..., 2, 3) and the measurement (..., 2, 2)."""
+    angle = pose[..., 2] + bearing
+    cos, sin = torch.cos(angle), torch.sin(angle)
+    position = torch.stack([pose[..., 0] + rng * cos, pose[..., 1] + rng * sin], -1)
+    r = rng.clamp_min(fs.MIN_RANGE)  # the bearing's lever arm: a zero range would make it singular
+    zero, one = torch.zeros_like(cos), torch.ones_like(cos)
+    G_pose = torch.stack([torch.stack([one, zero, -rng * sin], -1), torch.stack([zero, one, rng * cos], -1)], -2)
+    G_measurement = torch.stack([torch.stack([cos, -r * sin], -1), torch.stack([sin, r * cos], -1)], -2)
+    return position, G_pose, G_measurement
+
+
+class EKFSLAMLocaliser(Localiser):
+    """Batched EKF-SLAM: per env a Gaussian over the pose and every landmark it has seen.
+
+    Motion with the filter's assumed odometry noise ``v_std`` (m/s), ``w_std`` (rad/s), both
+    times ``motion_noise_scale``; range-bearing measurements with ``range_std`` (m),
+    ``bearing_std`` (rad). Association by landmark slot (``"known"``) or by maximum likelihood
+    with a chi-square 99% gate on each pair's joint innovation covariance (``"nearest"``; a new
+    landmark when none passes, so the true matches the gate turns away become duplicates). ``max_landmarks`` map slots per env (0 = the env's slot count);
+    landmarks beyond it are ignored. The state is kept in ``dtype`` (float64 by default: a
+    100-entry covariance in float32 loses definiteness over long runs); outputs are float32.
+
+    Writes ``pose_estimate`` and ``pose_covariance`` (the pose block of the state covariance).
+    State (buffers, batch first): ``mean`` (B, n), ``covariance`` (B, n, n) with
+    n = 3 + 2 (M + 1) (the last slot is scratch for writes that must go nowhere), ``slot_of``
+    (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,).
+    """
+
+    RUNTIME_STATE = ("mean", "covariance", "slot_of", "slots_used")
+
+    def __init__(
+        self,
+        dt: float = 0.25,
+        v_std: float = 0.05,
+        w_std: float = 0.05,
+        range_std: float = 0.05,
+        bearing_std: float = 0.02,
+        association: str = "known",
+        max_landmarks: int = 0,
+        motion_noise_scale: float = 1.0,
+        dtype: str = "float64",
+    ):
+        super().__init__()
+        if association not in ("known", "nearest"):
+            raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
+        if motion_noise_scale < 0:
+            raise ValueError(f"motion_noise_scale must be >= 0, got {motion_noise_scale}")
+        if dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {dtype!r}")
+        self.dt = float(dt)
+        self.v_std, self.w_std = float(v_std) * motion_noise_scale, float(w_std) * motion_noise_scale
+        self.range_var, self.bearing_var = float(range_std) ** 2, float(bearing_std) ** 2
+        self.association, self.max_landmarks = association, int(max_landmarks)
+        self.state_dtype = getattr(torch, dtype)
+        self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
+        self.register_buffer("covariance", torch.zeros(0, 0, 0, dtype=self.state_dtype), persistent=False)
+        self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
+        self.register_buffer("slots_used", torch.zeros(0, dtype=torch.long), persistent=False)
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def num_slots(self) -> int:
+        return (self.mean.shape[-1] - POSE) // 2 - 1
+
+    def _initialised(self, batch: int) -> bool:
+        return self.mean.shape[0] == batch
+
+    def initialise(self, rows, start_pose, tensordict):
+        batch = tensordict.batch_size[0]
+        if not self._initialised(batch):
+            observed = tensordict.get("landmark_range").shape[-1]
+            slots = self.max_landmarks or observed
+            n = POSE + 2 * (slots + 1)
+            device = start_pose.device
+            self.mean = torch.zeros(batch, n, dtype=self.state_dtype, device=device)
+            self.covariance = torch.zeros(batch, n, n, dtype=self.state_dtype, device=device)
+            self.slot_of = torch.full((batch, observed), -1, dtype=torch.long, device=device)
+            self.slots_used = torch.zeros(batch, dtype=torch.long, device=device)
+        self.mean[rows] = 0.0
+        self.mean[rows, :POSE] = start_pose.to(self.state_dtype)
+        self.covariance[rows] = 0.0
+        self.slot_of[rows] = -1
+        self.slots_used[rows] = 0
+
+    def live_size(self) -> int:
+        """State entries any env uses: the pose and the used prefix of map slots."""
+        return POSE + 2 * (int(self.slots_used.max()) if len(self.slots_used) else 0)
+
+    # -- one filter step ---------------------------------------------------------------------
+    def update(self, tensordict: TensorDictBase) -> None:
+        self.step(*(tensordict.get(k) for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")))
+
+    def step(self, odometry, rng, bearing, visible) -> None:
+        """Predict, associate, correct with the known landmarks, add the new ones."""
+        odometry = odometry.to(self.state_dtype)
+        self.predict(odometry)
+        scan = self._padded_scan(rng.to(self.state_dtype), bearing.to(self.state_dtype), visible)
+        if scan is None:
+            return
+        z, valid, env_slot = scan
+        target, known, new = self._associate(z, valid, env_slot)
+        self.correct(z, target, known)
+        self.add_landmarks(z, target, new)
+
+    def predict(self, odometry: torch.Tensor) -> None:
+        """Move the pose by the commanded ``odometry`` (B, 2); propagate the pose block and the
+        pose-map cross-covariances through the unicycle Jacobians."""
+        n = self.live_size()
+        pose = self.mean[:, :POSE]
+        G, V = unicycle_jacobians(pose, odometry[:, 0], odometry[:, 1], self.dt)
+        noise = torch.tensor([self.v_std**2, self.w_std**2], dtype=self.state_dtype, device=pose.device)
+        self.mean[:, :POSE] = unicycle_step(pose, odometry[:, 0], odometry[:, 1], self.dt)
+        pose_block = self.covariance[:, :POSE, :POSE]
+        self.covariance[:, :POSE, :POSE] = G @ pose_block @ G.transpose(-1, -2) + (V * noise) @ V.transpose(-1, -2)
+        if n > POSE:
+            cross = G @ self.covariance[:, :POSE, POSE:n]
+            self.covariance[:, :POSE, POSE:n] = cross
+            self.covariance[:, POSE:n, :POSE] = cross.transpose(-1, -2)
+
+    def _padded_scan(self, rng, bearing, visible):
+        """This scan as (B, K) arrays, K the most landmarks any env sees: measurements z (B, K, 2),
+        validity (B, K) and env landmark slot (B, K); None when nothing is seen."""
+        env, slot = visible.nonzero(as_tuple=True)
+        if len(env) == 0:
+            return None
+        batch = visible.shape[0]
+        rank = torch.arange(len(env), device=env.device) - torch.searchsorted(env, env)
+        k = int(visible.sum(-1).max())
+        z = torch.zeros(batch, k, 2, dtype=rng.dtype, device=rng.device)
+        z[env, rank] = torch.stack([rng[env, slot], bearing[env, slot]], -1)
+        valid = torch.zeros(batch, k, dtype=torch.bool, device=env.device)
+        valid[env, rank] = True
+        env_slot = torch.zeros(batch, k, dtype=torch.long, device=env.device)
+        env_slot[env, rank] = slot
+        return z, valid, env_slot
+
+    def _allocate(self, opening: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Next free map slots (B, K) for the ``opening`` observations in order, and whether each
+        fits in the capacity; ``slots_used`` advances by the ones that fit."""
+        fresh = self.slots_used[:, None] + torch.cumsum(opening.long(), -1) - opening.long()
+        fits = opening & (fresh < self.num_slots)
+        self.slots_used += fits.sum(-1)
+        return fresh, fits
+
+    def _associate(self, z, valid, env_slot):
+        """Target map slot (B, K) of every observation, which are known landmarks and which open new ones."""
+        scratch = self.num_slots
+        if self.association == "known":
+            mapped = self.slot_of.gather(1, env_slot)
+            opening = valid & (mapped < 0)
+            fresh, fits = self._allocate(opening)
+            rows = torch.arange(len(z), device=z.device)[:, None].expand_as(env_slot)
+            self.slot_of[rows[fits], env_slot[fits]] = fresh[fits]
+            known = valid & (mapped >= 0)
+            target = torch.where(known, mapped, torch.where(fits, fresh, scratch))
+            return target, known, fits
+        distance = self._association_distances(z)  # (B, K, U)
+        live = distance.shape[-1]
+        if live:
+            best, match = distance.min(-1)
+        else:
+            best, match = torch.full(valid.shape, math.inf, device=z.device), torch.zeros_like(env_slot)
+        known = valid & (best < CHI2_2DOF_99)
+        fresh, fits = self._allocate(valid & ~known)
+        target = torch.where(known, match, torch.where(fits, fresh, scratch))
+        return target, known, fits
+
+    def _association_distances(self, z) -> torch.Tensor:
+        """Squared Mahalanobis distance (B, K, U) of every observation to every used map slot of
+        its env (inf for slots it does not use), with the joint pose-landmark covariance."""
+        live = (self.live_size() - POSE) // 2
+        batch, k = z.shape[:2]
+        if live == 0:
+            return torch.zeros(batch, k, 0, dtype=z.dtype, device=z.device)
+        pose = self.mean[:, None, :POSE]
+        landmarks = self.mean[:, POSE:POSE + 2 * live].view(batch, live, 2)
+        z_hat, H_pose, H_landmark = observation_model(pose, landmarks)  # (B, U, 2), (B, U, 2, 3), (B, U, 2, 2)
+        cov = self.covariance
+        pose_block = cov[:, :POSE, :POSE]
+        cross = cov[:, :POSE, POSE:POSE + 2 * live].reshape(batch, POSE, live, 2).permute(0, 2, 1, 3)  # (B, U, 3, 2)
+        diagonal = torch.diagonal(cov[:, POSE:POSE + 2 * live, POSE:POSE + 2 * live].reshape(batch, live, 2, live, 2), dim1=1, dim2=3)
+        landmark_block = diagonal.permute(0, 3, 1, 2)  # (B, U, 2, 2)
+        HxP = H_pose @ pose_block[:, None]
+        S = (HxP @ H_pose.transpose(-1, -2) + H_pose @ cross @ H_landmark.transpose(-1, -2)
+             + H_landmark @ cross.transpose(-1, -2) @ H_pose.transpose(-1, -2)
+             + H_landmark @ landmark_block @ H_landmark.transpose(-1, -2))
+        S = S + torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=z.dtype, device=z.device))
+        s11, s12, s22 = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+        innovation = (z[:, :, None, 0] - z_hat[:, None, :, 0], wrap_angle(z[:, :, None, 1] - z_hat[:, None, :, 1]))
+        distance = fs.mahalanobis_squared(innovation, (s11[:, None], s12[:, None], s22[:, None]))
+        used = torch.arange(live, device=z.device)[None, :] < self.slots_used[:, None]
+        return distance.masked_fill(~used[:, None, :], math.inf)
+
+    def correct(self, z, target, known) -> None:
+        """Joint Joseph-form correction with every observation of a known landmark."""
+        if not bool(known.any()):
+            return
+        n = self.live_size()
+        batch, k = known.shape
+        slots = torch.where(known, target, 0)
+        columns = landmark_columns(slots)  # (B, K, 2)
+        pose = self.mean[:, None, :POSE]
+        landmark = self.mean.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
+        z_hat, H_pose, H_landmark = observation_model(pose, landmark)
+        mask = known[..., None, None].to(self.state_dtype)
+        H_pose, H_landmark = H_pose * mask, H_landmark * mask
+        innovation = torch.stack([z[..., 0] - z_hat[..., 0], wrap_angle(z[..., 1] - z_hat[..., 1])], -1)
+        innovation = torch.where(known[..., None], innovation, 0.0).view(batch, 2 * k)
+        variances = torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device)
+        noise = torch.where(known[..., None], variances, 1.0).view(batch, 2 * k)
+        mean, covariance = joseph_update(self.mean[:, :n], self.covariance[:, :n, :n], innovation, H_pose, H_landmark, columns, noise)
+        mean[:, 2] = wrap_angle(mean[:, 2])
+        self.mean[:, :n] = mean
+        self.covariance[:, :n, :n] = covariance
+
+    def add_landmarks(self, z, target, new) -> None:
+        """Append the landmarks first seen now at their map slots ``target`` (B, K): mean from the
+        inverse observation model at the corrected pose, covariance and cross-covariances
+        ``G_pose Sigma G_pose^T + G_z R G_z^T`` and ``G_pose Sigma_pose,:``."""
+        if not bool(new.any()):
+            return
+        batch, k = new.shape
+        n_old = self.live_size()  # already counts the new slots; their rows and columns are still zero
+        position, G_pose, G_z = inverse_observation(self.mean[:, None, :POSE], z[..., 0], z[..., 1])
+        mask = new[..., None, None].to(self.state_dtype)
+        G_pose = G_pose * mask
+        rows_of = landmark_columns(torch.where(new, target, self.num_slots)).view(batch, 2 * k)  # scratch for the rest
+        cross = (G_pose @ self.covariance[:, None, :POSE, :n_old]).reshape(batch, 2 * k, n_old)  # (B, 2K, n)
+        R = torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device))
+        pose_block = self.covariance[:, :POSE, :POSE]
+        block = torch.einsum("bjrc,bcd,bksd->bjrks", G_pose, pose_block, G_pose)  # (B, K, 2, K, 2)
+        own = (G_z @ R @ G_z.transpose(-1, -2)) * mask
+        eye = torch.eye(k, dtype=self.state_dtype, device=z.device)
+        block = block + eye[None, :, None, :, None] * own[:, :, :, None, :]
+        block = block.reshape(batch, 2 * k, 2 * k)
+        env = torch.arange(batch, device=z.device)[:, None]
+        live_columns = torch.arange(n_old, device=z.device)
+        self.mean[env, rows_of] = torch.where(new[..., None], position, 0.0).view(batch, 2 * k)
+        self.covariance[env[..., None], rows_of[..., None], live_columns] = cross
+        self.covariance[env[..., None], live_columns[None, :, None], rows_of[:, None, :]] = cross.transpose(-1, -2)
+        self.covariance[env[..., None], rows_of[..., None], rows_of[:, None, :]] = block
+        scratch = POSE + 2 * self.num_slots
+        self.mean[:, scratch:] = 0.0
+        self.covariance[:, scratch:] = 0.0
+        self.covariance[:, :, scratch:] = 0.0
+
+    # -- outputs -------------------------------------------------------------------------------
+    def outputs(self, tensordict):
+        return {
+            self.out_key: self.mean[:, :POSE].float(),
+            self.covariance_key: self.covariance[:, :POSE, :POSE].float(),
+        }
+
+    def estimated_landmarks(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each env's map: means (B, M, 2) in map-slot order and the mask of used slots (B, M)."""
+        slots = self.num_slots
+        means = self.mean[:, POSE:POSE + 2 * slots].reshape(-1, slots, 2).float()
+        used = torch.arange(slots, device=means.device)[None, :] < self.slots_used[:, None]
+        return means, used

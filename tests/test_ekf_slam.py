@@ -1,0 +1,114 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from failsafe_nav.localisation import EKFSLAMLocaliser
+from failsafe_nav.localisation.reference import ReferenceEKFSLAM
+from failsafe_nav.localisation.scripted_loop import LoopScene, loop_accuracy, loop_landmarks, ring
+
+DT = 0.25
+MEASURED = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
+
+
+def make_ekf(batch, slots, start, **kwargs):
+    ekf = EKFSLAMLocaliser(dt=DT, **kwargs)
+    ekf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
+    return ekf
+
+
+@pytest.mark.parametrize("association", ["known", "nearest"])
+def test_matches_the_dense_reference_step_by_step(association):
+    landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
+    batch = 3
+    scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
+    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, association=association)
+    ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs)
+    refs = [ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
+    corrected = 0
+    for t in range(150):
+        measured = scene.step()
+        ekf.update(measured)
+        for b, ref in enumerate(refs):
+            ref.step(*(measured[k][b].double().numpy() if k != "landmark_visible" else measured[k][b].numpy() for k in MEASURED))
+            n = len(ref.mean)
+            assert int(ekf.slots_used[b]) == ref.landmarks, f"landmark count at step {t}"
+            np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
+            np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"covariance at step {t}")
+            assert bool((ekf.covariance[b, n:] == 0).all()) and bool((ekf.mean[b, n:] == 0).all())
+        corrected += int(measured["landmark_visible"].any())
+    assert corrected > 100 and int(ekf.slots_used.min()) == len(landmarks)
+
+
+def test_nearest_association_maps_every_landmark_seen_and_nothing_else():
+    landmarks = loop_landmarks()
+    scene = LoopScene(4, landmarks, seed=3)
+    ekf = make_ekf(4, len(landmarks), scene.pose.clone(), association="nearest", max_landmarks=16)
+    seen = torch.zeros(4, len(landmarks), dtype=torch.bool)
+    for _ in range(300):
+        measured = scene.step()
+        seen |= measured["landmark_visible"]
+        ekf.update(measured)
+    means, used = ekf.estimated_landmarks()
+    # every estimate lies within 0.5 m of a landmark that was seen, and every one seen has one; the
+    # 99% gate turns away some true matches (more as the map grows overconfident), each a duplicate
+    gap = (means[:, :, None, :] - landmarks[None, None]).norm(dim=-1)
+    nearest = gap.min(-1)
+    for b in range(4):
+        assert float(nearest.values[b][used[b]].max()) < 0.5
+        assert set(nearest.indices[b][used[b]].tolist()) == set(seen[b].nonzero().flatten().tolist())
+        assert int(seen[b].sum()) <= int(ekf.slots_used[b]) <= 2 * int(seen[b].sum())
+
+
+def test_covariance_stays_symmetric_positive_definite_and_error_small_on_long_loops():
+    landmarks = torch.cat([ring(4, 6.0), ring(4, 2.0, phase=math.pi / 4)])
+    scene = LoopScene(8, landmarks, seed=2)
+    ekf = make_ekf(8, len(landmarks), scene.pose.clone())
+    for _ in range(1000):
+        ekf.update(scene.step())
+    n = ekf.live_size()
+    live = ekf.covariance[:, :n, :n]
+    assert torch.equal(live, live.transpose(-1, -2))
+    assert float(torch.linalg.eigvalsh(live).min()) > 0
+    out = ekf.belief(None)
+    torch.testing.assert_close(out["pose_uncertainty"][:, 0], out["pose_covariance"][:, :2, :2].diagonal(dim1=-2, dim2=-1).sum(-1).sqrt())
+    assert float((out["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1).max()) < 0.3
+
+
+def test_loop_error_no_worse_than_fastslam1():
+    errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
+    assert errors.ekf_slam <= errors.particle_filter, errors
+
+
+def test_partial_reset_keeps_other_rows_bit_for_bit():
+    landmarks = ring(6, 4.0)
+    scene = LoopScene(3, landmarks, seed=4, turn_every=6)
+    ekf = make_ekf(3, 6, scene.pose.clone())
+    for _ in range(30):
+        ekf.update(scene.step())
+    before = {k: getattr(ekf, k).clone() for k in EKFSLAMLocaliser.RUNTIME_STATE}
+    ekf.initialise(torch.tensor([1]), torch.ones(1, 3), TensorDict({"landmark_range": torch.zeros(3, 6)}, [3]))
+    for key, value in before.items():
+        assert torch.equal(getattr(ekf, key)[[0, 2]], value[[0, 2]]), key
+    assert int(ekf.slots_used[1]) == 0 and bool((ekf.covariance[1] == 0).all()) and ekf.mean[1, :3].tolist() == [1.0, 1.0, 1.0]
+
+
+def test_capacity_limits_the_map_and_ignores_the_rest():
+    landmarks = ring(8, 3.0)
+    scene = LoopScene(2, landmarks, seed=1, turn_every=6)
+    scene.pose[:, :2] = 0.0
+    for association in ("known", "nearest"):
+        ekf = make_ekf(2, len(landmarks), scene.pose.clone(), association=association, max_landmarks=3)
+        for _ in range(20):
+            ekf.update(scene.step())
+        assert ekf.slots_used.tolist() == [3, 3]
+        assert bool(torch.isfinite(ekf.covariance).all())
+
+
+def test_bad_names_fail_in_one_line():
+    with pytest.raises(ValueError, match="association"):
+        EKFSLAMLocaliser(association="closest")
+    with pytest.raises(ValueError, match="motion_noise_scale"):
+        EKFSLAMLocaliser(motion_noise_scale=-1.0)
