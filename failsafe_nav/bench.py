@@ -154,6 +154,35 @@ def particle_filter_figures(quick: bool) -> dict:
     return figures
 
 
+LOCALISER_CHAINS = {
+    "ground_truth": ["localiser=ground_truth"],
+    "dead_reckoning": ["localiser=dead_reckoning"],
+    "particle_filter_fastslam1_P100": ["localiser=particle_filter"],
+    "particle_filter_fastslam2_P100": ["localiser=particle_filter", "localiser.proposal=fastslam2"],
+    "ekf_slam_known": ["localiser=ekf_slam"],
+    "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest"],
+}
+
+
+def localiser_figures(quick: bool, batches=(32, 256), thread_counts=(1, 2)) -> dict:
+    """Env-steps/s and ms per step of each localiser's full chain beside the ground-truth chain,
+    at each batch size and torch thread count (the caller's thread setting is restored)."""
+    steps = 10 if quick else 40
+    figures: dict = {}
+    before = torch.get_num_threads()
+    try:
+        for threads in thread_counts:
+            torch.set_num_threads(threads)
+            for name, overrides in LOCALISER_CHAINS.items():
+                for batch in batches:
+                    rate = chain_rate(load_config(overrides), batch, steps)
+                    figures[f"{name}_steps_per_s_B{batch}_threads{threads}"] = rate
+                    figures[f"{name}_ms_per_step_B{batch}_threads{threads}"] = 1e3 * batch / rate
+    finally:
+        torch.set_num_threads(before)
+    return figures
+
+
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
     from failsafe_nav.training.trainer import Trainer
@@ -196,7 +225,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these sizes here)")
     parser.add_argument("--skip-training", action="store_true")
-    parser.add_argument("--only", choices=("env", "particle_filter", "accuracy", "training"), help="one group of figures")
+    parser.add_argument("--only", choices=("env", "particle_filter", "localisers", "accuracy", "training"), help="one group of figures")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = load_config()
@@ -213,6 +242,8 @@ def main(argv=None) -> dict:
             figures[f"chain_ground_truth_vs_reference_B{batch}"] = chain / reference
     if args.only in (None, "particle_filter"):
         figures["particle_filter"] = particle_filter_figures(args.quick)
+    if args.only in (None, "localisers"):
+        figures["localisers"] = localiser_figures(args.quick)
     if args.only in (None, "accuracy"):
         from failsafe_nav.localisation.scripted_loop import loop_accuracy
 
@@ -222,6 +253,7 @@ def main(argv=None) -> dict:
             "particle_filter_max_error_m": errors.particle_filter_max,
             "dead_reckoning_mean_error_m": errors.dead_reckoning,
             "dead_reckoning_over_particle_filter": errors.dead_reckoning / errors.particle_filter,
+            "ekf_slam_mean_error_m": errors.ekf_slam,
         }
     if args.only in (None, "training") and not args.skip_training:
         figures["training"] = training_rate(20_480 if args.quick else 102_400)

@@ -19,6 +19,7 @@ from omegaconf import DictConfig
 
 from failsafe_nav.cli import hydra_task
 from failsafe_nav.config import validate
+from failsafe_nav.evaluation import format_nees
 from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
@@ -98,7 +99,8 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
                       ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
     print(f"{summary['episodes']} episodes: {rates}\n"
           f"position error mean {summary['position_error_mean']:.3f} m, RMSE {summary['position_error_rmse']:.3f} m, "
-          f"max {summary['position_error_max']:.3f} m; SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
+          f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad; {format_nees(summary)}\n"
+          f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
           f"outputs: {output_dir} (metrics.json, episodes.csv, recordings/)")
     return summary
 

@@ -15,11 +15,14 @@ from pathlib import Path
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
 
 EXIT_INCOMPLETE = 1
-PERCENT = {"success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction", "spl"}
+PERCENT = {"success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction", "spl",
+           "nees_within_95_fraction"}
 
 
 def cell(row: dict, key: str) -> str:
     mean, std = row[f"{key}_mean"], row[f"{key}_std"]
+    if mean is None:
+        return "n/a"
     if key in PERCENT:
         return f"{100 * mean:.1f} ± {100 * std:.1f}"
     return f"{mean:.2f} ± {std:.2f}"
@@ -28,7 +31,8 @@ def cell(row: dict, key: str) -> str:
 def markdown_table(rows: list[dict], evaluation: str) -> str:
     chosen = [row for row in rows if row["evaluation"] == evaluation]
     headers = ["arm", "seeds", "success %", "collision %", "lost %", "false goal %", "timeout %", "lost steps %", "RMSE m",
-               "max err m", "path m", "SPL %", "return"]
+               "max err m", "path m", "SPL %", "return",
+               "heading RMSE rad", "NEES mean", "NEES median", "NEES <= 5.99 %"]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for row in chosen:
         lines.append("| " + " | ".join([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)]) + " |")

@@ -14,6 +14,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from failsafe_nav.cli import check_writable, hydra_task
+from failsafe_nav.evaluation import format_nees
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
@@ -22,11 +23,11 @@ def format_summary(summary: dict, output_dir: str) -> str:
         f"evaluation over {summary['episodes']} held-out seeded episodes (weights of frame "
         f"{summary['selected_frames']}, validation success {summary['validation_success_rate']:.1%}): {rates}",
         f"mean return {summary['mean_return']:.1f}, mean length {summary['mean_length']:.1f} steps, "
-        f"SPL {summary['spl']:.3f}, position RMSE {summary['position_error_rmse']:.3f} m",
+        f"SPL {summary['spl']:.3f}, position RMSE {summary['position_error_rmse']:.3f} m, {format_nees(summary)}",
     ]
     for name, under in summary.get("under", {}).items():
         lines.append(f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "
-                     f"lost {under['lost_rate']:.1%}, position RMSE {under['position_error_rmse']:.3f} m")
+                     f"lost {under['lost_rate']:.1%}, position RMSE {under['position_error_rmse']:.3f} m, {format_nees(under)}")
     lines += [
         f"trained {summary['train_frames']} frames in {summary['train_seconds']:.0f} s "
         f"({summary['train_frames_per_s']:.0f} frames/s)",

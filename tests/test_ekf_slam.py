@@ -112,3 +112,45 @@ def test_bad_names_fail_in_one_line():
         EKFSLAMLocaliser(association="closest")
     with pytest.raises(ValueError, match="motion_noise_scale"):
         EKFSLAMLocaliser(motion_noise_scale=-1.0)
+
+
+def test_nees_of_synthetic_gaussian_errors_averages_two_and_flags_a_shrunken_covariance():
+    from failsafe_nav.evaluation import nees_statistics, position_nees
+
+    gen = torch.Generator().manual_seed(0)
+    n = 20000
+    covariance = torch.zeros(n, 3, 3)
+    covariance[:, :2, :2] = torch.tensor([[0.04, 0.015], [0.015, 0.02]])
+    error = torch.randn(n, 2, generator=gen) @ torch.linalg.cholesky(covariance[0, :2, :2]).T
+    truth = torch.zeros(n, 3)
+    estimate = torch.cat([error, torch.zeros(n, 1)], -1)
+    honest = nees_statistics(position_nees(estimate, truth, covariance))
+    assert honest["position_nees_mean"] == pytest.approx(2.0, abs=0.05)
+    assert honest["position_nees_median"] == pytest.approx(2 * math.log(2), abs=0.05)
+    assert honest["nees_within_95_fraction"] == pytest.approx(0.95, abs=0.005)
+    shrunk = nees_statistics(position_nees(estimate, truth, covariance / 10))
+    assert shrunk["position_nees_mean"] == pytest.approx(20.0, rel=0.03) and shrunk["nees_within_95_fraction"] < 0.5
+    assert nees_statistics(position_nees(estimate, truth, torch.zeros(n, 3, 3))) == {
+        "position_nees_mean": None, "position_nees_median": None, "nees_within_95_fraction": None}
+
+
+@pytest.mark.parametrize("localiser", ["ground_truth", "dead_reckoning", "particle_filter", "ekf_slam"])
+def test_every_localiser_writes_a_symmetric_psd_covariance_consistent_with_its_uncertainty(localiser):
+    from failsafe_nav import load_config, make_env
+
+    env = make_env(load_config([f"localiser={localiser}", "localiser.num_particles=20"] if localiser == "particle_filter"
+                               else [f"localiser={localiser}"]), num_envs=6, seed=0)
+    td = env.reset()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(25):
+        _, td = env.step_and_maybe_reset(td.set("action", torch.randint(0, 5, (6,), generator=gen)))
+        cov, spread = td["pose_covariance"], td["pose_uncertainty"]
+        assert cov.shape == (6, 3, 3) and spread.shape == (6, 1)
+        torch.testing.assert_close(cov, cov.transpose(-1, -2))
+        assert float(torch.linalg.eigvalsh(cov.double()).min()) >= -1e-7
+        torch.testing.assert_close(spread[:, 0], (cov[:, 0, 0] + cov[:, 1, 1]).sqrt())
+    assert env.observation_spec["pose_covariance"].shape == (6, 3, 3)
+    if localiser == "ground_truth":
+        assert bool((cov == 0).all())
+    else:
+        assert float(spread.max()) > 0  # rows reset this step start from the known pose: 0

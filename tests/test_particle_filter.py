@@ -195,5 +195,5 @@ def test_seeded_evaluation_under_the_filter_repeats_exactly():
     run_episodes(env, policy, seed=4, max_steps=60)  # consumes the filter's random stream
     again = run_episodes(env, policy, seed=3, max_steps=60)
     for key, value in first.items():
-        assert torch.equal(value, again[key]), key
+        torch.testing.assert_close(value, again[key], rtol=0, atol=0, equal_nan=True, msg=key)
     assert float(first["position_error_mean"].mean()) > 0

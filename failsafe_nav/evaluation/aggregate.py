@@ -15,7 +15,8 @@ from failsafe_nav.evaluation.held_out import METRICS, UNDER
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
 REPORTED = ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction",
-            "position_error_rmse", "position_error_max", "path_length", "spl", "mean_return")
+            "position_error_rmse", "position_error_max", "path_length", "spl", "mean_return",
+            "heading_error_rmse", "position_nees_mean", "position_nees_median", "nees_within_95_fraction")
 IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
 
 
@@ -77,8 +78,12 @@ def arm_labels(runs: list[Run]) -> dict[tuple[str, ...], str]:
     return {arm: ",".join(o for o in arm if o not in common) or "default" for arm in arms}
 
 
-def mean_std(values: list[float]) -> tuple[float, float]:
-    """Mean and sample standard deviation (0 for one value)."""
+def mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
+    """Mean and sample standard deviation (0 for one value) of the defined values; None, None
+    when none is (NEES under ground truth, or metrics written before a metric existed)."""
+    values = [v for v in values if v is not None]
+    if not values:
+        return None, None
     n = len(values)
     mean = sum(values) / n
     std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
@@ -98,6 +103,6 @@ def aggregate(runs: list[Run]) -> list[dict]:
                "seed_list": " ".join(sorted(run.seed for run in members)),
                "episodes": sum(run.evaluations[evaluation]["episodes"] for run in members)}
         for key in REPORTED:
-            row[f"{key}_mean"], row[f"{key}_std"] = mean_std([run.evaluations[evaluation][key] for run in members])
+            row[f"{key}_mean"], row[f"{key}_std"] = mean_std([run.evaluations[evaluation].get(key) for run in members])
         rows.append(row)
     return rows

@@ -10,8 +10,43 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from failsafe_nav.pipeline import seed_env
+from failsafe_nav.sim.kinematics import wrap_angle
 
 OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout")
+CHI2_2DOF_95 = 5.991  # 95% point of chi-square with 2 dof: an honest filter's NEES stays below it 95% of the time
+SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
+
+
+def position_nees(estimate: torch.Tensor, truth: torch.Tensor, covariance: torch.Tensor) -> torch.Tensor:
+    """Normalised estimation error squared ``e^T Sigma^-1 e`` of the position (B,) for estimated
+    and true poses (B, 3) and the believed ``covariance`` (B, 3, 3); NaN where the position
+    block is singular (ground truth reports zeros: NEES has no meaning there)."""
+    e1, e2 = estimate[:, 0] - truth[:, 0], estimate[:, 1] - truth[:, 1]
+    a, b, c = covariance[:, 0, 0].double(), covariance[:, 0, 1].double(), covariance[:, 1, 1].double()
+    det = a * c - b * b
+    nees = (c * e1 * e1 - 2 * b * e1 * e2 + a * e2 * e2) / det
+    return torch.where(det > SINGULAR_DETERMINANT, nees, torch.nan).float()
+
+
+def format_nees(summary: dict) -> str:
+    """The summary's NEES figures in words, or why there are none."""
+    if summary.get("position_nees_mean") is None:
+        return "NEES n/a (the localiser reports no uncertainty: its estimate is exact)"
+    return (f"position NEES mean {summary['position_nees_mean']:.2f} median {summary['position_nees_median']:.2f}, "
+            f"{summary['nees_within_95_fraction']:.1%} of steps <= 5.99 (honest: 95%)")
+
+
+def nees_statistics(nees: torch.Tensor) -> dict[str, float | None]:
+    """Mean, median and share <= 5.991 of NEES values (any shape, NaN = undefined, ignored);
+    None for each where no value is defined."""
+    defined = nees[~torch.isnan(nees)]
+    if defined.numel() == 0:
+        return {"position_nees_mean": None, "position_nees_median": None, "nees_within_95_fraction": None}
+    return {
+        "position_nees_mean": float(defined.double().mean()),
+        "position_nees_median": float(defined.median()),
+        "nees_within_95_fraction": float((defined <= CHI2_2DOF_95).double().mean()),
+    }
 
 
 def classify(final: TensorDictBase) -> torch.Tensor:
@@ -38,7 +73,10 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
 
     Records: outcome (index into OUTCOMES), return, length (steps), path_length (m, true),
     straight_distance (m, start to goal), final_goal_distance (m, true, when it ended),
-    position_error_mean / _rmse / _max (m, estimate vs truth over the episode's steps), lost_steps.
+    position_error_mean / _rmse / _max (m, estimate vs truth over the episode's steps),
+    heading_error_rmse (rad), position_nees_mean / _median, nees_within_95_fraction (over the
+    episode's steps; NaN where the localiser reports no uncertainty), lost_steps; and
+    ``position_nees`` (B, T), every step's NEES (NaN after the episode ended).
     """
     seed_env(env, seed)
     td = env.reset()
@@ -51,6 +89,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     finished = zeros(torch.bool)
     outcome, ret, length, final_gap = zeros(torch.long), zeros(), zeros(), zeros()
     error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
+    heading_sq, step_nees = zeros(), []
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
     if trace is not None:
         trace.start(env, td)
@@ -63,6 +102,9 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             error_sum += active * error
             error_sq += active * error.square()
             error_max = torch.where(finished, error_max, torch.maximum(error_max, error))
+            heading_sq += active * wrap_angle(now["pose_estimate"][:, 2] - now["pose"][:, 2]).square()
+            nees = position_nees(now["pose_estimate"], now["pose"], now["pose_covariance"])
+            step_nees.append(torch.where(finished, torch.nan, nees))
             lost_steps += active * now["lost"].squeeze(-1).float()
             path += active * torch.linalg.vector_norm(now["pose"][:, :2] - td["pose"][:, :2], dim=-1)
             length += active
@@ -78,6 +120,11 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
                 break
             td = step_mdp(td)
     steps = length.clamp_min(1)
+    nees = torch.stack(step_nees, 1) if step_nees else torch.full((batch, 0), torch.nan, device=device)
+    defined = ~torch.isnan(nees)
+    counted = defined.sum(1)
+    nees_zeroed = torch.where(defined, nees, 0.0)
+    undefined = torch.full_like(ret, torch.nan)
     records = {
         "outcome": outcome,
         "return": ret,
@@ -88,7 +135,12 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         "position_error_mean": error_sum / steps,
         "position_error_rmse": (error_sq / steps).sqrt(),
         "position_error_max": error_max,
+        "heading_error_rmse": (heading_sq / steps).sqrt(),
+        "position_nees_mean": torch.where(counted > 0, nees_zeroed.sum(1) / counted.clamp_min(1), undefined),
+        "position_nees_median": torch.where(counted > 0, nees.nanmedian(1).values if nees.shape[1] else undefined, undefined),
+        "nees_within_95_fraction": torch.where(counted > 0, (defined & (nees <= CHI2_2DOF_95)).sum(1) / counted.clamp_min(1), undefined),
         "lost_steps": lost_steps,
+        "position_nees": nees,
     }
     return {key: value.cpu() for key, value in records.items()}
 
@@ -119,6 +171,9 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
             "position_error_mean": float(records["position_error_mean"].mean()),
             "position_error_rmse": float(((records["position_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()),
             "position_error_max": float(records["position_error_max"].max()),
+            "heading_error_rmse": float(((records["heading_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()),
+            # over every step of every episode: NEES mean and median, share inside the 95% bound
+            **nees_statistics(records["position_nees"]),
             "lost_step_fraction": float(records["lost_steps"].sum() / total_steps),
             # how far from the goal the robot truly was when it believed it had arrived (m)
             "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean()) if false_goal.any() else 0.0,

@@ -41,7 +41,8 @@ def with_localiser(cfg: DictConfig, localiser: DictConfig) -> DictConfig:
 
 
 def write_episodes_csv(records: dict[str, torch.Tensor], path: Path) -> None:
-    columns = [key for key in records if key != "outcome"]
+    """One row per episode: its outcome and every per-episode record (per-step ones are left out)."""
+    columns = [key for key in records if key != "outcome" and records[key].dim() == 1]
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["episode", "outcome", *columns])

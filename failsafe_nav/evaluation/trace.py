@@ -9,6 +9,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
+from failsafe_nav.evaluation.episodes import position_nees
 from failsafe_nav.localisation.base import Localiser
 
 FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated")
@@ -27,7 +28,8 @@ class EpisodeTrace:
 
     ``frames()`` gives arrays with time first, ``(T + 1, K, ...)``: ``pose`` and ``pose_estimate``
     (x m, y m, heading rad), ``visible`` (K, L) bool, ``reward``, the flags of :data:`FLAGS`,
-    ``pose_uncertainty`` (m) and ``effective_sample_size`` where the localiser writes them,
+    ``pose_covariance`` (K, 3, 3) and ``position_nees``, ``pose_uncertainty`` (m) and
+    ``effective_sample_size`` where the localiser writes them,
     ``particles`` (K, P, 3) and ``estimated_landmarks`` (K, M, 2) with ``estimated_known`` where it
     keeps them. ``static`` holds each episode's ``landmarks`` (K, L, 2), ``landmark_mask``, ``goal``
     (K, 2) and ``bounds`` (K, 4: x_min, y_min, x_max, y_max). ``lengths`` (K,) counts the steps of
@@ -72,6 +74,9 @@ class EpisodeTrace:
             **{flag: td[flag][:k, 0] for flag in FLAGS},
             **{key: td[key][:k, 0] for key in OPTIONAL_SCALARS if key in td.keys()},
         }
+        if "pose_covariance" in td.keys():
+            frame["pose_covariance"] = td["pose_covariance"][:k]
+            frame["position_nees"] = position_nees(td["pose_estimate"][:k], td["pose"][:k], td["pose_covariance"][:k])
         if self._localiser is not None:
             particles = self._localiser.particle_poses()
             if particles is not None:

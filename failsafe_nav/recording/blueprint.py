@@ -8,13 +8,14 @@ import rerun.blueprint as rrb
 def default_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(origin="/world", name="map (blue: truth, red: estimate)"),
+            rrb.Spatial2DView(origin="/world", name="map (blue: truth, red: estimate and its 95% ellipse)"),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/metrics/localisation", name="localisation error and spread (m)"),
+                rrb.TimeSeriesView(origin="/metrics/consistency", name="position NEES and its 95% bound (5.99)"),
                 rrb.TimeSeriesView(origin="/metrics/filter", name="effective sample size"),
                 rrb.TimeSeriesView(origin="/metrics/reward", name="reward"),
                 rrb.TextLogView(origin="/events", name="events"),
-                row_shares=[3, 2, 2, 2],
+                row_shares=[3, 2, 2, 2, 2],
             ),
             column_shares=[3, 2],
         ),

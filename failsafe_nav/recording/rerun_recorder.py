@@ -20,6 +20,20 @@ GOAL_COLOUR = (30, 170, 60)
 PARTICLE_COLOUR = (230, 120, 40, 140)
 RAY_COLOUR = (40, 110, 230, 90)
 CROSS_HALF = 0.3  # m, half the arm of an estimated-landmark cross
+ELLIPSE_COLOUR = (220, 40, 40, 160)
+CHI2_2DOF_95 = 5.991
+ELLIPSE_POINTS = 48
+
+
+def confidence_ellipses(centres: np.ndarray, covariances: np.ndarray, chi2: float = CHI2_2DOF_95) -> np.ndarray:
+    """Closed outlines (T, ELLIPSE_POINTS + 1, 2) of the ``chi2`` confidence ellipses of 2-D
+    Gaussians with ``centres`` (T, 2) and position ``covariances`` (T, 2, 2) (95% by default)."""
+    values, vectors = np.linalg.eigh(covariances.astype(np.float64))
+    radii = np.sqrt(np.clip(values, 0, None) * chi2)  # (T, 2)
+    angle = np.linspace(0, 2 * np.pi, ELLIPSE_POINTS + 1)
+    circle = np.stack([np.cos(angle), np.sin(angle)], -1)  # (E, 2)
+    outline = np.einsum("tij,tj,ej->tei", vectors, radii, circle)
+    return (centres[:, None, :] + outline).astype(np.float32)
 
 
 def crosses(points: np.ndarray, half: float = CROSS_HALF) -> list[np.ndarray]:
@@ -56,7 +70,8 @@ class RerunRecorder:
     Static: landmarks, their obstacle discs (``landmark_radius`` m), the goal, the map bounds.
     Timeline ``step``: true (blue) and estimated (red) pose and path so far, particles, the
     estimated landmarks (red crosses), rays to visible landmarks, events as text log entries and
-    the time series position error (m), pose_uncertainty (m), effective sample size and reward.
+    the believed position's 95% ellipse, the time series position error (m), pose_uncertainty
+    (m), position NEES with its 5.99 bound (95% of chi-square, 2 dof), effective sample size and reward.
     Everything per step is sent in columns (one call per entity), so recording costs little
     next to the episodes themselves.
     """
@@ -115,6 +130,11 @@ class RerunRecorder:
             rec.send_columns("world/particles", indexes=time, columns=rr.Points2D.columns(
                 positions=cloud.reshape(-1, 2)).partition([cloud.shape[1]] * steps))
             rec.log("world/particles", rr.Points2D.from_fields(radii=0.05, colors=PARTICLE_COLOUR), static=True)
+        if "pose_covariance" in episode:
+            ellipses = confidence_ellipses(episode["pose_estimate"][:, :2], episode["pose_covariance"][:, :2, :2])
+            rec.send_columns("world/robot/estimate_95", indexes=time, columns=rr.LineStrips2D.columns(
+                strips=list(ellipses), colors=np.tile(np.array(ELLIPSE_COLOUR, np.uint8), (steps, 1)),
+                radii=np.full(steps, 0.03, np.float32)))
         if "estimated_landmarks" in episode:
             per_step = [crosses(means[known]) for means, known in zip(episode["estimated_landmarks"], episode["estimated_known"])]
             rec.send_columns("world/estimated_landmarks", indexes=time, columns=rr.LineStrips2D.columns(
@@ -132,6 +152,9 @@ class RerunRecorder:
         for key, group in (("pose_uncertainty", "localisation"), ("effective_sample_size", "filter")):
             if key in episode:
                 series[f"{group}/{key}"] = episode[key]
+        if "position_nees" in episode and np.isfinite(episode["position_nees"]).any():
+            series["consistency/position_nees"] = episode["position_nees"]
+            series["consistency/bound_95"] = np.full(steps, CHI2_2DOF_95)
         for name, values in series.items():
             rec.send_columns(f"metrics/{name}", indexes=time, columns=rr.Scalars.columns(scalars=values.astype(np.float64)))
         entries = events(episode, outcome)

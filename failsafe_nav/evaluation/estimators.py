@@ -1,0 +1,111 @@
+"""One trained policy under several localisers on the same seeded episodes: the estimator table.
+
+``python -m failsafe_nav.evaluation.estimators RUN_DIR [--episodes 200] [--seed 54321] [--arms a b ...]
+[--out DIR]`` evaluates the run's best weights under each arm of :data:`ARMS` (localiser overrides,
+on top of the run's own config) on the same ``--episodes`` episodes of ``--seed`` and writes
+``estimators.json`` and ``estimators.md`` (success, false goal, collision, position and heading
+RMSE, NEES mean / median / share inside the 95% bound, with 95% Wilson intervals on the rates).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+import yaml
+
+from failsafe_nav.config import load_config
+from failsafe_nav.evaluation.episodes import evaluate_policy
+from failsafe_nav.pipeline import make_env
+from failsafe_nav.policy import load_policy
+
+ARMS = {
+    "ground_truth": ["localiser=ground_truth"],
+    "dead_reckoning": ["localiser=dead_reckoning"],
+    "pf_fastslam1_P100": ["localiser=particle_filter"],
+    "pf_fastslam1_P1000": ["localiser=particle_filter", "localiser.num_particles=1000"],
+    "pf_fastslam2_P100": ["localiser=particle_filter", "localiser.proposal=fastslam2"],
+    "pf_fastslam2_P1000": ["localiser=particle_filter", "localiser.proposal=fastslam2", "localiser.num_particles=1000"],
+    "ekf_slam_known": ["localiser=ekf_slam"],
+    "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest"],
+}
+COLUMNS = ("success_rate", "false_goal_rate", "collision_rate", "position_error_rmse", "heading_error_rmse",
+           "position_nees_mean", "position_nees_median", "nees_within_95_fraction")
+
+
+def run_overrides(run_dir: Path) -> list[str]:
+    """The overrides the training run was started with (its ``.hydra/overrides.yaml``), minus run plumbing."""
+    saved = run_dir / ".hydra" / "overrides.yaml"
+    if not saved.is_file():
+        return []
+    return [o for o in yaml.safe_load(saved.read_text()) or [] if o.split("=", 1)[0].lstrip("+~").split(".")[0]
+            not in ("hydra", "resume", "checkpoint", "recorder", "train")]
+
+
+def evaluate_arms(run_dir: Path, arms: dict[str, list[str]], episodes: int, seed: int, extra: list[str] = ()) -> dict[str, dict]:
+    """Summary per arm of the run's policy on the same ``episodes`` episodes of ``seed``."""
+    base = run_overrides(run_dir)
+    policy = load_policy(run_dir)
+    results = {}
+    for name, overrides in arms.items():
+        cfg = load_config([*base, *overrides, *extra])
+        env = make_env(cfg, num_envs=episodes, seed=seed, device="cpu")
+        start = time.perf_counter()
+        summary, _ = evaluate_policy(env, policy, seed, cfg.env.max_steps)
+        summary["wall_s"] = time.perf_counter() - start
+        summary["overrides"] = [*overrides, *extra]
+        results[name] = summary
+        env.close()
+    return results
+
+
+def _cell(summary: dict, key: str) -> str:
+    value = summary.get(key)
+    if value is None:
+        return "n/a"
+    if key.endswith("_rate"):
+        low, high = summary[f"{key}_ci95"]
+        return f"{100 * value:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+    if key == "nees_within_95_fraction":
+        return f"{100 * value:.1f}"
+    return f"{value:.3f}" if "error" in key else f"{value:.2f}"
+
+
+def markdown(results: dict[str, dict]) -> str:
+    headers = ["arm", "success % [95% CI]", "false goal %", "collision %", "RMSE m", "heading RMSE rad",
+               "NEES mean", "NEES median", "NEES <= 5.99 %"]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for name, summary in results.items():
+        lines.append("| " + " | ".join([name, *(_cell(summary, key) for key in COLUMNS)]) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=54321, help="episode seed (54321: the held-out set)")
+    parser.add_argument("--arms", nargs="*", default=list(ARMS), help=f"of {', '.join(ARMS)}")
+    parser.add_argument("--override", nargs="*", default=[], help="extra overrides for every arm")
+    parser.add_argument("--out", type=Path, default=None, help="output dir (default: RUN_DIR/estimators)")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args(argv)
+    unknown = [a for a in args.arms if a not in ARMS]
+    if unknown:
+        parser.error(f"unknown arm(s) {', '.join(unknown)}: expected some of {', '.join(ARMS)}")
+    torch.set_num_threads(args.threads)
+    results = evaluate_arms(args.run_dir, {a: ARMS[a] for a in args.arms}, args.episodes, args.seed, args.override)
+    out = args.out or args.run_dir / "estimators"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "estimators.json").write_text(json.dumps(results, indent=2))
+    table = markdown(results)
+    (out / "estimators.md").write_text(table + "\n")
+    print(table)
+    return results
+
+
+if __name__ == "__main__":
+    main()
