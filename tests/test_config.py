@@ -27,7 +27,8 @@ def test_every_combination_of_group_options_composes(tmp_path):
         assert cfg.env.n_bins == 36
     for localiser in GROUPS["localiser"]:
         env = make_env(load_config([f"localiser={localiser}"]), num_envs=2)
-        assert env.reset()["pose_estimate"].shape == (2, 3)
+        td = env.reset()
+        assert td["pose_estimate"].shape == (2, 3) and td["pose_covariance"].shape == (2, 3, 3)
 
 
 def test_the_config_keys_users_rely_on_exist(cfg):
@@ -63,6 +64,11 @@ def test_the_config_keys_users_rely_on_exist(cfg):
         ("env.angular_velocities=[0.0,inf]", "env.angular_velocities"),
         ("eval.episodes=0", "eval.episodes"),
         ("recorder.episodes=-1", "recorder.episodes"),
+        ("localiser=particle_filter localiser.proposal=fastslam3", "localiser.proposal"),
+        ("localiser=particle_filter localiser.motion_noise_scale=-0.5", "localiser.motion_noise_scale"),
+        ("localiser=ekf_slam localiser.association=closest", "localiser.association"),
+        ("localiser=ekf_slam localiser.motion_noise_scale=-1", "localiser.motion_noise_scale"),
+        ("localiser=dead_reckoning localiser.motion_noise_scale=-1", "localiser.motion_noise_scale"),
     ],
 )
 def test_bad_values_name_the_key(override, key):

@@ -163,3 +163,11 @@ def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_pat
     size = len(trainer.buffer)
     stored = trainer.buffer.storage[:size]
     assert size == 6144 and torch.isfinite(stored["observation"]).all() and torch.isfinite(stored["next", "reward"]).all()
+
+
+def test_a_covariance_that_turns_non_finite_is_caught_naming_key_and_rows():
+    env = make_env(load_config(["localiser=ekf_slam"]), num_envs=4, seed=0)
+    td = env.reset()
+    env.transform[0].covariance[3, 0, 0] = math.inf  # as if the filter's arithmetic had overflowed
+    with pytest.raises(NonFiniteInputError, match=r"'pose_covariance' holds NaN or Inf in env row\(s\) \[3\]; the localiser's own"):
+        env.step(td.set("action", torch.zeros(4, dtype=torch.long)))

@@ -84,3 +84,22 @@ def test_trace_file_round_trips_one_episode(tmp_path):
     assert episode["done"][-1] and not episode["done"][:-1].any()
     np.testing.assert_array_equal(episode["goal"], trace.static["goal"][1])
     assert "particles" not in episode  # dead reckoning keeps no cloud
+
+
+def test_recording_draws_the_95_percent_ellipse_and_the_nees_series(tmp_path):
+    cfg = load_config(["localiser=ekf_slam"])
+    env = make_env(cfg, num_envs=4, seed=0)
+    trace = EpisodeTrace(1)
+    _, records = evaluate_policy(env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 5, cfg.env.max_steps, trace)
+    (path,) = RerunRecorder(episodes=1).write(trace, records["outcome"], tmp_path)
+    episode = trace.episode(0)
+    steps, ellipses = read_column(path, "/world/robot/estimate_95", "LineStrips2D:strips")
+    np.testing.assert_array_equal(steps, np.arange(len(episode["pose"])))
+    for t in (5, len(steps) - 1):
+        outline = np.array(ellipses[t][0]) - episode["pose_estimate"][t, :2]
+        inverse = np.linalg.inv(episode["pose_covariance"][t, :2, :2].astype(np.float64))
+        np.testing.assert_allclose(np.einsum("ei,ij,ej->e", outline, inverse, outline), 5.991, rtol=1e-3)
+    _, nees = read_column(path, "/metrics/consistency/position_nees", "Scalars:scalars")
+    np.testing.assert_allclose(np.array(nees)[1:, 0], episode["position_nees"][1:], rtol=1e-6)
+    _, bound = read_column(path, "/metrics/consistency/bound_95", "Scalars:scalars")
+    assert {round(b[0], 3) for b in bound} == {5.991}

@@ -98,3 +98,24 @@ def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp
     assert other.returncode == 2
     assert f"output dir {run_dir} holds another run" in other.stderr and "env.dt: 0.25 -> 0.1" in other.stderr
     assert load_checkpoint(run_dir)["frames"] == frames + 1024
+
+
+def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_path):
+    cfg_for = lambda run_dir: load_config(quiet_overrides(run_dir, *RUN, "localiser=ekf_slam"))  # noqa: E731
+    straight_dir, interrupted_dir = tmp_path / "straight", tmp_path / "interrupted"
+    straight = Trainer(cfg_for(straight_dir), straight_dir)
+    straight_summary = straight.train()
+    first = Trainer(cfg_for(interrupted_dir), interrupted_dir)
+    stop_at(first, 1280)
+    with pytest.raises(TrainingInterrupted):
+        first.train()
+    state = load_checkpoint(interrupted_dir)
+    localiser_state = state["resume"]["env"]["transforms"][0]
+    assert set(localiser_state) == {"mean", "covariance", "slot_of", "slots_used"}
+    assert int(localiser_state["slots_used"].sum()) > 0  # the filter's map was saved mid-episode
+    resumed = Trainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
+    summary = resumed.train()
+    assert torch.equal(resumed.buffer.storage[:3072]["observation"], straight.buffer.storage[:3072]["observation"])
+    for key in ("success_rate", "mean_return", "position_error_rmse", "position_nees_mean", "nees_within_95_fraction"):
+        assert summary[key] == straight_summary[key], key
+    assert summary["position_nees_mean"] is not None

@@ -142,8 +142,10 @@ class ParticleFilterConfig:
     initial_heading_std: float = checked(0.0, non_negative())  # rad
     seed: int = "${seed}"  # type: ignore[assignment]
     compile: bool = False  # torch.compile the update: ~3x faster steps after ~30 s of compilation
-    proposal: str = checked("fastslam1", one_of("fastslam1", "fastslam2"))
-    motion_noise_scale: float = checked(1.0, non_negative())  # assumed odometry noise relative to v_std, w_std
+    # FastSLAM 2.0 with 1.25x the odometry noise: the lowest-RMSE P = 100 setting with >= 80% of steps
+    # inside the NEES 95% bound on the validation episodes (docs/estimators.md); fastslam1 never got there
+    proposal: str = checked("fastslam2", one_of("fastslam1", "fastslam2"))
+    motion_noise_scale: float = checked(1.25, non_negative())  # assumed odometry noise relative to v_std, w_std
 
 
 @dataclass

@@ -22,15 +22,19 @@ from failsafe_nav.evaluation.episodes import evaluate_policy
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.policy import load_policy
 
+FS1, FS2 = "localiser.proposal=fastslam1", "localiser.proposal=fastslam2"
+# every setting spelt out, so that the table does not move when a default does
 ARMS = {
     "ground_truth": ["localiser=ground_truth"],
-    "dead_reckoning": ["localiser=dead_reckoning"],
-    "pf_fastslam1_P100": ["localiser=particle_filter"],
-    "pf_fastslam1_P1000": ["localiser=particle_filter", "localiser.num_particles=1000"],
-    "pf_fastslam2_P100": ["localiser=particle_filter", "localiser.proposal=fastslam2"],
-    "pf_fastslam2_P1000": ["localiser=particle_filter", "localiser.proposal=fastslam2", "localiser.num_particles=1000"],
-    "ekf_slam_known": ["localiser=ekf_slam"],
-    "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest"],
+    "dead_reckoning": ["localiser=dead_reckoning", "localiser.motion_noise_scale=1"],
+    "pf_fastslam1_P100": ["localiser=particle_filter", FS1, "localiser.motion_noise_scale=1"],
+    "pf_fastslam1_P100_noise2x": ["localiser=particle_filter", FS1, "localiser.motion_noise_scale=2"],
+    "pf_fastslam1_P1000": ["localiser=particle_filter", FS1, "localiser.motion_noise_scale=1", "localiser.num_particles=1000"],
+    "pf_fastslam2_P100": ["localiser=particle_filter", FS2, "localiser.motion_noise_scale=1"],
+    "pf_fastslam2_P100_noise1.25x": ["localiser=particle_filter", FS2, "localiser.motion_noise_scale=1.25"],
+    "pf_fastslam2_P1000": ["localiser=particle_filter", FS2, "localiser.motion_noise_scale=1", "localiser.num_particles=1000"],
+    "ekf_slam_known": ["localiser=ekf_slam", "localiser.association=known", "localiser.motion_noise_scale=1"],
+    "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest", "localiser.motion_noise_scale=1"],
 }
 COLUMNS = ("success_rate", "false_goal_rate", "collision_rate", "position_error_rmse", "heading_error_rmse",
            "position_nees_mean", "position_nees_median", "nees_within_95_fraction")

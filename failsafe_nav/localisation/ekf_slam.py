@@ -46,8 +46,10 @@ def times_h_transpose(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torc
     batch, n = matrix.shape[:2]
     k = columns.shape[1]
     picked = matrix.gather(2, columns.reshape(batch, 1, 2 * k).expand(batch, n, 2 * k)).view(batch, n, k, 2)
-    out = torch.einsum("bnc,bkrc->bnkr", matrix[:, :, :POSE], H_pose) + torch.einsum("bnkc,bkrc->bnkr", picked, H_landmark)
-    return out.reshape(batch, n, 2 * k)
+    x, y = picked[..., 0], picked[..., 1]  # (B, n, K); written out: a broadcast product-and-sum is 10x slower on a CPU
+    h = H_landmark[:, None]  # (B, 1, K, 2, 2)
+    landmark_part = torch.stack([x * h[..., 0, 0] + y * h[..., 0, 1], x * h[..., 1, 0] + y * h[..., 1, 1]], -1).reshape(batch, n, 2 * k)
+    return torch.baddbmm(landmark_part, matrix[:, :, :POSE], H_pose.reshape(batch, 2 * k, POSE).transpose(1, 2))
 
 
 def h_times(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
@@ -55,25 +57,30 @@ def h_times(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
     batch, _, m = matrix.shape
     k = columns.shape[1]
     picked = matrix.gather(1, columns.reshape(batch, 2 * k, 1).expand(batch, 2 * k, m)).view(batch, k, 2, m)
-    out = torch.einsum("bkrc,bcm->bkrm", H_pose, matrix[:, :POSE]) + torch.einsum("bkrc,bkcm->bkrm", H_landmark, picked)
-    return out.reshape(batch, 2 * k, m)
+    x, y = picked[:, :, 0], picked[:, :, 1]  # (B, K, m)
+    h = H_landmark[..., None]  # (B, K, 2, 2, 1)
+    landmark_part = torch.stack([h[:, :, 0, 0] * x + h[:, :, 0, 1] * y, h[:, :, 1, 0] * x + h[:, :, 1, 1] * y], 2).reshape(batch, 2 * k, m)
+    return torch.baddbmm(landmark_part, H_pose.reshape(batch, 2 * k, POSE), matrix[:, :POSE])
 
 
 def joseph_update(mean, covariance, innovation, H_pose, H_landmark, columns, noise):
     """One joint EKF correction of ``mean`` (B, n) and ``covariance`` (B, n, n) by the stacked
     ``innovation`` (B, 2K), Jacobian blocks (see :func:`times_h_transpose`) and diagonal
     measurement variances ``noise`` (B, 2K). Rows whose Jacobian is zero (padding) change nothing.
-    ``Sigma' = (I - K H) Sigma (I - K H)^T + K R K^T``: symmetric and positive semi-definite
-    whatever rounding does to the gain ``K``."""
-    cross = times_h_transpose(covariance, H_pose, H_landmark, columns)  # Sigma H^T (B, n, 2K)
+
+    The Joseph form ``(I - K H) Sigma (I - K H)^T + K R K^T``, symmetric and positive
+    semi-definite for any gain ``K``, expanded with ``C = Sigma H^T`` and ``S = H C + R`` to
+    ``Sigma - K C^T - (C - K S) K^T``: two (n x 2K x n) products instead of three and no dense H.
+    Returns the new mean and covariance."""
+    cross = times_h_transpose(covariance, H_pose, H_landmark, columns)  # C = Sigma H^T (B, n, 2K)
     S = h_times(cross, H_pose, H_landmark, columns) + torch.diag_embed(noise)
     S = 0.5 * (S + S.transpose(-1, -2))
     cholesky = torch.linalg.cholesky(S)
     gain = torch.cholesky_solve(cross.transpose(-1, -2), cholesky).transpose(-1, -2)  # (B, n, 2K)
     mean = mean + (gain @ innovation[..., None]).squeeze(-1)
-    reduced = covariance - gain @ cross.transpose(-1, -2)  # (I - K H) Sigma
-    reduced_ht = times_h_transpose(reduced, H_pose, H_landmark, columns)  # (I - K H) Sigma H^T
-    covariance = reduced - reduced_ht @ gain.transpose(-1, -2) + (gain * noise[:, None, :]) @ gain.transpose(-1, -2)
+    residual = cross - gain @ S  # C - K S: zero for the exact gain, kept so that rounding in K cannot break symmetry or definiteness
+    covariance = torch.baddbmm(covariance, gain, cross.transpose(-1, -2), alpha=-1)
+    covariance = torch.baddbmm(covariance, residual, gain.transpose(-1, -2), alpha=-1)
     return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
 
 
@@ -103,7 +110,7 @@ class EKFSLAMLocaliser(Localiser):
 
     Writes ``pose_estimate`` and ``pose_covariance`` (the pose block of the state covariance).
     State (buffers, batch first): ``mean`` (B, n), ``covariance`` (B, n, n) with
-    n = 3 + 2 (M + 1) (the last slot is scratch for writes that must go nowhere), ``slot_of``
+    n = 3 + 2 (M + 1) (one spare slot absorbs writes that must go nowhere), ``slot_of``
     (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,).
     """
 
@@ -302,28 +309,32 @@ class EKFSLAMLocaliser(Localiser):
             return
         batch, k = new.shape
         n_old = self.live_size()  # already counts the new slots; their rows and columns are still zero
+        # writes that must go nowhere go to the first slot no env uses (the spare slot M when all are used)
+        spare = (n_old - POSE) // 2
+        width = n_old + 2  # the used state and the spare slot
         position, G_pose, G_z = inverse_observation(self.mean[:, None, :POSE], z[..., 0], z[..., 1])
         mask = new[..., None, None].to(self.state_dtype)
         G_pose = G_pose * mask
-        rows_of = landmark_columns(torch.where(new, target, self.num_slots)).view(batch, 2 * k)  # scratch for the rest
-        cross = (G_pose @ self.covariance[:, None, :POSE, :n_old]).reshape(batch, 2 * k, n_old)  # (B, 2K, n)
+        rows_of = landmark_columns(torch.where(new, target, spare)).view(batch, 2 * k)
         R = torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device))
-        pose_block = self.covariance[:, :POSE, :POSE]
-        block = torch.einsum("bjrc,bcd,bksd->bjrks", G_pose, pose_block, G_pose)  # (B, K, 2, K, 2)
-        own = (G_z @ R @ G_z.transpose(-1, -2)) * mask
+        G_flat = G_pose.reshape(batch, 2 * k, POSE)
+        cross = torch.bmm(G_flat, self.covariance[:, :POSE, :n_old])  # (B, 2K, n): G_pose Sigma_pose,:
+        own = (G_z @ R @ G_z.transpose(-1, -2)) * mask  # (B, K, 2, 2)
         eye = torch.eye(k, dtype=self.state_dtype, device=z.device)
-        block = block + eye[None, :, None, :, None] * own[:, :, :, None, :]
-        block = block.reshape(batch, 2 * k, 2 * k)
-        env = torch.arange(batch, device=z.device)[:, None]
-        live_columns = torch.arange(n_old, device=z.device)
-        self.mean[env, rows_of] = torch.where(new[..., None], position, 0.0).view(batch, 2 * k)
-        self.covariance[env[..., None], rows_of[..., None], live_columns] = cross
-        self.covariance[env[..., None], live_columns[None, :, None], rows_of[:, None, :]] = cross.transpose(-1, -2)
-        self.covariance[env[..., None], rows_of[..., None], rows_of[:, None, :]] = block
-        scratch = POSE + 2 * self.num_slots
-        self.mean[:, scratch:] = 0.0
-        self.covariance[:, scratch:] = 0.0
-        self.covariance[:, :, scratch:] = 0.0
+        block = torch.bmm(cross[:, :, :POSE], G_flat.transpose(1, 2))  # G_pose Sigma_pose G_pose^T
+        block = block + (eye[None, :, None, :, None] * own[:, :, :, None, :]).reshape(batch, 2 * k, 2 * k)
+        # each new landmark's row: cross-covariances with the state so far, then its block with this
+        # step's other new landmarks; written as rows, then as columns (symmetric)
+        rows = torch.zeros(batch, 2 * k, width, dtype=self.state_dtype, device=z.device)
+        rows[:, :, :n_old] = cross
+        rows.scatter_(2, rows_of[:, None, :].expand(batch, 2 * k, 2 * k), block)
+        live = self.covariance[:, :width, :width]
+        live.scatter_(1, rows_of[..., None].expand(batch, 2 * k, width), rows)
+        live.scatter_(2, rows_of[:, None, :].expand(batch, width, 2 * k), rows.transpose(1, 2))
+        self.mean.scatter_(1, rows_of, torch.where(new[..., None], position, 0.0).view(batch, 2 * k))
+        self.mean[:, n_old:width] = 0.0
+        live[:, n_old:width] = 0.0
+        live[:, :, n_old:width] = 0.0
 
     # -- outputs -------------------------------------------------------------------------------
     def outputs(self, tensordict):

@@ -64,8 +64,8 @@ class ParticleFilterLocaliser(Localiser):
         initial_heading_std: float = 0.0,
         seed: int = 0,
         compile: bool = False,
-        proposal: str = "fastslam1",
-        motion_noise_scale: float = 1.0,
+        proposal: str = "fastslam2",
+        motion_noise_scale: float = 1.25,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
