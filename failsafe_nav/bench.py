@@ -93,7 +93,7 @@ def particle_update_figures(batch: int, particles: int, steps: int, slots: int =
     from failsafe_nav.localisation import ParticleFilterLocaliser
 
     gen = torch.Generator().manual_seed(0)
-    pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0, compile=compile)
+    pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0, compile=compile, proposal="fastslam1")
     start = torch.zeros(batch, 3)
     pf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
     odometry = torch.tensor([[1.0, 0.0]]).expand(batch, 2)
@@ -137,7 +137,8 @@ def particle_filter_figures(quick: bool) -> dict:
     for batch in (1, 64, 256):
         for particles in (100, 1000):
             update = particle_update_figures(batch, particles, steps if particles == 100 else max(2, steps // 4))
-            chain = chain_rate(load_config(["localiser=particle_filter", f"localiser.num_particles={particles}"]), batch,
+            chain = chain_rate(load_config(["localiser=particle_filter", "localiser.proposal=fastslam1",
+                                            f"localiser.num_particles={particles}"]), batch,
                                steps if particles == 100 else max(2, steps // 4))
             key = f"B{batch}_P{particles}"
             figures[f"us_per_particle_observation_{key}"] = update["us_per_particle_observation"]
@@ -149,7 +150,7 @@ def particle_filter_figures(quick: bool) -> dict:
         figures["reference_us_per_particle_observation_P100"] / compiled["us_per_particle_observation"]
     )
     figures["chain_particle_filter_steps_per_s_B256_P100_compiled"] = chain_rate(
-        load_config(["localiser=particle_filter", "localiser.compile=true"]), 256, steps
+        load_config(["localiser=particle_filter", "localiser.proposal=fastslam1", "localiser.compile=true"]), 256, steps
     )
     return figures
 
@@ -157,7 +158,7 @@ def particle_filter_figures(quick: bool) -> dict:
 LOCALISER_CHAINS = {
     "ground_truth": ["localiser=ground_truth"],
     "dead_reckoning": ["localiser=dead_reckoning"],
-    "particle_filter_fastslam1_P100": ["localiser=particle_filter"],
+    "particle_filter_fastslam1_P100": ["localiser=particle_filter", "localiser.proposal=fastslam1"],
     "particle_filter_fastslam2_P100": ["localiser=particle_filter", "localiser.proposal=fastslam2"],
     "ekf_slam_known": ["localiser=ekf_slam"],
     "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest"],
@@ -254,6 +255,7 @@ def main(argv=None) -> dict:
             "dead_reckoning_mean_error_m": errors.dead_reckoning,
             "dead_reckoning_over_particle_filter": errors.dead_reckoning / errors.particle_filter,
             "ekf_slam_mean_error_m": errors.ekf_slam,
+            "fastslam2_default_mean_error_m": errors.fastslam2,
         }
     if args.only in (None, "training") and not args.skip_training:
         figures["training"] = training_rate(20_480 if args.quick else 102_400)

@@ -31,10 +31,14 @@ def test_training_writes_the_held_out_evaluation_and_the_particle_filter_one(tra
         low, high = metrics[f"{key}_ci95"]
         assert low <= metrics[key] <= high
     assert metrics["episodes"] == 6 and metrics["position_error_rmse"] == 0.0  # trained with ground truth
+    # NEES has no meaning for an exact estimate: null, not 0 or NaN
+    assert metrics["position_nees_mean"] is None and metrics["nees_within_95_fraction"] is None
     assert metrics["config"]["localiser"]["_target_"].endswith("GroundTruthLocaliser")
     under = json.loads((run_dir / "eval_under" / "particle_filter" / "metrics.json").read_text())
     assert under["config"]["localiser"]["_target_"].endswith("ParticleFilterLocaliser")
     assert under["position_error_rmse"] > 0
+    assert under["position_nees_mean"] > 0 and 0 <= under["nees_within_95_fraction"] <= 1
+    assert under["config"]["localiser"]["proposal"] == "fastslam1"  # the paper's filter
     assert metrics["under"]["particle_filter"]["success_rate"] == under["success_rate"]
     assert len(list((run_dir / "recordings").glob("*.rrd"))) == 2
 
@@ -42,11 +46,13 @@ def test_training_writes_the_held_out_evaluation_and_the_particle_filter_one(tra
 def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
     run_dir, _ = trained_run
     out = tmp_path / "eval"
-    result = run_cli("failsafe_nav.evaluate", f"checkpoint={run_dir}", "localiser=particle_filter", *EVAL, f"hydra.run.dir={out}")
+    result = run_cli("failsafe_nav.evaluate", f"checkpoint={run_dir}", "localiser=particle_filter_paper", *EVAL, f"hydra.run.dir={out}")
     assert result.returncode == 0, result.stderr
+    assert "position NEES mean" in result.stdout
     metrics = json.loads((out / "metrics.json").read_text())
     required = ["success_rate", "collision_rate", "lost_rate", "timeout_rate", "position_error_mean", "position_error_rmse",
-                "position_error_max", "lost_step_fraction", "path_length", "spl", "mean_return", "episodes", "config"]
+                "position_error_max", "lost_step_fraction", "path_length", "spl", "mean_return", "episodes", "config",
+                "heading_error_rmse", "position_nees_mean", "position_nees_median", "nees_within_95_fraction"]
     assert set(required) <= set(metrics)
     assert metrics["config"]["localiser"]["_target_"].endswith("ParticleFilterLocaliser")
     rows = list(csv.DictReader((out / "episodes.csv").open()))

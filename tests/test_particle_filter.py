@@ -35,6 +35,7 @@ def test_loop_among_landmarks_beats_dead_reckoning_fivefold():
     errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
     assert errors.particle_filter < 0.3, errors
     assert errors.dead_reckoning > 5 * errors.particle_filter, errors
+    assert errors.fastslam2 < 0.3 and errors.dead_reckoning > 5 * errors.fastslam2, errors
 
 
 def test_open_space_no_update_uncertainty_grows_and_estimate_follows_dead_reckoning():
@@ -139,7 +140,7 @@ def test_matches_the_per_particle_reference_step_by_step(proposal, association, 
     scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
     kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, resampling=resampling, association=association,
                   proposal=proposal)
-    pf = make_filter(batch, particles, len(landmarks), scene.pose.clone(), **kwargs)
+    pf = make_filter(batch, particles, len(landmarks), scene.pose.clone(), motion_noise_scale=1.0, **kwargs)
     refs = [ReferenceFastSLAM(scene.pose[b].double().numpy(), particles, DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
     gen = torch.Generator().manual_seed(9)
     resampled = 0

@@ -53,20 +53,23 @@ class LoopScene:
 
 @dataclass
 class LoopErrors:
-    particle_filter: float  # mean position error (m) over every step and robot
+    particle_filter: float  # mean position error (m) over every step and robot: FastSLAM 1.0
     dead_reckoning: float
     particle_filter_max: float
     ekf_slam: float
+    fastslam2: float  # the particle filter's default: FastSLAM 2.0 at 1.25x odometry noise
 
 
 def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, seed: int = 1) -> LoopErrors:
-    """Mean position error of the particle filter, EKF-SLAM and dead reckoning on the same loops."""
+    """Mean position error of FastSLAM 1.0 and 2.0, EKF-SLAM and dead reckoning on the same loops."""
     from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
 
     landmarks = loop_landmarks()
     scene = LoopScene(batch, landmarks, seed=seed)
     localisers = {
-        "particle_filter": ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed),
+        "particle_filter": ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed, proposal="fastslam1",
+                                                   motion_noise_scale=1.0),
+        "fastslam2": ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed),
         "ekf_slam": EKFSLAMLocaliser(dt=scene.dt),
         "dead_reckoning": DeadReckoningLocaliser(dt=scene.dt),
     }
@@ -81,4 +84,4 @@ def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, s
             errors[name].append((localiser.outputs(measured)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
     stacked = {name: torch.stack(value) for name, value in errors.items()}
     return LoopErrors(float(stacked["particle_filter"].mean()), float(stacked["dead_reckoning"].mean()),
-                      float(stacked["particle_filter"].max()), float(stacked["ekf_slam"].mean()))
+                      float(stacked["particle_filter"].max()), float(stacked["ekf_slam"].mean()), float(stacked["fastslam2"].mean()))
