@@ -10,6 +10,8 @@ defaults:
   - logger: csv
   - eval: default
   - recorder: rerun
+  - noise: default
+  - optional arm: null
   - _self_
 
 seed: 0

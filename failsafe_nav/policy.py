@@ -6,6 +6,7 @@ from omegaconf import OmegaConf
 from torchrl.data import Categorical
 
 from failsafe_nav.agents import make_actor
+from failsafe_nav.transforms.binning import observation_size as state_size
 from failsafe_nav.training.checkpoint import BEST, load_checkpoint
 
 
@@ -21,7 +22,7 @@ def load_policy(checkpoint_path, env=None, device="cpu"):
 def policy_from_checkpoint(state: dict, env=None, device="cpu"):
     """The greedy QValueActor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
     cfg = OmegaConf.create(state["config"])
-    observation_size = 2 * cfg.env.n_bins + 2
+    observation_size = state_size(cfg.env.n_bins, bool(cfg.env.get("observe_uncertainty", False)))
     num_actions = len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities)
     if env is not None:
         env_obs = env.observation_spec["observation"].shape[-1]

@@ -30,6 +30,10 @@ def probability() -> dict:
     return _check(lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 
 
+def unit_interval_open() -> dict:
+    return _check(lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
+
+
 def non_empty() -> dict:
     return _check(lambda v: len(v) > 0, "a non-empty list")
 

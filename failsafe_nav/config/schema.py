@@ -12,7 +12,7 @@ from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
-from failsafe_nav.config.checks import at_least, checked, non_empty, non_negative, one_of, positive, probability
+from failsafe_nav.config.checks import at_least, checked, non_empty, non_negative, one_of, positive, probability, unit_interval_open
 
 
 @dataclass
@@ -46,6 +46,11 @@ class EnvConfig:
     min_goal_distance: float = checked(5.0, non_negative())  # m
     max_goal_distance: float = checked(12.0, positive())  # m
     endpoint_visibility_margin: float = checked(1.0, non_negative())  # m inside the sensor range
+    # append the belief's position std / uncertainty_scale (clipped to [0, 1]) and the ESS fraction
+    observe_uncertainty: bool = False
+    # m: 1 m, twice the goal tolerance, is where a belief can no longer tell arrival from a miss, so
+    # the clip loses nothing a policy could use; the filters' spreads here (0.02-0.3 m) stay well inside
+    uncertainty_scale: float = checked(1.0, positive())
 
 
 @dataclass
@@ -173,6 +178,19 @@ class RewardConfig:
     min_landmarks: int = checked(2, at_least(0))
     terminate_on_lost: bool = True
     penalise_lost: bool = True
+    # believed arrival also needs P(true distance < goal_tolerance) >= goal_confidence under the
+    # Gaussian belief (a conservative bound); 0 = the paper's test
+    goal_confidence: float = checked(0.0, unit_interval_open())
+
+
+@dataclass
+class BeliefRewardConfig(RewardConfig):
+    _target_: str = "failsafe_nav.transforms.BeliefReward"
+    # m: lost when the belief's largest position std exceeds it. 0.3 m is the 99th percentile of
+    # EKF-SLAM's std along the default policy's paths on the validation episodes (0.5% of steps
+    # above it; docs/failsafe.md): it flags the excursions and leaves ordinary driving alone
+    max_position_std: float = checked(0.3, non_negative())
+    uncertainty_factor: float = checked(0.0, non_negative())  # reward per m the std shrinks
 
 
 @dataclass
@@ -225,6 +243,9 @@ class EvalConfig:
     # extra localisers to evaluate the final policy under, name -> localiser config; fill it with
     # a defaults entry such as ``/localiser@eval.under.particle_filter: particle_filter``
     under: dict[str, Any] = field(default_factory=dict)
+    # extra maps to evaluate the final policy on (with the run's localiser), name -> map config;
+    # e.g. ``/map@eval.maps.crossing: file`` and ``eval.maps.crossing.path``
+    maps: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -270,7 +291,7 @@ SCHEMAS = {
         "ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig,
         "particle_filter": ParticleFilterConfig, "ekf_slam": EKFSLAMConfig,
     },
-    "reward": {"failsafe": RewardConfig},
+    "reward": {"failsafe": RewardConfig, "belief": BeliefRewardConfig},
     "agent": {"dqn": DQNConfig},
     "train": {"default": TrainConfig},
     "logger": {"default": LoggerConfig},

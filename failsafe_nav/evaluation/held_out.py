@@ -20,7 +20,8 @@ METRICS = "metrics.json"
 EPISODES = "episodes.csv"
 TRAJECTORIES = "trajectories.npz"
 RECORDINGS = "recordings"
-UNDER = "eval_under"  # run_dir/eval_under/<localiser name>/ holds the extra evaluations
+UNDER = "eval_under"  # run_dir/eval_under/<name>/ holds the extra evaluations (other localisers, map_<name>: other maps)
+MAP_PREFIX = "map_"
 
 
 def make_recorder(cfg: DictConfig):
@@ -34,9 +35,14 @@ def make_recorder(cfg: DictConfig):
 
 def with_localiser(cfg: DictConfig, localiser: DictConfig) -> DictConfig:
     """``cfg`` with its localiser replaced (interpolations such as ``${env.dt}`` resolve in it)."""
+    return with_section(cfg, "localiser", localiser)
+
+
+def with_section(cfg: DictConfig, section: str, value: DictConfig) -> DictConfig:
+    """``cfg`` with its ``section`` (``localiser``, ``map``) replaced."""
     out = cfg.copy()
     with open_dict(out):
-        out.localiser = localiser
+        out[section] = value
     return out
 
 
@@ -75,11 +81,14 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
 
 
 def evaluate_under(cfg: DictConfig, policy, run_dir: str | Path, device=None) -> dict[str, dict]:
-    """The same evaluation under each localiser of ``cfg.eval.under``, into ``run_dir/eval_under/<name>/``."""
+    """The same evaluation under each localiser of ``cfg.eval.under``, into ``run_dir/eval_under/<name>/``,
+    and on each map of ``cfg.eval.maps`` (with the run's own localiser), into ``eval_under/map_<name>/``."""
+    variants = [(name, with_localiser(cfg, localiser)) for name, localiser in cfg.eval.under.items()]
+    variants += [(MAP_PREFIX + name, with_section(cfg, "map", map_cfg)) for name, map_cfg in cfg.eval.get("maps", {}).items()]
     results = {}
-    for name, localiser in cfg.eval.under.items():
-        results[name] = evaluate_to_dir(with_localiser(cfg, localiser), policy, Path(run_dir) / UNDER / name, device)
-        log.info("under %s: success %.2f collision %.2f lost %.2f position RMSE %.3f m", name,
+    for name, variant in variants:
+        results[name] = evaluate_to_dir(variant, policy, Path(run_dir) / UNDER / name, device)
+        log.info("under %s: success %.2f collision %.2f lost %.2f false goal %.2f position RMSE %.3f m", name,
                  results[name]["success_rate"], results[name]["collision_rate"], results[name]["lost_rate"],
-                 results[name]["position_error_rmse"])
+                 results[name]["false_goal_rate"], results[name]["position_error_rmse"])
     return results

@@ -46,6 +46,14 @@ def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:
     return trace.clamp_min(0).sqrt()[:, None]
 
 
+def position_std(covariance: torch.Tensor) -> torch.Tensor:
+    """The largest standard deviation (B, 1) in m of the position block of ``covariance`` (B, 3, 3):
+    sqrt of its largest eigenvalue, the belief's spread along its worst direction."""
+    a, b, c = covariance[:, 0, 0], covariance[:, 0, 1], covariance[:, 1, 1]
+    largest = 0.5 * (a + c) + torch.sqrt(0.25 * (a - c).square() + b.square())
+    return largest.clamp_min(0).sqrt()[:, None]
+
+
 class Localiser(Transform, abc.ABC):
     """Estimates the robot pose (x m, y m, heading rad) and how sure it is, from what the robot senses.
 

@@ -37,8 +37,8 @@ class ParticleFilterLocaliser(Localiser):
     ``resample_threshold * num_particles``.
 
     Writes ``pose_estimate`` (weighted mean, circular mean heading), ``pose_covariance`` (B, 3,
-    3: the weighted particle covariance, heading residuals wrapped about the circular mean) and
-    ``effective_sample_size`` (B, 1).
+    3: the weighted particle covariance, heading residuals wrapped about the circular mean),
+    ``effective_sample_size`` (B, 1) and ``effective_sample_fraction`` (B, 1, ESS / P).
     State (buffers, batch first): ``poses`` (B, P, 3), ``log_weights`` (B, P) and ``landmarks``
     (B, P, M + 1, 5): per slot the mean (x, y) and covariance (a, b, c) packed together so that
     a resampling or an update moves one tensor; a slot is known iff its variance ``a`` > 0. Views:
@@ -101,7 +101,7 @@ class ParticleFilterLocaliser(Localiser):
             self.rng.manual_seed(self.seed)
 
     def extra_specs(self):
-        return {"effective_sample_size": Unbounded((1,))}
+        return {"effective_sample_size": Unbounded((1,)), "effective_sample_fraction": Unbounded((1,))}
 
     # -- state -----------------------------------------------------------------------------
     def _initialised(self, batch: int) -> bool:
@@ -338,10 +338,12 @@ class ParticleFilterLocaliser(Localiser):
     # -- outputs -------------------------------------------------------------------------------
     def outputs(self, tensordict):
         estimate, covariance = fs.weighted_pose(self.poses, self.log_weights)
+        ess = fs.effective_sample_size(self.log_weights)[:, None]
         return {
             self.out_key: estimate,
             self.covariance_key: covariance,
-            "effective_sample_size": fs.effective_sample_size(self.log_weights)[:, None],
+            "effective_sample_size": ess,
+            "effective_sample_fraction": ess / self.num_particles,
         }
 
     def particle_poses(self) -> torch.Tensor:

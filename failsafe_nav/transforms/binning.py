@@ -9,6 +9,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from failsafe_nav.localisation.base import position_std
+
 
 def bin_landmarks(
     rng: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor, n_bins: int, sensor_range: float
@@ -24,6 +26,11 @@ def bin_landmarks(
     return nearest, counts
 
 
+def observation_size(n_bins: int, observe_uncertainty: bool) -> int:
+    """Entries of the DQN state: 2 per bin, the relative goal, and 2 with ``observe_uncertainty``."""
+    return 2 * n_bins + 2 + (2 if observe_uncertainty else 0)
+
+
 class LandmarkBinning(Transform):
     """Writes ``observation`` (B, 2 n_bins + 2): nearest-landmark range per bin, landmark count
     per bin, goal distance, goal heading (the paper's 36 + 36 + 2 = 74 with ``n_bins=36``).
@@ -31,19 +38,33 @@ class LandmarkBinning(Transform):
     With ``normalise`` (default) ranges are divided by ``sensor_range`` (so in [0, 1], 1 = empty
     bin), counts stay raw, the goal distance is divided by ``goal_distance_scale`` m and the goal
     heading by pi (so in [-1, 1)). Needs no pose: readings are already in the robot frame.
+
+    With ``observe_uncertainty`` two entries follow: the belief's largest position standard
+    deviation (from ``pose_covariance``) over ``uncertainty_scale`` m, clipped to [0, 1], and the
+    effective-sample-size fraction (``effective_sample_fraction``, 1 for localisers without
+    particles). Every localiser writes the covariance, so a policy trained with them can be
+    evaluated under any other.
     """
 
-    def __init__(self, n_bins: int = 36, sensor_range: float = 5.0, normalise: bool = True, goal_distance_scale: float = 10.0):
-        super().__init__(
-            in_keys=["landmark_range", "landmark_bearing", "landmark_visible", "goal_distance", "goal_heading"],
-            out_keys=["observation"],
-        )
+    def __init__(self, n_bins: int = 36, sensor_range: float = 5.0, normalise: bool = True, goal_distance_scale: float = 10.0,
+                 observe_uncertainty: bool = False, uncertainty_scale: float = 1.0):
+        in_keys = ["landmark_range", "landmark_bearing", "landmark_visible", "goal_distance", "goal_heading"]
+        super().__init__(in_keys=in_keys + (["pose_covariance"] if observe_uncertainty else []), out_keys=["observation"])
         self.n_bins, self.sensor_range = int(n_bins), float(sensor_range)
         self.normalise, self.goal_distance_scale = bool(normalise), float(goal_distance_scale)
+        self.observe_uncertainty, self.uncertainty_scale = bool(observe_uncertainty), float(uncertainty_scale)
 
     @property
     def observation_size(self) -> int:
-        return 2 * self.n_bins + 2
+        return observation_size(self.n_bins, self.observe_uncertainty)
+
+    def uncertainty_entries(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """(B, 2): normalised, clipped position std and effective-sample-size fraction."""
+        spread = (position_std(tensordict.get("pose_covariance")) / self.uncertainty_scale).clamp(0.0, 1.0)
+        fraction = tensordict.get("effective_sample_fraction", None)
+        if fraction is None:
+            fraction = torch.ones_like(spread)
+        return torch.cat([spread, fraction.to(spread.dtype)], -1)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         nearest, counts = bin_landmarks(
@@ -55,7 +76,10 @@ class LandmarkBinning(Transform):
             nearest = nearest / self.sensor_range
             distance = distance / self.goal_distance_scale
             heading = heading / math.pi
-        next_tensordict.set("observation", torch.cat([nearest, counts, distance, heading], dim=-1))
+        parts = [nearest, counts, distance, heading]
+        if self.observe_uncertainty:
+            parts.append(self.uncertainty_entries(next_tensordict))
+        next_tensordict.set("observation", torch.cat(parts, dim=-1))
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:

@@ -1,11 +1,29 @@
-"""Reward and termination: the paper's equation (3), with its case order."""
+"""Reward and termination: the paper's equation (3), with its case order, and a belief-aware variant."""
 
 from __future__ import annotations
+
+import math
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Categorical, Composite
 from torchrl.envs.transforms import Transform
+
+from failsafe_nav.localisation.base import position_std
+
+
+def confident_tolerance(goal_tolerance: float, goal_confidence: float, spread: torch.Tensor) -> torch.Tensor:
+    """The believed goal distance (B, 1) below which P(true distance < ``goal_tolerance``) >=
+    ``goal_confidence`` is guaranteed under a Gaussian position belief whose largest standard
+    deviation is ``spread`` (B, 1) m: ``goal_tolerance - spread * sqrt(-2 ln(1 - goal_confidence))``.
+
+    Conservative: the disc of radius tol - d round the believed position lies inside the goal
+    disc, and an isotropic Gaussian of the largest variance puts the least mass in it,
+    1 - exp(-(tol - d)^2 / (2 spread^2)) (exact for an isotropic belief centred on the goal).
+    Zero spread or zero confidence give back the paper's test, d < goal_tolerance.
+    """
+    margin = math.sqrt(-2.0 * math.log1p(-goal_confidence)) if goal_confidence > 0 else 0.0
+    return goal_tolerance - margin * spread
 
 
 class FailsafeReward(Transform):
@@ -20,6 +38,9 @@ class FailsafeReward(Transform):
     ``lost``, ``reached_goal`` (believed) and ``success``: the episode ended with the *true*
     distance to the goal within tolerance, so a robot that only believes it arrived is no success.
     Place it after the StepCounter so ``success`` also sees truncation.
+
+    With ``goal_confidence`` > 0 the believed arrival also asks the belief (``pose_covariance``)
+    for P(true distance < goal_tolerance) >= goal_confidence (see :func:`confident_tolerance`).
     """
 
     def __init__(
@@ -32,29 +53,46 @@ class FailsafeReward(Transform):
         min_landmarks: int = 2,
         terminate_on_lost: bool = True,
         penalise_lost: bool = True,
+        goal_confidence: float = 0.0,
     ):
+        if not 0.0 <= goal_confidence < 1.0:
+            raise ValueError(f"goal_confidence must be in [0, 1), got {goal_confidence}")
         super().__init__(
-            in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"],
+            in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"]
+            + (["pose_covariance"] if goal_confidence > 0 else []),
             out_keys=["reward", "lost", "reached_goal", "success"],
         )
+        self.goal_confidence = float(goal_confidence)
         self.r_lost, self.r_collision, self.r_goal = float(r_lost), float(r_collision), float(r_goal)
         self.distance_factor, self.goal_tolerance = float(distance_factor), float(goal_tolerance)
         self.min_landmarks = int(min_landmarks)
         self.terminate_on_lost, self.penalise_lost = bool(terminate_on_lost), bool(penalise_lost)
 
+    def is_lost(self, td: TensorDictBase) -> torch.Tensor:
+        """(B, 1): fewer than ``min_landmarks`` landmarks in view."""
+        return td.get("landmark_visible").sum(-1, keepdim=True) < self.min_landmarks
+
+    def has_arrived(self, td: TensorDictBase) -> torch.Tensor:
+        """(B, 1): the belief says the robot is at the goal (with ``goal_confidence``, surely enough)."""
+        distance = td.get("goal_distance")
+        if self.goal_confidence == 0:
+            return distance < self.goal_tolerance
+        return distance < confident_tolerance(self.goal_tolerance, self.goal_confidence, position_std(td.get("pose_covariance")))
+
     def _flags(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        lost = td.get("landmark_visible").sum(-1, keepdim=True) < self.min_landmarks
-        reached = td.get("goal_distance") < self.goal_tolerance
-        return lost, reached
+        return self.is_lost(td), self.has_arrived(td)
+
+    def shaping(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
+        """The last case's reward (B, 1): progress towards the goal as the robot believes it."""
+        previous = tensordict.get("goal_distance", None)
+        if previous is None:
+            raise KeyError(f"{type(self).__name__} needs 'goal_distance' of the previous step in the input tensordict")
+        return self.distance_factor * (previous - next_tensordict.get("goal_distance"))
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         lost, reached = self._flags(next_tensordict)
         collision = next_tensordict.get("collision")
-        previous = tensordict.get("goal_distance", None)
-        if previous is None:
-            raise KeyError("FailsafeReward needs 'goal_distance' of the previous step in the input tensordict")
-        distance = next_tensordict.get("goal_distance")
-        reward = self.distance_factor * (previous - distance)
+        reward = self.shaping(tensordict, next_tensordict)
         reward = torch.where(reached, torch.full_like(reward, self.r_goal), reward)
         reward = torch.where(collision, torch.full_like(reward, self.r_collision), reward)
         if self.penalise_lost:
@@ -91,3 +129,30 @@ class FailsafeReward(Transform):
                 2, (*observation_spec.shape, 1), dtype=torch.bool, device=observation_spec.device
             )
         return observation_spec
+
+
+class BeliefReward(FailsafeReward):
+    """The paper's cases in the paper's order, with *lost* meaning the localiser's own belief is
+    too wide: its largest position standard deviation (from ``pose_covariance``) above
+    ``max_position_std`` m, rather than a landmark count. The last case adds
+    ``uncertainty_factor * (sigma_{t-1} - sigma_t)``, a reward for tightening the belief.
+    Under ground truth (zero covariance) lost never fires and the rest is :class:`FailsafeReward`.
+    ``min_landmarks`` stays a field: the start and goal rules read it.
+    """
+
+    def __init__(self, *args, max_position_std: float = 0.3, uncertainty_factor: float = 0.0, **kwargs):
+        if max_position_std < 0:
+            raise ValueError(f"max_position_std must be >= 0, got {max_position_std}")
+        super().__init__(*args, **kwargs)
+        self.in_keys = [*dict.fromkeys([*self.in_keys, "pose_covariance"])]
+        self.max_position_std, self.uncertainty_factor = float(max_position_std), float(uncertainty_factor)
+
+    def is_lost(self, td: TensorDictBase) -> torch.Tensor:
+        return position_std(td.get("pose_covariance")) > self.max_position_std
+
+    def shaping(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
+        reward = super().shaping(tensordict, next_tensordict)
+        if self.uncertainty_factor == 0:
+            return reward
+        before = position_std(tensordict.get("pose_covariance"))
+        return reward + self.uncertainty_factor * (before - position_std(next_tensordict.get("pose_covariance")))
