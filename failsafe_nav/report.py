@@ -39,7 +39,8 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
     return "\n".join(lines)
 
 
-def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int) -> list[Path]:
+def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline") -> list[Path]:
+    from failsafe_nav.evaluation import statistics
     from failsafe_nav.evaluation.plots import plot_learning_curves, plot_trajectories
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -59,6 +60,15 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int) -> list[Pat
     for evaluation in evaluations:
         title = "Evaluated with the localiser each arm trained with" if evaluation == AS_TRAINED else f"Evaluated under {evaluation}"
         lines += [f"## {title}", "", markdown_table(rows, evaluation), ""]
+        comparisons = statistics.compare(runs, evaluation, reference=reference)
+        if comparisons:
+            lines += ["Interquartile mean of true success over seeds with stratified-bootstrap 95% intervals, and the "
+                      "probability that a seed of the arm beats a seed of the reference (rliable):", "",
+                      statistics.markdown(comparisons)]
+            prefix = "rliable_" + evaluation.replace(" ", "_")
+            for figure in statistics.plot(comparisons, out_dir, prefix):
+                lines += [f"![{figure.stem}]({figure.name})", ""]
+                written.append(figure)
         figure = plot_trajectories(runs, evaluation, episode, out_dir / f"trajectories_{evaluation.replace(' ', '_')}.png")
         if figure is not None:
             lines += [f"![episode {episode}, {evaluation}]({figure.name})", ""]
@@ -77,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("sweep_dir", type=Path, help="a multirun sweep dir (or any dir holding training runs)")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: SWEEP_DIR/report)")
     parser.add_argument("--episode", type=int, default=0, help="which traced evaluation episode to draw")
+    parser.add_argument("--reference", default="baseline",
+                        help="the reference arm: the value of its arm= (or reward=) override (default: baseline)")
     args = parser.parse_args(argv)
     if not args.sweep_dir.is_dir():
         print(f"report: {args.sweep_dir} is not a directory", file=sys.stderr)
@@ -91,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out_dir = args.out or args.sweep_dir / ("report_partial" if found.incomplete else "report")
     try:
-        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode)
+        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode, args.reference)
     except IndexError as err:
         print(f"report: {err}", file=sys.stderr)
         return 2

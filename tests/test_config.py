@@ -14,6 +14,10 @@ GROUPS = {
 }
 
 
+LOCALISER_CLASSES = {"ground_truth": "GroundTruthLocaliser", "dead_reckoning": "DeadReckoningLocaliser", "ekf_slam": "EKFSLAMLocaliser",
+                     "particle_filter": "ParticleFilterLocaliser", "particle_filter_paper": "ParticleFilterLocaliser"}
+
+
 def test_every_combination_of_group_options_composes(tmp_path):
     (tmp_path / "m.yaml").write_text("landmarks: [[0, 0], [3, 0], [0, 3], [4, 4]]\n")
     names = list(GROUPS)
@@ -25,6 +29,8 @@ def test_every_combination_of_group_options_composes(tmp_path):
             overrides.append(f"map.path={tmp_path / 'm.yaml'}")
         cfg = load_config(overrides)
         assert cfg.env.n_bins == 36
+        assert cfg.localiser._target_.rsplit(".", 1)[-1] == LOCALISER_CLASSES[combo[names.index("localiser")]]
+        assert cfg.reward._target_.rsplit(".", 1)[-1] == ("BeliefReward" if "reward=belief" in overrides else "FailsafeReward")
     for localiser in GROUPS["localiser"]:
         env = make_env(load_config([f"localiser={localiser}"]), num_envs=2)
         td = env.reset()
@@ -101,3 +107,47 @@ def test_short_training_writes_checkpoint_log_and_summary(tmp_path, localiser):
     env = make_env(cfg, num_envs=3)
     policy = load_policy(tmp_path, env=env)
     assert policy(env.reset())["action"].shape == (3,)
+
+
+@pytest.mark.parametrize("override, key", [
+    ("reward.goal_confidence=1.0", "reward.goal_confidence"),
+    ("reward=belief reward.goal_confidence=-0.5", "reward.goal_confidence"),
+    ("reward=belief reward.max_position_std=-1", "reward.max_position_std"),
+    ("env.uncertainty_scale=0", "env.uncertainty_scale"),
+])
+def test_bad_belief_values_name_the_key(override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config(override.split())
+
+
+@pytest.mark.parametrize("experiment, jobs", [("failsafe_study", 45), ("failsafe_study_paper_filter", 20)])
+def test_the_failsafe_study_composes_every_job(experiment, jobs):
+    from hydra import compose, initialize_config_dir
+
+    from failsafe_nav.config import config_dir
+    from failsafe_nav.transforms import BeliefReward, FailsafeReward
+
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        params = compose(config_name="config", overrides=[f"+experiment={experiment}"], return_hydra_config=True).hydra.sweeper.params
+    grid = list(itertools.product(*(str(v).split(",") for v in params.values())))
+    assert len(grid) == jobs
+    localiser = "EKFSLAMLocaliser" if experiment == "failsafe_study" else "ParticleFilterLocaliser"
+    noise = {"default": 0.05, "x3": 0.15, "x7": 0.35}
+    built = set()
+    for combo in grid:
+        chosen = dict(zip(params.keys(), combo))
+        cfg = load_config([f"+experiment={experiment}", *(f"{k}={v}" for k, v in chosen.items())])
+        assert cfg.seed == int(chosen["seed"]) and set(cfg.eval.maps) == {"crossing", "bay"}
+        if (chosen["noise"], chosen["arm"]) in built:
+            continue  # seeds differ only in the seed: one env per arm and noise level
+        built.add((chosen["noise"], chosen["arm"]))
+        env = make_env(cfg, num_envs=2)
+        localiser_module, reward_module = env.transform[0], env.transform[4]
+        assert type(localiser_module).__name__ == localiser
+        assert localiser_module.v_std == pytest.approx(noise[chosen["noise"]])  # the filter assumes the simulator's noise
+        assert env.base_env.v_std == pytest.approx(noise[chosen["noise"]])
+        belief = chosen["arm"] == "belief"
+        assert isinstance(reward_module, BeliefReward) == belief and isinstance(reward_module, FailsafeReward)
+        assert reward_module.penalise_lost == (chosen["arm"] != "baseline")
+        assert reward_module.goal_confidence == (0.5 if belief else 0.0)
+        assert env.observation_spec["observation"].shape[-1] == (76 if belief else 74)

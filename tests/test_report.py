@@ -92,3 +92,38 @@ def test_no_runs_writes_nothing(tmp_path, capsys):
     assert "no complete training runs" in capsys.readouterr().err
     assert list((tmp_path / "empty").iterdir()) == []
     assert report([str(tmp_path / "missing")]) == 2
+
+
+def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
+    from failsafe_nav.evaluation.aggregate import find_runs
+    from failsafe_nav.evaluation.statistics import compare
+
+    baseline = [0.50, 0.55, 0.60, 0.40, 0.45]
+    belief = [0.85, 0.90, 0.80, 0.95, 0.70]  # every seed beats every baseline seed
+    failsafe = [0.50, 0.52, 0.58, 0.42, 0.47]
+    for noise in ("default", "x7"):
+        for arm, values in (("baseline", baseline), ("belief", belief), ("failsafe", failsafe)):
+            for seed, success in enumerate(values):
+                write_run(tmp_path, [f"noise={noise}", f"arm={arm}", f"seed={seed}", "+experiment=failsafe_study"], metrics(success, 0.1))
+    runs = find_runs(tmp_path).complete
+    comparisons = compare(runs, "as trained")
+    assert [c.context for c in comparisons] == ["noise=default", "noise=x7"]
+    c = comparisons[0]
+    assert c.seeds == {"baseline": 5, "belief": 5, "failsafe": 5}
+    # IQM of 5 seeds: the mean of the middle 3 (rliable trims 25% each side)
+    assert c.iqm["belief"][0] == pytest.approx(0.85) and c.iqm["baseline"][0] == pytest.approx(0.50)
+    assert c.mean["belief"][0] == pytest.approx(np.mean(belief))
+    low, high = c.iqm["belief"][1:]
+    assert 0.70 <= low <= 0.85 <= high <= 0.95
+    assert c.improvement["belief"] == (1.0, 1.0, 1.0)  # P(belief seed > baseline seed) = 1 in every resample
+    p, low, high = c.improvement["failsafe"]
+    assert 0.3 < p < 0.7 and low < 0.5 < high  # not distinguishable from the baseline
+    assert "baseline" not in c.improvement
+    flipped = compare(runs, "as trained", reference="belief")[0]
+    assert flipped.improvement["baseline"] == (0.0, 0.0, 0.0)
+
+    assert report([str(tmp_path)]) == 0
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "| belief | 5 | 85.0 [" in text and "| 1.00 [1.00, 1.00] |" in text
+    assert (tmp_path / "report" / "rliable_as_trained_improvement_noise=default.png").is_file()
+    assert (tmp_path / "report" / "rliable_as_trained_intervals_noise=x7.png").is_file()

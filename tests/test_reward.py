@@ -1,3 +1,4 @@
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -68,3 +69,95 @@ def test_success_needs_the_true_distance_not_the_belief():
     assert out["done"][:, 0].tolist() == [True, True]
     assert out["success"][:, 0].tolist() == [False, True]
     assert out["reward"][:, 0].tolist() == [600.0, 600.0]
+
+
+def _belief_step(reward, sigma_before, sigma_after, distance, previous=None, collision=None, visible=3, true_gap=None,
+                 correlation=0.0):
+    """Rows with isotropic-ish position beliefs of largest std ``sigma_after`` (m)."""
+    b = len(sigma_after)
+
+    def covariance(sigmas):
+        cov = torch.zeros(b, 3, 3)
+        s = torch.tensor(sigmas)
+        cov[:, 0, 0], cov[:, 1, 1] = s.square(), (0.5 * s).square()
+        cov[:, 0, 1] = cov[:, 1, 0] = correlation * s * 0.5 * s
+        return cov
+
+    now = TensorDict({"goal_distance": torch.tensor(previous or [d + 0.25 for d in distance])[:, None],
+                      "pose_covariance": covariance(sigma_before)}, [b])
+    nxt = TensorDict({
+        "landmark_visible": torch.arange(4)[None, :].expand(b, 4) < visible,
+        "collision": torch.tensor(collision or [False] * b)[:, None],
+        "goal_distance": torch.tensor(distance)[:, None],
+        "pose": torch.zeros(b, 3),
+        "goal": torch.stack([torch.tensor(true_gap or distance), torch.zeros(b)], -1),
+        "pose_covariance": covariance(sigma_after),
+        "terminated": torch.zeros(b, 1, dtype=torch.bool),
+        "done": torch.zeros(b, 1, dtype=torch.bool),
+    }, [b])
+    return reward._step(now, nxt)
+
+
+def test_belief_reward_cases_in_the_papers_order_with_lost_from_the_belief():
+    from failsafe_nav.transforms import BeliefReward
+
+    reward = BeliefReward(max_position_std=0.3, uncertainty_factor=0.0)
+    out = _belief_step(
+        reward,
+        sigma_before=[0.1] * 5,
+        sigma_after=[0.35, 0.35, 0.1, 0.1, 0.1],
+        distance=[4.0, 0.3, 0.3, 4.0, 4.0],
+        collision=[False, True, False, True, False],
+        visible=0,  # no landmark in view at all: the count no longer decides
+    )
+    assert out["lost"][:, 0].tolist() == [True, True, False, False, False]
+    # lost > collision > goal > progress (10 * 0.25 m)
+    assert out["reward"][:, 0].tolist() == [-300.0, -300.0, 600.0, -300.0, 2.5]
+    assert out["terminated"][:, 0].tolist() == [True, True, True, True, False]
+    # with zero covariance (ground truth) lost never fires and the paper's reward is left
+    exact = _belief_step(reward, [0.0, 0.0], [0.0, 0.0], [0.3, 4.0], visible=0)
+    assert exact["lost"][:, 0].tolist() == [False, False] and exact["reward"][:, 0].tolist() == [600.0, 2.5]
+
+
+def test_belief_reward_shapes_by_the_shrinking_spread():
+    from failsafe_nav.transforms import BeliefReward
+
+    out = _belief_step(BeliefReward(uncertainty_factor=100.0), sigma_before=[0.2, 0.1], sigma_after=[0.1, 0.2], distance=[4.0, 4.0])
+    torch.testing.assert_close(out["reward"][:, 0], torch.tensor([2.5 + 10.0, 2.5 - 10.0]))
+
+
+def test_goal_confidence_is_a_conservative_bound_checked_by_monte_carlo():
+    from failsafe_nav.transforms import confident_tolerance
+
+    gen = torch.Generator().manual_seed(0)
+    tolerance, confidence = 0.5, 0.8
+    cases = torch.tensor([[0.05, 0.0], [0.10, 0.3], [0.15, 0.0], [0.20, 0.5], [0.08, 0.8], [0.12, 0.1]])  # (sigma, rho)
+    for sigma, rho in cases.tolist():
+        cov = torch.tensor([[sigma**2, rho * sigma * 0.6 * sigma], [rho * sigma * 0.6 * sigma, (0.6 * sigma) ** 2]])
+        largest = float(torch.linalg.eigvalsh(cov).max().sqrt())
+        limit = float(confident_tolerance(tolerance, confidence, torch.tensor([[largest]])))
+        for distance in (0.02, 0.5 * max(limit, 0.0), max(limit - 1e-3, 0.0), limit + 0.05):
+            draws = torch.randn(200_000, 2, generator=gen) @ torch.linalg.cholesky(cov).T
+            believed = torch.tensor([distance, 0.0])
+            # the goal sits at `distance` from the believed position; the truth is believed + error
+            inside = float(((believed + draws).norm(dim=-1) < tolerance).float().mean())
+            if distance < limit:
+                assert inside >= confidence - 0.005, (sigma, rho, distance, inside)
+    # exact for an isotropic belief centred on the goal: P = 1 - exp(-tol^2 / (2 sigma^2))
+    sigma = tolerance / (2 * -torch.log(torch.tensor(1 - confidence))) ** 0.5
+    assert float(confident_tolerance(tolerance, confidence, sigma.view(1, 1))) == pytest.approx(0.0, abs=1e-6)
+    assert float(confident_tolerance(tolerance, 0.0, torch.tensor([[0.3]]))) == tolerance
+
+
+def test_goal_confidence_in_the_reward_and_its_reduction_to_the_papers_test():
+    reward = FailsafeReward(goal_confidence=0.9)
+    out = _belief_step(reward, [0.1] * 3, [0.1, 0.0, 0.1], distance=[0.4, 0.4, 0.2])
+    # 0.5 - 2.146 * 0.1 = 0.285 m: 0.4 m is not sure enough, 0.2 m is; zero spread is the paper's test
+    assert out["reached_goal"][:, 0].tolist() == [False, True, True]
+    assert out["reward"][:, 0].tolist()[1:] == [600.0, 600.0]
+
+
+@pytest.mark.parametrize("kwargs, match", [({"goal_confidence": 1.0}, "goal_confidence"), ({"goal_confidence": -0.1}, "goal_confidence")])
+def test_bad_goal_confidence_fails(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FailsafeReward(**kwargs)

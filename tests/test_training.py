@@ -25,3 +25,24 @@ def test_n_step_transitions_before_a_terminal_step_are_terminal():
     assert out["next", "terminated"][0, :, 0].tolist() == [False, False, True, True, True, False, False, False]
     assert out["next", "observation"][0, 2, 0] == 5.0  # the terminal observation of step 4
     torch.testing.assert_close(out["next", "reward"][0, 2, 0], torch.tensor(2 + 0.5 * 3 + 0.25 * 4))
+
+
+def test_the_belief_arm_trains_end_to_end_and_its_policy_loads_with_the_larger_state(tmp_path):
+    import json
+
+    from failsafe_nav import load_config, make_env
+    from failsafe_nav.policy import load_policy
+    from failsafe_nav.training.trainer import Trainer
+    from tests.conftest import quiet_overrides
+
+    cfg = load_config(quiet_overrides(tmp_path, "arm=belief", "localiser=ekf_slam", "recorder=none"))
+    summary = Trainer(cfg, tmp_path).train()
+    assert summary["train_frames"] == 2048 and summary["position_nees_mean"] > 0
+    env = make_env(cfg, num_envs=3)
+    assert env.observation_spec["observation"].shape == (3, 76)
+    policy = load_policy(tmp_path, env=env)
+    td = env.rollout(5, policy)
+    spread = td["next", "observation"][..., -2]
+    assert bool(((spread >= 0) & (spread <= 1)).all()) and float(spread.max()) > 0
+    assert bool((td["next", "observation"][..., -1] == 1).all())  # EKF-SLAM has no particles: fraction 1
+    assert json.loads((tmp_path / "metrics.json").read_text())["config"]["reward"]["goal_confidence"] == 0.5

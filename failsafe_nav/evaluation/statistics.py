@@ -1,0 +1,139 @@
+"""rliable statistics across the seeds of a sweep: interquartile mean with stratified-bootstrap
+confidence intervals, and the probability that an arm beats the reference arm.
+
+Arms are compared within a *context*: the runs that share every arm override except the compared
+one (``arm`` or ``reward``), e.g. all rewards at ``noise=x7``. The reference arm is the one whose
+compared override is ``baseline`` unless told otherwise. Scores are each run's true success rate on
+one evaluation (one task), so the bootstrap is over seeds (Agarwal et al., NeurIPS 2021).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from failsafe_nav.evaluation.aggregate import Run
+
+COMPARED_KEYS = ("arm", "reward")  # the override that names an arm's reward, first found wins
+REFERENCE = "baseline"
+BOOTSTRAP_REPS = 2000  # rliable's default is 50,000; 2,000 moves a 95% bound by < 0.01 here and takes a tenth of the time
+
+
+def split_arm(run: Run) -> tuple[str, str, str]:
+    """(compared key, its value, the context: the other arm overrides joined) of ``run``."""
+    overrides = list(run.arm_overrides)
+    for key in COMPARED_KEYS:
+        for override in overrides:
+            name, _, value = override.partition("=")
+            if name.lstrip("+~") == key:
+                context = ",".join(o for o in overrides if o != override) or "all runs"
+                return key, value, context
+    return "", ",".join(overrides) or "default", "all runs"
+
+
+@dataclass
+class Comparison:
+    """Per context: IQM and mean with 95% intervals per arm, and each arm's probability of
+    improvement over the reference with its interval."""
+
+    evaluation: str
+    context: str
+    reference: str
+    seeds: dict[str, int] = field(default_factory=dict)
+    iqm: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # arm -> (point, low, high)
+    mean: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    improvement: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # arm -> P(arm > reference)
+
+
+def compare(runs: list[Run], evaluation: str, metric: str = "success_rate", reference: str = REFERENCE,
+            reps: int = BOOTSTRAP_REPS, seed: int = 0) -> list[Comparison]:
+    """One :class:`Comparison` per context with at least two arms, on ``metric`` of ``evaluation``."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    grouped: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for run in runs:
+        if evaluation not in run.evaluations:
+            continue
+        _, value, context = split_arm(run)
+        grouped[context][value].append(float(run.evaluations[evaluation][metric]))
+    out = []
+    for context, arms in sorted(grouped.items()):
+        if len(arms) < 2:
+            continue
+        scores = {arm: np.asarray(values, dtype=np.float64)[:, None] for arm, values in sorted(arms.items())}
+        comparison = Comparison(evaluation, context, reference, {arm: len(s) for arm, s in scores.items()})
+
+        def aggregates(x):
+            return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+        point, interval = rly.get_interval_estimates(scores, aggregates, reps=reps, random_state=np.random.RandomState(seed))
+        for arm in scores:
+            comparison.iqm[arm] = (float(point[arm][0]), float(interval[arm][0, 0]), float(interval[arm][1, 0]))
+            comparison.mean[arm] = (float(point[arm][1]), float(interval[arm][0, 1]), float(interval[arm][1, 1]))
+        if reference in scores:
+            pairs = {f"{arm},{reference}": (scores[arm], scores[reference]) for arm in scores if arm != reference}
+            if pairs:
+                p_point, p_interval = rly.get_interval_estimates(
+                    pairs, metrics.probability_of_improvement, reps=reps, random_state=np.random.RandomState(seed))
+                for pair in pairs:
+                    arm = pair.split(",")[0]
+                    bounds = np.asarray(p_interval[pair]).reshape(-1)
+                    comparison.improvement[arm] = (float(np.asarray(p_point[pair]).reshape(-1)[0]), float(bounds[0]), float(bounds[-1]))
+        out.append(comparison)
+    return out
+
+
+def markdown(comparisons: list[Comparison], metric: str = "success_rate") -> str:
+    """One table per context: IQM and mean of ``metric`` in % with 95% CIs, P(arm > reference)."""
+    lines = []
+    for c in comparisons:
+        lines += [f"**{c.context}** ({metric}, % over seeds; reference: {c.reference})", "",
+                  "| arm | seeds | IQM [95% CI] | mean [95% CI] | P(arm > reference) [95% CI] |", "|---|---|---|---|---|"]
+        for arm in c.iqm:
+            iqm, mean = c.iqm[arm], c.mean[arm]
+            improvement = c.improvement.get(arm)
+            p = f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}]" if improvement else "reference"
+            lines.append(f"| {arm} | {c.seeds[arm]} | {100 * iqm[0]:.1f} [{100 * iqm[1]:.1f}, {100 * iqm[2]:.1f}] | "
+                         f"{100 * mean[0]:.1f} [{100 * mean[1]:.1f}, {100 * mean[2]:.1f}] | {p} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot(comparisons: list[Comparison], out_dir: Path, prefix: str) -> list[Path]:
+    """rliable's own plots per context: aggregate intervals (IQM and mean) and the probability of
+    improvement over the reference, as ``<prefix>_intervals_<context>.png`` and ``..._improvement_...``."""
+    if not comparisons:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import plot_utils
+
+    written = []
+    for c in comparisons:
+        tag = "".join(ch if ch.isalnum() or ch in "=-" else "_" for ch in c.context)
+        arms = list(c.iqm)
+        point = {arm: 100 * np.array([c.iqm[arm][0], c.mean[arm][0]]) for arm in arms}
+        interval = {arm: 100 * np.array([[c.iqm[arm][1], c.mean[arm][1]], [c.iqm[arm][2], c.mean[arm][2]]]) for arm in arms}
+        figure, _ = plot_utils.plot_interval_estimates(point, interval, metric_names=["IQM", "Mean"], algorithms=arms,
+                                                       xlabel=f"success % ({c.context})", xlabel_y_coordinate=-0.4)
+        path = out_dir / f"{prefix}_intervals_{tag}.png"
+        figure.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(figure)
+        written.append(path)
+        if c.improvement:
+            pairs = {f"{arm},{c.reference}": c.improvement[arm][0] for arm in c.improvement}
+            bounds = {f"{arm},{c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]]) for arm in c.improvement}
+            figure, ax = plt.subplots(figsize=(4.5, 0.8 + 0.5 * len(pairs)))
+            plot_utils.plot_probability_of_improvement(pairs, bounds, ax=ax)
+            ax.set_title(c.context, fontsize=9)
+            path = out_dir / f"{prefix}_improvement_{tag}.png"
+            figure.savefig(path, dpi=110, bbox_inches="tight")
+            plt.close(figure)
+            written.append(path)
+    return written
