@@ -154,3 +154,14 @@ def test_every_localiser_writes_a_symmetric_psd_covariance_consistent_with_its_u
         assert bool((cov == 0).all())
     else:
         assert float(spread.max()) > 0  # rows reset this step start from the known pose: 0
+
+
+def test_zero_noise_estimate_equals_truth():
+    landmarks = torch.cat([ring(6, 8.0), ring(4, 3.5)])
+    scene = LoopScene(2, landmarks, 0.0, 0.0, 0.0, 0.0, turn_every=6)
+    ekf = make_ekf(2, len(landmarks), scene.pose.clone(), v_std=0.0, w_std=0.0, range_std=0.0, bearing_std=0.0)
+    for _ in range(150):
+        measured = scene.step()
+        ekf.update(measured)
+        torch.testing.assert_close(ekf.outputs(None)["pose_estimate"], scene.pose, atol=1e-4, rtol=0)
+    assert bool(torch.isfinite(ekf.covariance).all())

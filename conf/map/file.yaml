@@ -3,5 +3,5 @@ defaults:
   - _self_
 
 # path: landmarks: [[x, y], ...], optional start: [x, y, heading], goal: [x, y],
-# bounds: [xmin, ymin, xmax, ymax]. Example: conf/map/examples/two_rooms.yaml
+# bounds: [xmin, ymin, xmax, ymax]. Examples: conf/map/examples/{open_field,crossing,bay}.yaml
 path: ""

@@ -22,6 +22,7 @@ from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_
 
 CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
 POSE = 3  # state entries of the pose
+VARIANCE_FLOOR = 1e-10  # m^2, rad^2: a noise-free sensor model would make the innovation covariance singular
 
 
 def landmark_columns(slots: torch.Tensor) -> torch.Tensor:
@@ -137,7 +138,8 @@ class EKFSLAMLocaliser(Localiser):
             raise ValueError(f"dtype must be 'float32' or 'float64', got {dtype!r}")
         self.dt = float(dt)
         self.v_std, self.w_std = float(v_std) * motion_noise_scale, float(w_std) * motion_noise_scale
-        self.range_var, self.bearing_var = float(range_std) ** 2, float(bearing_std) ** 2
+        self.range_var = max(float(range_std) ** 2, VARIANCE_FLOOR)
+        self.bearing_var = max(float(bearing_std) ** 2, VARIANCE_FLOOR)
         self.association, self.max_landmarks = association, int(max_landmarks)
         self.state_dtype = getattr(torch, dtype)
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
