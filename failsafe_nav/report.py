@@ -54,9 +54,10 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: 
     lines = [f"# Report: {sweep_dir}", "",
              f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
              "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m). "
-             "Outcomes: success (truly at the goal), collision, lost (ended by too few landmarks in view), "
-             "false goal (believed at the goal, truly not), timeout; lost steps: share of all steps with "
-             "too few landmarks in view.", ""]
+             "Outcomes: success (truly at the goal), collision, lost (ended by the reward's lost rule: too few "
+             "landmarks in view, or with reward=belief the belief too wide), "
+             "false goal (believed at the goal, truly not), timeout; lost steps: share of all steps on which "
+             "that rule held.", ""]
     for evaluation in evaluations:
         title = "Evaluated with the localiser each arm trained with" if evaluation == AS_TRAINED else f"Evaluated under {evaluation}"
         lines += [f"## {title}", "", markdown_table(rows, evaluation), ""]

@@ -9,6 +9,7 @@ one evaluation (one task), so the bootstrap is over seeds (Agarwal et al., NeurI
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,15 +71,19 @@ def compare(runs: list[Run], evaluation: str, metric: str = "success_rate", refe
         def aggregates(x):
             return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
 
-        point, interval = rly.get_interval_estimates(scores, aggregates, reps=reps, random_state=np.random.RandomState(seed))
+        with warnings.catch_warnings():  # arch deprecates the RandomState rliable hands it; the numbers are the same
+            warnings.simplefilter("ignore", FutureWarning)
+            point, interval = rly.get_interval_estimates(scores, aggregates, reps=reps, random_state=np.random.RandomState(seed))
         for arm in scores:
             comparison.iqm[arm] = (float(point[arm][0]), float(interval[arm][0, 0]), float(interval[arm][1, 0]))
             comparison.mean[arm] = (float(point[arm][1]), float(interval[arm][0, 1]), float(interval[arm][1, 1]))
         if reference in scores:
             pairs = {f"{arm},{reference}": (scores[arm], scores[reference]) for arm in scores if arm != reference}
             if pairs:
-                p_point, p_interval = rly.get_interval_estimates(
-                    pairs, metrics.probability_of_improvement, reps=reps, random_state=np.random.RandomState(seed))
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", FutureWarning)
+                    p_point, p_interval = rly.get_interval_estimates(
+                        pairs, metrics.probability_of_improvement, reps=reps, random_state=np.random.RandomState(seed))
                 for pair in pairs:
                     arm = pair.split(",")[0]
                     bounds = np.asarray(p_interval[pair]).reshape(-1)
