@@ -37,7 +37,7 @@ class LandmarkNavEnv(EnvBase):
     def __init__(
         self,
         map_generator: MapGenerator,
-        num_envs: int = 64,
+        num_envs: int = 32,
         dt: float = 0.25,
         sensor_range: float = 5.0,
         landmark_radius: float = 1.0,

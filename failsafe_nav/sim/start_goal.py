@@ -26,8 +26,8 @@ class EndpointRules:
     min_visible: int = 2
     visibility_margin: float = 1.0
     clearance: float = 2.0
-    min_distance: float = 8.0
-    max_distance: float = 20.0
+    min_distance: float = 5.0
+    max_distance: float = 12.0
     start_candidates: int = 16
     goal_candidates: int = 48
 
