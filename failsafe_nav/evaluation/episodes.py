@@ -154,7 +154,7 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
     n = len(records["outcome"])
     summary: dict[str, float] = {"episodes": n}
     for index, name in enumerate(OUTCOMES):
-        rate = float((records["outcome"] == index).float().mean())
+        rate = float((records["outcome"] == index).double().mean())  # a count over n: no float32 noise in metrics.json
         summary[f"{name}_rate"] = rate
         summary[f"{name}_rate_ci95"] = list(wilson_interval(rate, n))
     success = (records["outcome"] == OUTCOMES.index("success")).float()
