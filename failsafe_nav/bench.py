@@ -263,5 +263,11 @@ def main(argv=None) -> dict:
     return figures
 
 
+def console_main() -> int:
+    """``failsafe-nav-bench``: :func:`main` with exit status 0 (the figures are printed)."""
+    main()
+    return 0
+
+
 if __name__ == "__main__":
     main()

@@ -1,15 +1,18 @@
-"""Hydra callbacks: an unwritable output dir fails in one line; a sweep reports its failed jobs."""
+"""Hydra callbacks: an invalid config or an unwritable output dir fails in one line before any dir
+exists; a sweep reports its failed jobs."""
 
 from __future__ import annotations
 
+import copy
+import os
 import sys
 from pathlib import Path
 
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 
 from failsafe_nav.cli import ERROR_FILE, EXIT_USAGE, check_writable
-from failsafe_nav.config import ConfigError
+from failsafe_nav.config import ConfigError, validate
 
 
 def failed_jobs(sweep_dir: str | Path) -> dict[Path, str]:
@@ -25,10 +28,27 @@ def _require_writable(folder: str, key: str) -> None:
         sys.exit(EXIT_USAGE)
 
 
+def _validate_before_run(config: DictConfig) -> None:
+    from failsafe_nav.cli import USER_ERRORS
+
+    task_config = copy.deepcopy(config)
+    with open_dict(task_config):
+        del task_config["hydra"]
+    try:
+        validate(task_config)
+    except USER_ERRORS as err:
+        if os.environ.get("FAILSAFE_NAV_DEBUG"):
+            raise
+        print(f"config error: {err}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
 class OutputDirCheck(Callback):
-    """Before Hydra creates the run (or sweep) dir: fail with one line if it cannot be written."""
+    """Before Hydra creates the run (or sweep) dir: fail with one line if the config is invalid
+    (single run) or the dir cannot be written, so a failed start leaves no dir behind."""
 
     def on_run_start(self, config: DictConfig, **kwargs) -> None:
+        _validate_before_run(config)
         _require_writable(config.hydra.run.dir, "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:

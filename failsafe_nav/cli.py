@@ -1,7 +1,9 @@
 """What every Hydra entry point shares: validation up front and one-line errors.
 
 A bad value, a bad map file or a missing checkpoint prints one line naming the key or the file and
-exits with status 2, before any work starts; ``FAILSAFE_NAV_DEBUG=1`` shows the traceback too.
+exits with status 2, before any work starts (a single run's config is validated before Hydra
+creates its output dir: :class:`failsafe_nav.callbacks.OutputDirCheck`); ``FAILSAFE_NAV_DEBUG=1``
+shows the traceback too. A crash leaves ``error.txt`` (the traceback) beside the run's log.
 In a multirun the failing job writes its message to ``error.txt`` in its own dir and returns, so
 the other jobs still run; :class:`failsafe_nav.callbacks.SweepSummary` lists the failures at the end
 and makes the sweep exit non-zero.
@@ -11,9 +13,12 @@ from __future__ import annotations
 
 import functools
 import os
+import shutil
 import sys
+import traceback
 from pathlib import Path
 
+import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import InstantiationException
 from hydra.types import RunMode
@@ -29,15 +34,21 @@ USER_ERRORS = (ConfigError, MapFileError)
 
 
 def check_writable(folder: str | Path, key: str = "hydra.run.dir") -> None:
-    """Fail before any work when ``folder`` cannot hold the run's outputs."""
-    folder = Path(folder)
+    """Fail before any work when ``folder`` cannot hold the run's outputs; creates nothing."""
+    folder = Path(folder).absolute()
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if existing is None or not existing.is_dir():
+        raise ConfigError(f"output dir {folder} is not writable ({existing} is not a dir): choose another with {key}=...")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigError(f"output dir {folder} is not writable ({existing}: permission denied): choose another with {key}=...")
+
+
+def write_crash_report(output_dir: str | Path) -> None:
+    """The traceback of the exception being handled, as ``error.txt`` beside the run's log."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise ConfigError(f"output dir {folder} is not writable ({err.strerror}): choose another with {key}=...") from None
+        (Path(output_dir) / ERROR_FILE).write_text("crash: " + traceback.format_exc())
+    except OSError:
+        pass
 
 
 def hydra_task(task):
@@ -58,18 +69,111 @@ def hydra_task(task):
                     raise err.__cause__ from None
                 raise
         except USER_ERRORS as err:
-            if os.environ.get("FAILSAFE_NAV_DEBUG"):
-                raise
-            kind = "map file error" if isinstance(err, MapFileError) else "config error"
-            message = f"{kind}: {err}"
-            if hydra_cfg.mode == RunMode.MULTIRUN:
-                print(f"job {hydra_cfg.job.num} ({hydra_cfg.job.override_dirname}) failed: {message}", file=sys.stderr)
-                try:
-                    (Path(output_dir) / ERROR_FILE).write_text(message + "\n")
-                except OSError:
-                    pass
-                return {"error": message}
-            print(message, file=sys.stderr)
-            sys.exit(EXIT_USAGE)
+            return report_user_error(err, hydra_cfg, output_dir)
+        except Exception:
+            write_crash_report(output_dir)
+            raise
 
     return run
+
+
+def remove_unused_run_dir(output_dir: str | Path) -> None:
+    """Delete a single run's dir (and its emptied parents under ``outputs/``) when it holds only what
+    Hydra wrote before the run failed (``.hydra/``, the log), so failed runs leave no husks."""
+    folder = Path(output_dir)
+    if not folder.is_dir() or any(p.name != ".hydra" and p.suffix != ".log" for p in folder.iterdir()):
+        return
+    shutil.rmtree(folder, ignore_errors=True)
+    for parent in folder.parents:
+        try:
+            parent.rmdir()  # only when empty
+        except OSError:
+            break
+
+
+def report_user_error(err: Exception, hydra_cfg, output_dir: str):
+    """One line for a user error: single run exit 2; multirun ``error.txt`` and a failed return."""
+    if os.environ.get("FAILSAFE_NAV_DEBUG"):
+        raise err
+    kind = "map file error" if isinstance(err, MapFileError) else "config error"
+    message = f"{kind}: {err}"
+    if hydra_cfg.mode == RunMode.MULTIRUN:
+        print(f"job {hydra_cfg.job.num} ({hydra_cfg.job.override_dirname}) failed: {message}", file=sys.stderr)
+        try:
+            (Path(output_dir) / ERROR_FILE).write_text(message + "\n")
+        except OSError:
+            pass
+        return {"error": message}
+    print(message, file=sys.stderr)
+    remove_unused_run_dir(output_dir)
+    sys.exit(EXIT_USAGE)
+
+
+SUMMARY_OUTPUTS = ("metrics.json", "episodes.csv", "trajectories.npz", "recordings", "eval_under", "checkpoints", "logs")
+
+
+def written_outputs(output_dir: str | Path) -> list[str]:
+    """The run's main outputs that exist (folders with a trailing ``/``; empty folders left out)."""
+    found = []
+    for name in SUMMARY_OUTPUTS:
+        path = Path(output_dir) / name
+        if path.is_file():
+            found.append(name)
+        elif path.is_dir() and any(path.iterdir()):
+            found.append(name + "/")
+    return found
+
+
+MAP_SELECTORS = ("map=", "+map=", "++map=", "experiment=", "+experiment=", "++experiment=")
+
+
+def map_path_hint(args: list[str]) -> str | None:
+    """A hint for ``map.path=...`` given without ``map=file`` (Hydra would only say the key is not
+    in the default map's schema)."""
+    overrides = [a for a in args if not a.startswith("-")]
+    if any(a.startswith(("map.path=", "+map.path=")) for a in overrides) and not any(
+        a.startswith(MAP_SELECTORS) for a in overrides
+    ):
+        return "config error: map.path needs map=file (the default map is generated, it reads no file): add map=file"
+    return None
+
+
+def hydra_main(config_name: str):
+    """``@hydra.main`` on the shipped configs (``failsafe_nav/conf``) plus :func:`hydra_task`; the
+    result is a ``main()`` for ``python -m`` and for the console scripts."""
+
+    def decorate(task):
+        hydra_entry = hydra.main(config_path="conf", config_name=config_name, version_base="1.3")(hydra_task(task))
+
+        @functools.wraps(task)
+        def main():
+            hint = map_path_hint(sys.argv[1:])
+            if hint:
+                print(hint, file=sys.stderr)
+                sys.exit(EXIT_USAGE)
+            return hydra_entry()
+
+        return main
+
+    return decorate
+
+
+def help_groups() -> str:
+    """Every config group with its options, one per line (for ``--help``): the groups on Hydra's
+    search path, the user's included, without Hydra's own groups and the schema entries."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.object_type import ObjectType
+
+    loader = GlobalHydra.instance().config_loader()
+
+    def groups(parent: str = ""):
+        for name in sorted(loader.list_groups(parent)):
+            group = f"{parent}/{name}" if parent else name
+            if group in ("hydra", "schema"):
+                continue
+            if loader.get_group_options(group, ObjectType.CONFIG):
+                yield group
+            yield from groups(group)
+
+    width = max((len(g) for g in groups()), default=0)
+    return "\n".join(f"  {g.ljust(width)}  {', '.join(sorted(loader.get_group_options(g)))}" for g in groups())

@@ -11,13 +11,12 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import hydra
 import yaml
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from failsafe_nav.cli import hydra_task
+from failsafe_nav.cli import hydra_main, written_outputs
 from failsafe_nav.config import validate
 from failsafe_nav.evaluation import format_nees
 from failsafe_nav.training.checkpoint import CheckpointError
@@ -67,7 +66,6 @@ def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
     return lines
 
 
-@hydra_task
 def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     import torch
 
@@ -98,14 +96,14 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     rates = "  ".join(f"{key.removesuffix('_rate')} {summary[key]:.1%}" for key in
                       ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
     print(f"{summary['episodes']} episodes: {rates}\n"
-          f"position error mean {summary['position_error_mean']:.3f} m, RMSE {summary['position_error_rmse']:.3f} m, "
-          f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad; {format_nees(summary)}\n"
+          f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
+          f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
           f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
-          f"outputs: {output_dir} (metrics.json, episodes.csv, recordings/)")
+          f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})")
     return summary
 
 
-main = hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")(evaluate)
+main = hydra_main("evaluate")(evaluate)
 
 if __name__ == "__main__":
     main()

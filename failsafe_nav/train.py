@@ -7,13 +7,15 @@ checkpoint (a requeued cluster job, the same sweep started again) continues from
 
 from __future__ import annotations
 
+import os
 import sys
+from pathlib import Path
 
-import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from failsafe_nav.cli import check_writable, hydra_task
+from failsafe_nav.cli import check_writable, hydra_main, written_outputs
 from failsafe_nav.evaluation import format_nees
 
 
@@ -23,20 +25,40 @@ def format_summary(summary: dict, output_dir: str) -> str:
         f"evaluation over {summary['episodes']} held-out seeded episodes (weights of frame "
         f"{summary['selected_frames']}, validation success {summary['validation_success_rate']:.1%}): {rates}",
         f"mean return {summary['mean_return']:.1f}, mean length {summary['mean_length']:.1f} steps, "
-        f"SPL {summary['spl']:.3f}, position RMSE {summary['position_error_rmse']:.3f} m, {format_nees(summary)}",
+        f"SPL {summary['spl']:.3f}, {format_nees(summary)}",
     ]
     for name, under in summary.get("under", {}).items():
         lines.append(f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "
-                     f"lost {under['lost_rate']:.1%}, position RMSE {under['position_error_rmse']:.3f} m, {format_nees(under)}")
+                     f"lost {under['lost_rate']:.1%}, {format_nees(under)}")
     lines += [
         f"trained {summary['train_frames']} frames in {summary['train_seconds']:.0f} s "
         f"({summary['train_frames_per_s']:.0f} frames/s)",
-        f"outputs: {output_dir} (metrics.json, episodes.csv, recordings/, checkpoints/, logs/)",
+        f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})",
     ]
     return "\n".join(lines)
 
 
-@hydra_task
+LATEST_LINK = "latest"
+
+
+def update_latest_link(output_dir: str | Path) -> Path | None:
+    """Point ``outputs/latest`` at a finished run whose dir lies under ``./outputs/`` (the default
+    ``hydra.run.dir``), so ``load_policy("outputs/latest")`` finds the newest run; None otherwise."""
+    outputs = Path.cwd() / "outputs"
+    run_dir = Path(output_dir).absolute()
+    if outputs not in run_dir.parents:
+        return None
+    link = outputs / LATEST_LINK
+    try:
+        staged = outputs / f".{LATEST_LINK}.{os.getpid()}"
+        staged.unlink(missing_ok=True)
+        staged.symlink_to(run_dir.relative_to(outputs), target_is_directory=True)
+        staged.replace(link)  # atomic: a reader sees the old run or the new one
+    except OSError:
+        return None
+    return link
+
+
 def train(cfg: DictConfig, output_dir: str) -> dict:
     from failsafe_nav.training.resume import existing_run, resume_config
     from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
@@ -53,10 +75,12 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
         print(stop, file=sys.stderr)
         sys.exit(128 + stop.signum)
     print(format_summary(summary, output_dir))
+    if HydraConfig.get().mode != RunMode.MULTIRUN and update_latest_link(output_dir):
+        print(f"outputs/{LATEST_LINK} -> {output_dir}")
     return summary
 
 
-main = hydra.main(config_path="../conf", config_name="config", version_base="1.3")(train)
+main = hydra_main("config")(train)
 
 if __name__ == "__main__":
     main()

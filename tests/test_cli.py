@@ -26,4 +26,4 @@ def test_bad_input_fails_fast_with_one_clear_message(tmp_path, override, expecte
     assert result.returncode != 0
     assert expected in result.stderr
     assert "Traceback" not in result.stderr
-    assert not (tmp_path / "run" / "checkpoints").exists()
+    assert not (tmp_path / "run").exists()  # a failed start leaves no dir behind

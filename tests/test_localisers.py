@@ -22,7 +22,7 @@ def test_ground_truth_copies_the_true_pose():
 
 def test_dead_reckoning_drifts_with_execution_noise():
     cfg = load_config(["localiser=dead_reckoning", "env.motion_noise.v_std=0.1", "env.motion_noise.w_std=0.1",
-                       "map=file", "map.path=conf/map/examples/open_field.yaml"])
+                       "map=file", "map.path=open_field"])
     env = make_env(cfg, num_envs=64, seed=0)
     traj = _drive(env, 40)
     error = (traj["pose_estimate"][..., :2] - traj["pose"][..., :2]).norm(dim=-1)

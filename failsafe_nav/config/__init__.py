@@ -1,4 +1,9 @@
-"""Configuration: schemas, validation and composition."""
+"""Configuration: schemas, validation and composition.
+
+The configs ship inside the package (``failsafe_nav/conf``), so a wheel install has them; a user's
+own config dirs join Hydra's search path (``hydra.searchpath=[file://DIR]`` on the command line,
+``load_config(..., config_dirs=[DIR])`` from Python).
+"""
 
 from __future__ import annotations
 
@@ -10,29 +15,52 @@ from omegaconf import DictConfig
 from failsafe_nav.config import schema  # noqa: F401  (registers the schemas)
 from failsafe_nav.config.checks import ConfigError
 from failsafe_nav.config.resolvers import register_resolvers
+from failsafe_nav.config.schema import register_schema
 from failsafe_nav.config.validate import validate
 
 register_resolvers()
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "conf"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
 def config_dir() -> str:
+    """The shipped config dir (``failsafe_nav/conf``)."""
     if not (CONFIG_DIR / "config.yaml").is_file():
-        raise FileNotFoundError(
-            f"config directory {CONFIG_DIR} not found: install failsafe-nav from its repository "
-            "checkout (pip install -e .) so conf/ sits beside the package"
-        )
+        raise FileNotFoundError(f"config directory {CONFIG_DIR} not found: the failsafe-nav install is incomplete")
     return str(CONFIG_DIR)
 
 
-def load_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """The composed and validated config for ``overrides`` (Hydra override syntax)."""
+def search_path_override(config_dirs: Sequence[str | Path]) -> list[str]:
+    """``hydra.searchpath=[...]`` for extra config dirs (paths, ``file://`` or ``pkg://`` URLs)."""
+    if not config_dirs:
+        return []
+    urls = []
+    for entry in config_dirs:
+        entry = str(entry)
+        if "://" not in entry:
+            folder = Path(entry).expanduser().resolve()
+            if not folder.is_dir():
+                raise ConfigError(f"config dir {entry} does not exist")
+            entry = f"file://{folder}"
+        urls.append(entry)
+    return [f"hydra.searchpath=[{','.join(urls)}]"]
+
+
+def load_config(
+    overrides: Sequence[str] = (), config_dirs: Sequence[str | Path] = (), config_name: str = "config"
+) -> DictConfig:
+    """The composed and validated config for ``overrides`` (Hydra override syntax).
+
+    ``config_dirs`` are searched after the shipped configs, so a user's own group options
+    (``my_conf/localiser/mine.yaml``) can be selected by name (``localiser=mine``).
+    """
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
+        cfg = compose(config_name=config_name, overrides=[*overrides, *search_path_override(config_dirs)])
     return validate(cfg)
 
 
-__all__ = ["ConfigError", "CONFIG_DIR", "config_dir", "load_config", "validate"]
+__all__ = [
+    "CONFIG_DIR", "ConfigError", "config_dir", "load_config", "register_schema", "search_path_override", "validate",
+]

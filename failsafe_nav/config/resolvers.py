@@ -23,16 +23,14 @@ def sweep_subdir(override_dirname: str, max_length: int = MAX_DIRNAME) -> str:
     return f"{kept}...,{digest}"
 
 
-def config_file(relative: str) -> str:
-    """The absolute path of ``relative`` inside the config dir (``${config_file:map/examples/bay.yaml}``),
-    so a config can name a shipped file whatever the working directory."""
-    from failsafe_nav.config import CONFIG_DIR
+def help_groups() -> str:
+    from failsafe_nav.cli import help_groups as listing
 
-    return str(CONFIG_DIR / relative)
+    return listing()
 
 
 def register_resolvers() -> None:
+    if not OmegaConf.has_resolver("help_groups"):
+        OmegaConf.register_new_resolver("help_groups", help_groups)
     if not OmegaConf.has_resolver("sweep_subdir"):
         OmegaConf.register_new_resolver("sweep_subdir", sweep_subdir)
-    if not OmegaConf.has_resolver("config_file"):
-        OmegaConf.register_new_resolver("config_file", config_file)

@@ -1,7 +1,8 @@
 """Dataclass schemas for every config group, registered in Hydra's ConfigStore.
 
-Each YAML option in ``conf/<group>/`` lists its schema (``<name>_schema``) first in its defaults,
-so types are enforced and misspelt keys fail. Fields carry range checks (see ``checks.py``)
+Each YAML option in ``conf/<group>/`` lists its schema first in its defaults
+(``/schema/<group>/<name>@_here_``), so types are enforced and misspelt keys fail. The schemas live in
+their own ``schema/`` groups so that they are never offered, or selectable, as options of a group. Fields carry range checks (see ``checks.py``)
 that :func:`failsafe_nav.config.validate` runs at start-up.
 """
 
@@ -271,7 +272,7 @@ class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
     map: Any = None
     localiser: Any = None
-    reward: RewardConfig = field(default_factory=RewardConfig)
+    reward: Any = None  # typed by its option's schema, or by its class's (validate.apply_class_schemas)
     agent: DQNConfig = field(default_factory=DQNConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -301,9 +302,10 @@ SCHEMAS = {
 
 
 def register_schema(group: str, name: str, node: type) -> None:
-    """Register ``node`` as ``<group>/<name>_schema``: how a plugin adds a new option's schema."""
+    """Register ``node`` as ``schema/<group>/<name>``: how a plugin adds a new option's schema (its YAML
+    option then lists ``/schema/<group>/<name>@_here_`` first in its defaults)."""
     SCHEMAS.setdefault(group, {})[name] = node
-    ConfigStore.instance().store(group=group, name=f"{name}_schema", node=node)
+    ConfigStore.instance().store(group=f"schema/{group}", name=name, node=node)
 
 
 def register_all() -> None:
@@ -311,7 +313,7 @@ def register_all() -> None:
     cs.store(name="config_schema", node=Config)
     for group, options in SCHEMAS.items():
         for name, node in options.items():
-            cs.store(group=group, name=f"{name}_schema", node=node)
+            cs.store(group=f"schema/{group}", name=name, node=node)
 
 
 register_all()

@@ -5,9 +5,88 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
+from omegaconf.errors import OmegaConfBaseException
 
 from failsafe_nav.config.checks import ConfigError
+
+# groups whose option may be a class of the user's own, with arguments no schema here knows
+EXTENSIBLE_GROUPS = ("map", "localiser", "reward")
+
+
+def _import_class(path: str, key: str) -> type:
+    from hydra.utils import get_class
+
+    try:
+        return get_class(path)
+    except Exception as err:  # noqa: BLE001  (Hydra wraps import errors in several types)
+        cause = err.__cause__ or err
+        raise ConfigError(f"{key}._target_={path!r} cannot be imported: {cause}") from None
+
+
+def schema_for_class(cls: type, group: str) -> type | None:
+    """The schema of the nearest class in ``cls``'s MRO that a ``group`` option of this project targets."""
+    from failsafe_nav.config.schema import SCHEMAS
+
+    by_class = {}
+    for schema in SCHEMAS.get(group, {}).values():
+        target = getattr(schema, "_target_", None)
+        if isinstance(target, str):
+            by_class.setdefault(_import_class(target, group), schema)
+    return next((by_class[base] for base in cls.__mro__ if base in by_class), None)
+
+
+def _typed_by_class(node: DictConfig, group: str, key: str) -> DictConfig:
+    """An untyped option (a user's YAML without a schema) typed by its class's nearest project base:
+    the project's fields get their defaults, types and range checks, the class's own extra
+    arguments stay as they are."""
+    cls = _import_class(node._target_, key)
+    schema = schema_for_class(cls, group)
+    if schema is None:
+        if group == "reward":
+            from failsafe_nav.transforms import FailsafeReward
+
+            raise ConfigError(
+                f"{key}._target_={node._target_!r} is not a subclass of {FailsafeReward.__module__}.FailsafeReward: "
+                "the endpoint rules and the evaluation read its fields (goal_tolerance, min_landmarks)"
+            )
+        return node
+    base = OmegaConf.structured(schema)
+    OmegaConf.set_struct(base, False)
+    try:
+        typed = OmegaConf.merge(base, node)
+    except OmegaConfBaseException as err:
+        where = f"{key}.{err.key}" if getattr(err, "key", None) else key
+        raise ConfigError(f"{where}: {getattr(err, 'msg', err)}".splitlines()[0]) from None
+    OmegaConf.set_struct(typed, True)
+    return typed
+
+
+def _extensible_nodes(cfg: DictConfig):
+    for group in EXTENSIBLE_GROUPS:
+        if isinstance(cfg.get(group), DictConfig):
+            yield group, group, cfg, group
+    evaluation = cfg.get("eval")
+    if isinstance(evaluation, DictConfig):
+        for field_name, group in (("under", "localiser"), ("maps", "map")):
+            options = evaluation.get(field_name)
+            if isinstance(options, DictConfig):
+                for name in options:
+                    if isinstance(options[name], DictConfig):
+                        yield group, f"eval.{field_name}.{name}", options, name
+
+
+def apply_class_schemas(cfg: DictConfig) -> None:
+    """Type every map, localiser and reward option that came without a schema (see
+    :func:`_typed_by_class`), in place."""
+    for group, key, parent, name in _extensible_nodes(cfg):
+        node = parent[name]
+        if OmegaConf.get_type(node) is not dict or "_target_" not in node:
+            continue
+        typed = _typed_by_class(node, group, key)
+        if typed is not node:
+            with open_dict(parent):
+                parent[name] = typed
 
 
 def _check_node(node: DictConfig, path: str) -> None:
@@ -48,7 +127,9 @@ def _check_node(node: DictConfig, path: str) -> None:
 
 
 def validate(cfg: DictConfig) -> DictConfig:
-    """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well."""
+    """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
+    of a user's own classes typed in place by :func:`apply_class_schemas`)."""
+    apply_class_schemas(cfg)
     _check_node(cfg, "")
     if cfg.train.frames_per_batch % cfg.env.num_envs:
         raise ConfigError(

@@ -29,10 +29,12 @@ def position_nees(estimate: torch.Tensor, truth: torch.Tensor, covariance: torch
 
 
 def format_nees(summary: dict) -> str:
-    """The summary's NEES figures in words, or why there are none."""
+    """The summary's position error and NEES figures in words, or why there are none."""
     if summary.get("position_nees_mean") is None:
-        return "NEES n/a (the localiser reports no uncertainty: its estimate is exact)"
-    return (f"position NEES mean {summary['position_nees_mean']:.2f} median {summary['position_nees_median']:.2f}, "
+        if summary.get("position_error_rmse", 0.0) == 0.0:
+            return "pose exact (the localiser is the ground truth)"
+        return f"position RMSE {summary['position_error_rmse']:.3f} m, NEES n/a (the localiser reports no uncertainty)"
+    return (f"position RMSE {summary['position_error_rmse']:.3f} m, position NEES mean {summary['position_nees_mean']:.2f} median {summary['position_nees_median']:.2f}, "
             f"{summary['nees_within_95_fraction']:.1%} of steps <= 5.99 (honest: 95%)")
 
 

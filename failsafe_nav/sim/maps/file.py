@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import importlib.resources
 from pathlib import Path
 
 import torch
@@ -27,6 +28,37 @@ def _numbers(path: Path, name: str, value, length: int | None = None) -> list[fl
     return out
 
 
+EXAMPLE_MAPS = "failsafe_nav/maps"  # pkg:// form of the shipped example maps
+PACKAGE_URL = "pkg://"
+
+
+def resolve_map_path(path: str | Path) -> Path:
+    """The file that ``map.path`` names, in one of three forms:
+
+    - a file path (relative to the working directory),
+    - ``pkg://PACKAGE/RELATIVE/PATH``: a file inside an installed package, e.g.
+      ``pkg://failsafe_nav/maps/bay.yaml`` (or a map shipped in your own package),
+    - the bare name of a shipped example map (``bay``, ``crossing``, ``open_field``).
+    """
+    text = str(path)
+    if text.startswith(PACKAGE_URL):
+        package, _, relative = text[len(PACKAGE_URL):].partition("/")
+        try:
+            root = importlib.resources.files(package)
+        except ModuleNotFoundError:
+            raise MapFileError(f"map file {text}: package {package!r} is not installed") from None
+        return Path(str(root.joinpath(relative)))
+    candidate = Path(text).expanduser()
+    if candidate.exists() or candidate.suffix or "/" in text:
+        return candidate
+    return resolve_map_path(f"{PACKAGE_URL}{EXAMPLE_MAPS}/{text}.yaml")
+
+
+def example_map_names() -> list[str]:
+    folder = resolve_map_path(f"{PACKAGE_URL}{EXAMPLE_MAPS}")
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
 def read_map_file(path: str | Path, sensor_range: float = 5.0) -> dict:
     """Parse and check a map file; return ``landmarks`` (L, 2), ``start`` (3,) or None, ``goal`` (2,) or None, ``bounds`` (4,).
 
@@ -34,8 +66,11 @@ def read_map_file(path: str | Path, sensor_range: float = 5.0) -> dict:
     optional ``goal: [x, y]``, optional ``bounds: [xmin, ymin, xmax, ymax]`` (default: bounding
     box of landmarks, start and goal grown by ``sensor_range``).
     """
-    path = Path(path)
+    named = str(path)
+    path = resolve_map_path(path)
     if not path.is_file():
+        if "/" not in named and not Path(named).suffix:
+            raise MapFileError(f"map file {named} does not exist: not a file, and the example maps are {example_map_names()}")
         raise MapFileError(f"map file {path} does not exist")
     try:
         data = yaml.safe_load(path.read_text())

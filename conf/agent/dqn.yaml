@@ -1,3 +1,0 @@
-defaults:
-  - dqn_schema
-  - _self_

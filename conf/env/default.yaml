@@ -1,3 +1,0 @@
-defaults:
-  - default_schema
-  - _self_

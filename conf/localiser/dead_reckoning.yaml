@@ -1,3 +1,0 @@
-defaults:
-  - dead_reckoning_schema
-  - _self_

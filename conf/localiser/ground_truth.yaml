@@ -1,3 +1,0 @@
-defaults:
-  - ground_truth_schema
-  - _self_

@@ -1,5 +1,0 @@
-defaults:
-  - default_schema
-  - _self_
-
-backend: csv

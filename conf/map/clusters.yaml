@@ -1,3 +1,0 @@
-defaults:
-  - clusters_schema
-  - _self_

@@ -1,3 +1,0 @@
-defaults:
-  - corridor_schema
-  - _self_

@@ -1,3 +1,0 @@
-defaults:
-  - perimeter_schema
-  - _self_

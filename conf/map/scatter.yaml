@@ -1,3 +1,0 @@
-defaults:
-  - scatter_schema
-  - _self_

@@ -1,5 +1,0 @@
-# The paper's cases, with lost meaning the localiser's own belief is too wide (its largest position
-# std above max_position_std), not too few landmarks in view; optionally a goal confidence.
-defaults:
-  - belief_schema
-  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/agent/dqn@_here_
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/env/default@_here_
+  - _self_

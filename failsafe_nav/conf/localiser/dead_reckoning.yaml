@@ -1,0 +1,3 @@
+defaults:
+  - /schema/localiser/dead_reckoning@_here_
+  - _self_

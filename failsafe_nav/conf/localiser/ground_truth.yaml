@@ -1,0 +1,3 @@
+defaults:
+  - /schema/localiser/ground_truth@_here_
+  - _self_

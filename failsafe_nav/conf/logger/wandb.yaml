@@ -1,0 +1,5 @@
+defaults:
+  - /schema/logger/default@_here_
+  - _self_
+
+backend: wandb

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/clusters@_here_
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/corridor@_here_
+  - _self_

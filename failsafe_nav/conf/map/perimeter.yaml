@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/perimeter@_here_
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/scatter@_here_
+  - _self_

@@ -1,0 +1,7 @@
+# Equation (3) without r_lost: being lost is neither penalised nor terminal.
+defaults:
+  - /schema/reward/failsafe@_here_
+  - _self_
+
+penalise_lost: false
+terminate_on_lost: false

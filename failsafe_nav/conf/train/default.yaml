@@ -1,0 +1,3 @@
+defaults:
+  - /schema/train/default@_here_
+  - _self_
