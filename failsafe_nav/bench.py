@@ -84,7 +84,9 @@ def _scan(batch: int, slots: int, visible_per_env: int, gen: torch.Generator):
     return rng, bearing, visible
 
 
-def particle_update_figures(batch: int, particles: int, steps: int, slots: int = 40, visible_per_env: int = 5, compile: bool = False) -> dict:
+def particle_update_figures(
+    batch: int, particles: int, steps: int, slots: int = 40, visible_per_env: int = 5, compile: bool = False
+) -> dict:
     """Microseconds per particle-observation of the vectorised filter step (motion, EKF updates,
     weights; resampling off, as in the reference figure) on synthetic scans with
     ``visible_per_env`` landmarks in view."""
@@ -108,7 +110,10 @@ def particle_update_figures(batch: int, particles: int, steps: int, slots: int =
         pf.step(odometry, rng, bearing, visible, noise, uniforms)
 
     steps_per_s = _rate(step, steps, 1)
-    return {"us_per_particle_observation": 1e6 / (steps_per_s * batch * particles * visible_per_env), "filter_steps_per_s": steps_per_s}
+    return {
+        "us_per_particle_observation": 1e6 / (steps_per_s * batch * particles * visible_per_env),
+        "filter_steps_per_s": steps_per_s,
+    }
 
 
 def reference_particle_update_us(particles: int, steps: int, slots: int = 40, visible_per_env: int = 5) -> float:
@@ -116,7 +121,9 @@ def reference_particle_update_us(particles: int, steps: int, slots: int = 40, vi
     from failsafe_nav.localisation.reference import ReferenceFastSLAM
 
     gen = torch.Generator().manual_seed(0)
-    ref = ReferenceFastSLAM(np.zeros(3), particles, 0.25, 0.05, 0.05, 0.05, 0.02, resample_threshold=0.0, max_landmarks=slots)
+    ref = ReferenceFastSLAM(
+        np.zeros(3), particles, 0.25, 0.05, 0.05, 0.05, 0.02, resample_threshold=0.0, max_landmarks=slots
+    )
     scans = [tuple(t[0].double().numpy() for t in _scan(1, slots, visible_per_env, gen)) for _ in range(4)]
     noise = np.random.default_rng(0).standard_normal((particles, 2))
     uniforms = np.random.default_rng(1).random(particles)
@@ -137,12 +144,22 @@ def particle_filter_figures(quick: bool) -> dict:
     for batch in (1, 64, 256):
         for particles in (100, 1000):
             update = particle_update_figures(batch, particles, steps if particles == 100 else max(2, steps // 4))
-            chain = chain_rate(load_config(["localiser=particle_filter", "localiser.proposal=fastslam1",
-                                            f"localiser.num_particles={particles}"]), batch,
-                               steps if particles == 100 else max(2, steps // 4))
+            chain = chain_rate(
+                load_config(
+                    [
+                        "localiser=particle_filter",
+                        "localiser.proposal=fastslam1",
+                        f"localiser.num_particles={particles}",
+                    ]
+                ),
+                batch,
+                steps if particles == 100 else max(2, steps // 4),
+            )
             key = f"B{batch}_P{particles}"
             figures[f"us_per_particle_observation_{key}"] = update["us_per_particle_observation"]
-            figures[f"speedup_vs_reference_{key}"] = figures["reference_us_per_particle_observation_P100"] / update["us_per_particle_observation"]
+            figures[f"speedup_vs_reference_{key}"] = (
+                figures["reference_us_per_particle_observation_P100"] / update["us_per_particle_observation"]
+            )
             figures[f"chain_particle_filter_steps_per_s_{key}"] = chain
     compiled = particle_update_figures(256, 100, steps, compile=True)  # the first (compiling) call is the warm-up
     figures["us_per_particle_observation_B256_P100_compiled"] = compiled["us_per_particle_observation"]
@@ -188,11 +205,19 @@ def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
     from failsafe_nav.training.trainer import Trainer
 
-    cfg = load_config([
-        f"train.total_frames={frames}", "train.init_random_frames=2560", "train.eval_every_frames=0",
-        "train.checkpoint_every_frames=0", "train.eval_episodes=10", "train.progress_bar=false", "logger=none",
-        "eval.episodes=10", "recorder=none",
-    ])
+    cfg = load_config(
+        [
+            f"train.total_frames={frames}",
+            "train.init_random_frames=2560",
+            "train.eval_every_frames=0",
+            "train.checkpoint_every_frames=0",
+            "train.eval_episodes=10",
+            "train.progress_bar=false",
+            "logger=none",
+            "eval.episodes=10",
+            "recorder=none",
+        ]
+    )
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, tmp)
         start = time.perf_counter()
@@ -226,7 +251,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these sizes here)")
     parser.add_argument("--skip-training", action="store_true")
-    parser.add_argument("--only", choices=("env", "particle_filter", "localisers", "accuracy", "training"), help="one group of figures")
+    parser.add_argument(
+        "--only", choices=("env", "particle_filter", "localisers", "accuracy", "training"), help="one group of figures"
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = load_config()

@@ -38,9 +38,13 @@ def check_writable(folder: str | Path, key: str = "hydra.run.dir") -> None:
     folder = Path(folder).absolute()
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
     if existing is None or not existing.is_dir():
-        raise ConfigError(f"output dir {folder} is not writable ({existing} is not a dir): choose another with {key}=...")
+        raise ConfigError(
+            f"output dir {folder} is not writable ({existing} is not a dir): choose another with {key}=..."
+        )
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError(f"output dir {folder} is not writable ({existing}: permission denied): choose another with {key}=...")
+        raise ConfigError(
+            f"output dir {folder} is not writable ({existing}: permission denied): choose another with {key}=..."
+        )
 
 
 def write_crash_report(output_dir: str | Path) -> None:
@@ -109,7 +113,15 @@ def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     sys.exit(EXIT_USAGE)
 
 
-SUMMARY_OUTPUTS = ("metrics.json", "episodes.csv", "trajectories.npz", "recordings", "eval_under", "checkpoints", "logs")
+SUMMARY_OUTPUTS = (
+    "metrics.json",
+    "episodes.csv",
+    "trajectories.npz",
+    "recordings",
+    "eval_under",
+    "checkpoints",
+    "logs",
+)
 
 
 def written_outputs(output_dir: str | Path) -> list[str]:

@@ -75,7 +75,9 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     from failsafe_nav.training.checkpoint import BEST, load_checkpoint
 
     if not cfg.checkpoint:
-        raise CheckpointError("checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE")
+        raise CheckpointError(
+            "checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE"
+        )
     cfg, inherited = evaluation_config(cfg)
     device = resolve_device(cfg.device)
     if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
@@ -92,14 +94,20 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
         policy = policy_from_checkpoint(state, env=probe, device=device)
     except ValueError as err:
         raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
-    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint), "training_overrides": inherited})
-    rates = "  ".join(f"{key.removesuffix('_rate')} {summary[key]:.1%}" for key in
-                      ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
-    print(f"{summary['episodes']} episodes: {rates}\n"
-          f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
-          f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
-          f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
-          f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})")
+    summary = evaluate_to_dir(
+        cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint), "training_overrides": inherited}
+    )
+    rates = "  ".join(
+        f"{key.removesuffix('_rate')} {summary[key]:.1%}"
+        for key in ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate")
+    )
+    print(
+        f"{summary['episodes']} episodes: {rates}\n"
+        f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
+        f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
+        f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
+        f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})"
+    )
     return summary
 
 

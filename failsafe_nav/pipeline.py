@@ -68,8 +68,14 @@ def make_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = No
     transforms = Compose(
         instantiate(cfg.localiser),
         RelativeGoal(),
-        LandmarkBinning(e.n_bins, e.sensor_range, e.normalise_observation, e.goal_distance_scale,
-                        e.observe_uncertainty, e.uncertainty_scale),
+        LandmarkBinning(
+            e.n_bins,
+            e.sensor_range,
+            e.normalise_observation,
+            e.goal_distance_scale,
+            e.observe_uncertainty,
+            e.uncertainty_scale,
+        ),
         StepCounter(max_steps=e.max_steps),
         instantiate(cfg.reward),
         RewardSum(),

@@ -6,8 +6,8 @@ from omegaconf import OmegaConf
 from torchrl.data import Categorical
 
 from failsafe_nav.agents import make_actor
-from failsafe_nav.transforms.binning import observation_size as state_size
 from failsafe_nav.training.checkpoint import BEST, load_checkpoint
+from failsafe_nav.transforms.binning import observation_size as state_size
 
 
 def load_policy(checkpoint_path, env=None, device="cpu"):

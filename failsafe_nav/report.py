@@ -15,8 +15,16 @@ from pathlib import Path
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
 
 EXIT_INCOMPLETE = 1
-PERCENT = {"success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction", "spl",
-           "nees_within_95_fraction"}
+PERCENT = {
+    "success_rate",
+    "collision_rate",
+    "lost_rate",
+    "false_goal_rate",
+    "timeout_rate",
+    "lost_step_fraction",
+    "spl",
+    "nees_within_95_fraction",
+}
 
 
 def cell(row: dict, key: str) -> str:
@@ -30,9 +38,25 @@ def cell(row: dict, key: str) -> str:
 
 def markdown_table(rows: list[dict], evaluation: str) -> str:
     chosen = [row for row in rows if row["evaluation"] == evaluation]
-    headers = ["arm", "seeds", "success %", "collision %", "lost %", "false goal %", "timeout %", "lost steps %", "RMSE m",
-               "max err m", "path m", "SPL %", "return",
-               "heading RMSE rad", "NEES mean", "NEES median", "NEES <= 5.99 %"]
+    headers = [
+        "arm",
+        "seeds",
+        "success %",
+        "collision %",
+        "lost %",
+        "false goal %",
+        "timeout %",
+        "lost steps %",
+        "RMSE m",
+        "max err m",
+        "path m",
+        "SPL %",
+        "return",
+        "heading RMSE rad",
+        "NEES mean",
+        "NEES median",
+        "NEES <= 5.99 %",
+    ]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for row in chosen:
         lines.append("| " + " | ".join([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)]) + " |")
@@ -51,26 +75,39 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: 
         writer.writerows(rows)
     evaluations = list(dict.fromkeys(row["evaluation"] for row in rows))
     written = [out_dir / "report.csv"]
-    lines = [f"# Report: {sweep_dir}", "",
-             f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
-             "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m). "
-             "Outcomes: success (truly at the goal), collision, lost (ended by the reward's lost rule: too few "
-             "landmarks in view, or with reward=belief the belief too wide), "
-             "false goal (believed at the goal, truly not), timeout; lost steps: share of all steps on which "
-             "that rule held.", ""]
+    lines = [
+        f"# Report: {sweep_dir}",
+        "",
+        f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
+        "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m). "
+        "Outcomes: success (truly at the goal), collision, lost (ended by the reward's lost rule: too few "
+        "landmarks in view, or with reward=belief the belief too wide), "
+        "false goal (believed at the goal, truly not), timeout; lost steps: share of all steps on which "
+        "that rule held.",
+        "",
+    ]
     for evaluation in evaluations:
-        title = "Evaluated with the localiser each arm trained with" if evaluation == AS_TRAINED else f"Evaluated under {evaluation}"
+        title = (
+            "Evaluated with the localiser each arm trained with"
+            if evaluation == AS_TRAINED
+            else f"Evaluated under {evaluation}"
+        )
         lines += [f"## {title}", "", markdown_table(rows, evaluation), ""]
         comparisons = statistics.compare(runs, evaluation, reference=reference)
         if comparisons:
-            lines += ["Interquartile mean of true success over seeds with stratified-bootstrap 95% intervals, and the "
-                      "probability that a seed of the arm beats a seed of the reference (rliable):", "",
-                      statistics.markdown(comparisons)]
+            lines += [
+                "Interquartile mean of true success over seeds with stratified-bootstrap 95% intervals, and the "
+                "probability that a seed of the arm beats a seed of the reference (rliable):",
+                "",
+                statistics.markdown(comparisons),
+            ]
             prefix = "rliable_" + evaluation.replace(" ", "_")
             for figure in statistics.plot(comparisons, out_dir, prefix):
                 lines += [f"![{figure.stem}]({figure.name})", ""]
                 written.append(figure)
-        figure = plot_trajectories(runs, evaluation, episode, out_dir / f"trajectories_{evaluation.replace(' ', '_')}.png")
+        figure = plot_trajectories(
+            runs, evaluation, episode, out_dir / f"trajectories_{evaluation.replace(' ', '_')}.png"
+        )
         if figure is not None:
             lines += [f"![episode {episode}, {evaluation}]({figure.name})", ""]
             written.append(figure)
@@ -88,8 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("sweep_dir", type=Path, help="a multirun sweep dir (or any dir holding training runs)")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: SWEEP_DIR/report)")
     parser.add_argument("--episode", type=int, default=0, help="which traced evaluation episode to draw")
-    parser.add_argument("--reference", default="baseline",
-                        help="the reference arm: the value of its arm= (or reward=) override (default: baseline)")
+    parser.add_argument(
+        "--reference",
+        default="baseline",
+        help="the reference arm: the value of its arm= (or reward=) override (default: baseline)",
+    )
     args = parser.parse_args(argv)
     if not args.sweep_dir.is_dir():
         print(f"report: {args.sweep_dir} is not a directory", file=sys.stderr)

@@ -20,7 +20,10 @@ from failsafe_nav.evaluation import format_nees
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
-    rates = "  ".join(f"{k.removesuffix('_rate')} {summary[k]:.1%}" for k in ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate"))
+    rates = "  ".join(
+        f"{k.removesuffix('_rate')} {summary[k]:.1%}"
+        for k in ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate")
+    )
     lines = [
         f"evaluation over {summary['episodes']} held-out seeded episodes (weights of frame "
         f"{summary['selected_frames']}, validation success {summary['validation_success_rate']:.1%}): {rates}",
@@ -28,8 +31,10 @@ def format_summary(summary: dict, output_dir: str) -> str:
         f"SPL {summary['spl']:.3f}, {format_nees(summary)}",
     ]
     for name, under in summary.get("under", {}).items():
-        lines.append(f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "
-                     f"lost {under['lost_rate']:.1%}, {format_nees(under)}")
+        lines.append(
+            f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "
+            f"lost {under['lost_rate']:.1%}, {format_nees(under)}"
+        )
     lines += [
         f"trained {summary['train_frames']} frames in {summary['train_seconds']:.0f} s "
         f"({summary['train_frames_per_s']:.0f} frames/s)",

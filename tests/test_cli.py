@@ -9,7 +9,10 @@ from tests.test_evaluate import run_cli
     "override, expected",
     [
         ("env.dt=-0.5", "config error: env.dt=-0.5 is not allowed: expected a number > 0"),
-        ("localiser=particle_filter localiser.num_particles=0", "config error: localiser.num_particles=0 is not allowed: expected an integer >= 1"),
+        (
+            "localiser=particle_filter localiser.num_particles=0",
+            "config error: localiser.num_particles=0 is not allowed: expected an integer >= 1",
+        ),
         ("env.dtt=0.1", "Key 'dtt' not in 'EnvConfig'"),
         ("localiser=kalman", "Could not find 'localiser/kalman'"),
         ("map=file", "map.path is empty"),

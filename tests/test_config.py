@@ -14,8 +14,13 @@ GROUPS = {
 }
 
 
-LOCALISER_CLASSES = {"ground_truth": "GroundTruthLocaliser", "dead_reckoning": "DeadReckoningLocaliser", "ekf_slam": "EKFSLAMLocaliser",
-                     "particle_filter": "ParticleFilterLocaliser", "particle_filter_paper": "ParticleFilterLocaliser"}
+LOCALISER_CLASSES = {
+    "ground_truth": "GroundTruthLocaliser",
+    "dead_reckoning": "DeadReckoningLocaliser",
+    "ekf_slam": "EKFSLAMLocaliser",
+    "particle_filter": "ParticleFilterLocaliser",
+    "particle_filter_paper": "ParticleFilterLocaliser",
+}
 
 
 def test_every_combination_of_group_options_composes(tmp_path):
@@ -30,7 +35,9 @@ def test_every_combination_of_group_options_composes(tmp_path):
         cfg = load_config(overrides)
         assert cfg.env.n_bins == 36
         assert cfg.localiser._target_.rsplit(".", 1)[-1] == LOCALISER_CLASSES[combo[names.index("localiser")]]
-        assert cfg.reward._target_.rsplit(".", 1)[-1] == ("BeliefReward" if "reward=belief" in overrides else "FailsafeReward")
+        assert cfg.reward._target_.rsplit(".", 1)[-1] == (
+            "BeliefReward" if "reward=belief" in overrides else "FailsafeReward"
+        )
     for localiser in GROUPS["localiser"]:
         env = make_env(load_config([f"localiser={localiser}"]), num_envs=2)
         td = env.reset()
@@ -39,18 +46,40 @@ def test_every_combination_of_group_options_composes(tmp_path):
 
 def test_the_config_keys_users_rely_on_exist(cfg):
     keys = [
-        "seed", "device", "env.num_envs", "env.dt", "env.max_steps", "env.sensor_range", "env.landmark_radius",
-        "env.robot_radius", "env.motion_noise.v_std", "env.motion_noise.w_std", "env.sensor_noise.range_std",
-        "env.sensor_noise.bearing_std", "env.linear_velocities", "env.angular_velocities", "reward.r_lost",
-        "reward.r_collision", "reward.r_goal", "reward.distance_factor", "reward.goal_tolerance",
-        "reward.min_landmarks", "reward.terminate_on_lost", "train.total_frames",
+        "seed",
+        "device",
+        "env.num_envs",
+        "env.dt",
+        "env.max_steps",
+        "env.sensor_range",
+        "env.landmark_radius",
+        "env.robot_radius",
+        "env.motion_noise.v_std",
+        "env.motion_noise.w_std",
+        "env.sensor_noise.range_std",
+        "env.sensor_noise.bearing_std",
+        "env.linear_velocities",
+        "env.angular_velocities",
+        "reward.r_lost",
+        "reward.r_collision",
+        "reward.r_goal",
+        "reward.distance_factor",
+        "reward.goal_tolerance",
+        "reward.min_landmarks",
+        "reward.terminate_on_lost",
+        "train.total_frames",
     ]
     from omegaconf import OmegaConf
 
     for key in keys:
         assert OmegaConf.select(cfg, key, throw_on_missing=True) is not None, key
     assert list(cfg.env.angular_velocities) == [-2.0, -1.0, 0.0, 1.0, 2.0]
-    assert (cfg.reward.r_lost, cfg.reward.r_collision, cfg.reward.r_goal, cfg.reward.distance_factor) == (-300, -300, 600, 10)
+    assert (cfg.reward.r_lost, cfg.reward.r_collision, cfg.reward.r_goal, cfg.reward.distance_factor) == (
+        -300,
+        -300,
+        600,
+        10,
+    )
     assert load_config(["map=file", "map.path=x.yaml"]).map.path == "x.yaml"
 
 
@@ -109,12 +138,15 @@ def test_short_training_writes_checkpoint_log_and_summary(tmp_path, localiser):
     assert policy(env.reset())["action"].shape == (3,)
 
 
-@pytest.mark.parametrize("override, key", [
-    ("reward.goal_confidence=1.0", "reward.goal_confidence"),
-    ("reward=belief reward.goal_confidence=-0.5", "reward.goal_confidence"),
-    ("reward=belief reward.max_position_std=-1", "reward.max_position_std"),
-    ("env.uncertainty_scale=0", "env.uncertainty_scale"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("reward.goal_confidence=1.0", "reward.goal_confidence"),
+        ("reward=belief reward.goal_confidence=-0.5", "reward.goal_confidence"),
+        ("reward=belief reward.max_position_std=-1", "reward.max_position_std"),
+        ("env.uncertainty_scale=0", "env.uncertainty_scale"),
+    ],
+)
 def test_bad_belief_values_name_the_key(override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(override.split())
@@ -128,7 +160,9 @@ def test_the_failsafe_study_composes_every_job(experiment, jobs):
     from failsafe_nav.transforms import BeliefReward, FailsafeReward
 
     with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        params = compose(config_name="config", overrides=[f"+experiment={experiment}"], return_hydra_config=True).hydra.sweeper.params
+        params = compose(
+            config_name="config", overrides=[f"+experiment={experiment}"], return_hydra_config=True
+        ).hydra.sweeper.params
     grid = list(itertools.product(*(str(v).split(",") for v in params.values())))
     assert len(grid) == jobs
     localiser = "EKFSLAMLocaliser" if experiment == "failsafe_study" else "ParticleFilterLocaliser"
@@ -144,7 +178,9 @@ def test_the_failsafe_study_composes_every_job(experiment, jobs):
         env = make_env(cfg, num_envs=2)
         localiser_module, reward_module = env.transform[0], env.transform[4]
         assert type(localiser_module).__name__ == localiser
-        assert localiser_module.v_std == pytest.approx(noise[chosen["noise"]])  # the filter assumes the simulator's noise
+        assert localiser_module.v_std == pytest.approx(
+            noise[chosen["noise"]]
+        )  # the filter assumes the simulator's noise
         assert env.base_env.v_std == pytest.approx(noise[chosen["noise"]])
         belief = chosen["arm"] == "belief"
         assert isinstance(reward_module, BeliefReward) == belief and isinstance(reward_module, FailsafeReward)

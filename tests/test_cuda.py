@@ -8,10 +8,17 @@ from failsafe_nav import load_config, make_env
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 
 
-@pytest.mark.parametrize("localiser", [
-    "ground_truth", "dead_reckoning", "particle_filter", "particle_filter localiser.proposal=fastslam2",
-    "ekf_slam", "ekf_slam localiser.association=nearest",
-])
+@pytest.mark.parametrize(
+    "localiser",
+    [
+        "ground_truth",
+        "dead_reckoning",
+        "particle_filter",
+        "particle_filter localiser.proposal=fastslam2",
+        "ekf_slam",
+        "ekf_slam localiser.association=nearest",
+    ],
+)
 def test_full_chain_runs_on_cuda_and_matches_cpu_shapes(localiser):
     name, *extra = localiser.split()
     cfg = load_config(["device=cuda", f"localiser={name}", *extra])
@@ -32,7 +39,11 @@ def test_localiser_on_cuda_matches_cpu(localiser):
     from failsafe_nav.localisation import EKFSLAMLocaliser, ParticleFilterLocaliser
     from failsafe_nav.localisation.scripted_loop import LoopScene, loop_landmarks
 
-    make = (lambda: EKFSLAMLocaliser()) if localiser == "ekf_slam" else (lambda: ParticleFilterLocaliser(proposal="fastslam2"))
+    make = (
+        (lambda: EKFSLAMLocaliser())
+        if localiser == "ekf_slam"
+        else (lambda: ParticleFilterLocaliser(proposal="fastslam2"))
+    )
     scene = LoopScene(16, loop_landmarks(), seed=1)
     cpu, gpu = make(), make().cuda()
     empty = TensorDict({"landmark_range": torch.zeros(16, 8)}, [16])
@@ -46,7 +57,9 @@ def test_localiser_on_cuda_matches_cpu(localiser):
         errors["cpu"].append((cpu.outputs(None)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1).mean())
         errors["cuda"].append((gpu.outputs(None)["pose_estimate"].cpu()[:, :2] - scene.pose[:, :2]).norm(dim=-1).mean())
     if localiser == "ekf_slam":
-        torch.testing.assert_close(gpu.outputs(None)["pose_covariance"].cpu(), cpu.outputs(None)["pose_covariance"], atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(
+            gpu.outputs(None)["pose_covariance"].cpu(), cpu.outputs(None)["pose_covariance"], atol=1e-5, rtol=1e-4
+        )
     assert float(torch.stack(errors["cuda"]).mean()) < 2 * float(torch.stack(errors["cpu"]).mean()) + 0.02
 
 

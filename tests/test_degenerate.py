@@ -15,7 +15,12 @@ from failsafe_nav.training.trainer import Trainer, check_transitions
 from tests.conftest import quiet_overrides
 
 # rules a degenerate world needs: starts may touch obstacles, see nothing, sit on the goal
-LOOSE = ["env.start_clearance=0", "reward.min_landmarks=0", "env.min_goal_distance=0", "env.endpoint_visibility_margin=0"]
+LOOSE = [
+    "env.start_clearance=0",
+    "reward.min_landmarks=0",
+    "env.min_goal_distance=0",
+    "env.endpoint_visibility_margin=0",
+]
 
 
 class EmptyMap(MapGenerator):
@@ -28,7 +33,9 @@ class EmptyMap(MapGenerator):
 
     def generate(self, n, generator, device):
         bounds = torch.tensor([0.0, 0.0, self.size, self.size], device=device).expand(n, 4).clone()
-        return MapBatch.without_endpoints(torch.zeros(n, 1, 2, device=device), torch.zeros(n, 1, dtype=torch.bool, device=device), bounds)
+        return MapBatch.without_endpoints(
+            torch.zeros(n, 1, 2, device=device), torch.zeros(n, 1, dtype=torch.bool, device=device), bounds
+        )
 
 
 def map_file(tmp_path, name: str, **content) -> str:
@@ -59,8 +66,14 @@ def test_a_world_without_landmarks(localiser):
 
 
 def test_every_landmark_out_of_range(tmp_path):
-    path = map_file(tmp_path, "far", landmarks=[[50.0, 50.0], [52.0, 50.0]], start=[0.0, 0.0, 0.0], goal=[6.0, 0.0],
-                    bounds=[-10.0, -10.0, 60.0, 60.0])
+    path = map_file(
+        tmp_path,
+        "far",
+        landmarks=[[50.0, 50.0], [52.0, 50.0]],
+        start=[0.0, 0.0, 0.0],
+        goal=[6.0, 0.0],
+        bounds=[-10.0, -10.0, 60.0, 60.0],
+    )
     td = rollout(load_config(["localiser=particle_filter", "map=file", f"map.path={path}", *LOOSE]))
     assert not td["next", "landmark_visible"].any()
     assert (td["next", "effective_sample_size"] > 0).all()
@@ -68,7 +81,9 @@ def test_every_landmark_out_of_range(tmp_path):
 
 def test_start_next_to_an_obstacle_collides_cleanly(tmp_path):
     path = map_file(tmp_path, "tight", landmarks=[[1.1, 0.0], [0.0, 3.0]], start=[0.0, 0.0, 0.0], goal=[-6.0, 0.0])
-    cfg = load_config(["localiser=particle_filter", "map=file", f"map.path={path}", *LOOSE, "env.angular_velocities=[0.0]"])
+    cfg = load_config(
+        ["localiser=particle_filter", "map=file", f"map.path={path}", *LOOSE, "env.angular_velocities=[0.0]"]
+    )
     td = rollout(cfg, steps=8)
     assert td["next", "collision"][:, 0].all()  # straight ahead: hits the disc on the first step
     assert td["next", "terminated"][:, 0].all()
@@ -83,13 +98,21 @@ def test_goal_at_the_start_ends_every_episode_on_its_first_step(tmp_path):
 
 def test_envs_of_a_batch_end_on_their_first_step_while_the_others_run(tmp_path):
     here = map_file(tmp_path, "here", landmarks=[[3.0, 0.0], [0.0, 3.0]], start=[0.0, 0.0, 0.0], goal=[0.0, 0.0])
-    away = map_file(tmp_path, "away", landmarks=[[3.0, 3.0], [-3.0, 3.0], [3.0, -3.0]], start=[0.0, 0.0, 0.0], goal=[8.0, 0.0])
+    away = map_file(
+        tmp_path, "away", landmarks=[[3.0, 3.0], [-3.0, 3.0], [3.0, -3.0]], start=[0.0, 0.0, 0.0], goal=[8.0, 0.0]
+    )
     cfg = load_config(["localiser=particle_filter", *LOOSE])
     with open_dict(cfg):  # each row draws one of the two worlds
-        cfg.map = OmegaConf.create({
-            "_target_": "failsafe_nav.sim.maps.MixedMap", "weights": {"here": 1.0, "away": 3.0},
-            "components": {name: {"_target_": "failsafe_nav.sim.maps.FileMap", "path": path} for name, path in (("here", here), ("away", away))},
-        })
+        cfg.map = OmegaConf.create(
+            {
+                "_target_": "failsafe_nav.sim.maps.MixedMap",
+                "weights": {"here": 1.0, "away": 3.0},
+                "components": {
+                    name: {"_target_": "failsafe_nav.sim.maps.FileMap", "path": path}
+                    for name, path in (("here", here), ("away", away))
+                },
+            }
+        )
     td = rollout(cfg, steps=40, num_envs=8)
     done, steps = td["next", "done"].squeeze(-1), td["next", "step_count"].squeeze(-1)
     assert (done & (steps == 1)).sum() >= 3  # episodes in the goal-at-start world end at once
@@ -137,11 +160,21 @@ def test_non_finite_transitions_never_reach_the_replay_buffer(cfg):
 
 
 def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_path):
-    cfg = load_config(quiet_overrides(
-        tmp_path, "localiser=particle_filter", "localiser.num_particles=16", "env.num_envs=256", "train.frames_per_batch=1024",
-        "train.total_frames=6144", "train.init_random_frames=3072", "train.checkpoint_every_frames=0", "agent.buffer_size=8192",
-        "recorder=none", "env.max_steps=30",
-    ))
+    cfg = load_config(
+        quiet_overrides(
+            tmp_path,
+            "localiser=particle_filter",
+            "localiser.num_particles=16",
+            "env.num_envs=256",
+            "train.frames_per_batch=1024",
+            "train.total_frames=6144",
+            "train.init_random_frames=3072",
+            "train.checkpoint_every_frames=0",
+            "agent.buffer_size=8192",
+            "recorder=none",
+            "env.max_steps=30",
+        )
+    )
     trainer = Trainer(cfg, tmp_path)
     localiser = trainer.env.transform[0]
     initialise = localiser.initialise
@@ -152,7 +185,11 @@ def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_pat
         # a reset row starts from scratch: all particles at the start, equal weights, empty map
         assert torch.equal(localiser.poses[rows], start_pose[:, None].expand(-1, localiser.num_particles, 3))
         assert torch.allclose(localiser.log_weights[rows], torch.tensor(-math.log(localiser.num_particles)))
-        assert (localiser.landmarks[rows] == 0).all() and (localiser.slot_of[rows] == -1).all() and (localiser.slots_used[rows] == 0).all()
+        assert (
+            (localiser.landmarks[rows] == 0).all()
+            and (localiser.slot_of[rows] == -1).all()
+            and (localiser.slots_used[rows] == 0).all()
+        )
         resets.append(len(rows))
 
     localiser.initialise = checked_initialise
@@ -162,12 +199,16 @@ def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_pat
     assert len(partial) > 10  # many resets of some rows while the others kept going
     size = len(trainer.buffer)
     stored = trainer.buffer.storage[:size]
-    assert size == 6144 and torch.isfinite(stored["observation"]).all() and torch.isfinite(stored["next", "reward"]).all()
+    assert (
+        size == 6144 and torch.isfinite(stored["observation"]).all() and torch.isfinite(stored["next", "reward"]).all()
+    )
 
 
 def test_a_covariance_that_turns_non_finite_is_caught_naming_key_and_rows():
     env = make_env(load_config(["localiser=ekf_slam"]), num_envs=4, seed=0)
     td = env.reset()
     env.transform[0].covariance[3, 0, 0] = math.inf  # as if the filter's arithmetic had overflowed
-    with pytest.raises(NonFiniteInputError, match=r"'pose_covariance' holds NaN or Inf in env row\(s\) \[3\]; the localiser's own"):
+    with pytest.raises(
+        NonFiniteInputError, match=r"'pose_covariance' holds NaN or Inf in env row\(s\) \[3\]; the localiser's own"
+    ):
         env.step(td.set("action", torch.zeros(4, dtype=torch.long)))

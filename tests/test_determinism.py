@@ -9,8 +9,17 @@ TIMINGS = {"train_seconds", "train_frames_per_s"}
 
 
 def run(run_dir, *extra):
-    cfg = load_config(quiet_overrides(run_dir, "localiser=particle_filter", "localiser.num_particles=20", "recorder=none",
-                                      "train.log_every_batches=1", "train.eval_every_frames=1024", *extra))
+    cfg = load_config(
+        quiet_overrides(
+            run_dir,
+            "localiser=particle_filter",
+            "localiser.num_particles=20",
+            "recorder=none",
+            "train.log_every_batches=1",
+            "train.eval_every_frames=1024",
+            *extra,
+        )
+    )
     Trainer(cfg, run_dir).train()
     metrics = json.loads((run_dir / "metrics.json").read_text())
     return {k: v for k, v in metrics.items() if k not in TIMINGS}, read_logs(run_dir)

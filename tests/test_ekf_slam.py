@@ -26,17 +26,27 @@ def test_matches_the_dense_reference_step_by_step(association):
     scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
     kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, association=association)
     ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs)
-    refs = [ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
+    refs = [
+        ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs)
+        for b in range(batch)
+    ]
     corrected = 0
     for t in range(150):
         measured = scene.step()
         ekf.update(measured)
         for b, ref in enumerate(refs):
-            ref.step(*(measured[k][b].double().numpy() if k != "landmark_visible" else measured[k][b].numpy() for k in MEASURED))
+            ref.step(
+                *(
+                    measured[k][b].double().numpy() if k != "landmark_visible" else measured[k][b].numpy()
+                    for k in MEASURED
+                )
+            )
             n = len(ref.mean)
             assert int(ekf.slots_used[b]) == ref.landmarks, f"landmark count at step {t}"
             np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
-            np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"covariance at step {t}")
+            np.testing.assert_allclose(
+                ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"covariance at step {t}"
+            )
             assert bool((ekf.covariance[b, n:] == 0).all()) and bool((ekf.mean[b, n:] == 0).all())
         corrected += int(measured["landmark_visible"].any())
     assert corrected > 100 and int(ekf.slots_used.min()) == len(landmarks)
@@ -73,7 +83,9 @@ def test_covariance_stays_symmetric_positive_definite_and_error_small_on_long_lo
     assert torch.equal(live, live.transpose(-1, -2))
     assert float(torch.linalg.eigvalsh(live).min()) > 0
     out = ekf.belief(None)
-    torch.testing.assert_close(out["pose_uncertainty"][:, 0], out["pose_covariance"][:, :2, :2].diagonal(dim1=-2, dim2=-1).sum(-1).sqrt())
+    torch.testing.assert_close(
+        out["pose_uncertainty"][:, 0], out["pose_covariance"][:, :2, :2].diagonal(dim1=-2, dim2=-1).sum(-1).sqrt()
+    )
     assert float((out["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1).max()) < 0.3
 
 
@@ -92,7 +104,11 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
     ekf.initialise(torch.tensor([1]), torch.ones(1, 3), TensorDict({"landmark_range": torch.zeros(3, 6)}, [3]))
     for key, value in before.items():
         assert torch.equal(getattr(ekf, key)[[0, 2]], value[[0, 2]]), key
-    assert int(ekf.slots_used[1]) == 0 and bool((ekf.covariance[1] == 0).all()) and ekf.mean[1, :3].tolist() == [1.0, 1.0, 1.0]
+    assert (
+        int(ekf.slots_used[1]) == 0
+        and bool((ekf.covariance[1] == 0).all())
+        and ekf.mean[1, :3].tolist() == [1.0, 1.0, 1.0]
+    )
 
 
 def test_capacity_limits_the_map_and_ignores_the_rest():
@@ -131,15 +147,25 @@ def test_nees_of_synthetic_gaussian_errors_averages_two_and_flags_a_shrunken_cov
     shrunk = nees_statistics(position_nees(estimate, truth, covariance / 10))
     assert shrunk["position_nees_mean"] == pytest.approx(20.0, rel=0.03) and shrunk["nees_within_95_fraction"] < 0.5
     assert nees_statistics(position_nees(estimate, truth, torch.zeros(n, 3, 3))) == {
-        "position_nees_mean": None, "position_nees_median": None, "nees_within_95_fraction": None}
+        "position_nees_mean": None,
+        "position_nees_median": None,
+        "nees_within_95_fraction": None,
+    }
 
 
 @pytest.mark.parametrize("localiser", ["ground_truth", "dead_reckoning", "particle_filter", "ekf_slam"])
 def test_every_localiser_writes_a_symmetric_psd_covariance_consistent_with_its_uncertainty(localiser):
     from failsafe_nav import load_config, make_env
 
-    env = make_env(load_config([f"localiser={localiser}", "localiser.num_particles=20"] if localiser == "particle_filter"
-                               else [f"localiser={localiser}"]), num_envs=6, seed=0)
+    env = make_env(
+        load_config(
+            [f"localiser={localiser}", "localiser.num_particles=20"]
+            if localiser == "particle_filter"
+            else [f"localiser={localiser}"]
+        ),
+        num_envs=6,
+        seed=0,
+    )
     td = env.reset()
     gen = torch.Generator().manual_seed(0)
     for _ in range(25):

@@ -46,13 +46,35 @@ def test_training_writes_the_held_out_evaluation_and_the_particle_filter_one(tra
 def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
     run_dir, _ = trained_run
     out = tmp_path / "eval"
-    result = run_cli("failsafe_nav.evaluate", f"checkpoint={run_dir}", "localiser=particle_filter_paper", *EVAL, f"hydra.run.dir={out}")
+    result = run_cli(
+        "failsafe_nav.evaluate",
+        f"checkpoint={run_dir}",
+        "localiser=particle_filter_paper",
+        *EVAL,
+        f"hydra.run.dir={out}",
+    )
     assert result.returncode == 0, result.stderr
     assert "position NEES mean" in result.stdout
     metrics = json.loads((out / "metrics.json").read_text())
-    required = ["success_rate", "collision_rate", "lost_rate", "timeout_rate", "position_error_mean", "position_error_rmse",
-                "position_error_max", "lost_step_fraction", "path_length", "spl", "mean_return", "episodes", "config",
-                "heading_error_rmse", "position_nees_mean", "position_nees_median", "nees_within_95_fraction"]
+    required = [
+        "success_rate",
+        "collision_rate",
+        "lost_rate",
+        "timeout_rate",
+        "position_error_mean",
+        "position_error_rmse",
+        "position_error_max",
+        "lost_step_fraction",
+        "path_length",
+        "spl",
+        "mean_return",
+        "episodes",
+        "config",
+        "heading_error_rmse",
+        "position_nees_mean",
+        "position_nees_median",
+        "nees_within_95_fraction",
+    ]
     assert set(required) <= set(metrics)
     assert metrics["config"]["localiser"]["_target_"].endswith("ParticleFilterLocaliser")
     rows = list(csv.DictReader((out / "episodes.csv").open()))
@@ -87,10 +109,14 @@ def test_evaluate_errors_are_one_line(trained_run, tmp_path, args, message):
 def test_evaluate_takes_over_the_training_runs_overrides(trained_run, tmp_path):
     run_dir, _ = trained_run
     (run_dir / ".hydra").mkdir(exist_ok=True)
-    (run_dir / ".hydra" / "overrides.yaml").write_text("- map=corridor\n- env.max_steps=60\n- hydra.run.dir=elsewhere\n")
+    (run_dir / ".hydra" / "overrides.yaml").write_text(
+        "- map=corridor\n- env.max_steps=60\n- hydra.run.dir=elsewhere\n"
+    )
     try:
         out = tmp_path / "eval"
-        result = run_cli("failsafe_nav.evaluate", f"checkpoint={run_dir}", "env.max_steps=40", *EVAL, f"hydra.run.dir={out}")
+        result = run_cli(
+            "failsafe_nav.evaluate", f"checkpoint={run_dir}", "env.max_steps=40", *EVAL, f"hydra.run.dir={out}"
+        )
         assert result.returncode == 0, result.stderr
         metrics = json.loads((out / "metrics.json").read_text())
         assert metrics["training_overrides"] == ["map=corridor"]

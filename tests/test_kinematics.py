@@ -29,7 +29,9 @@ def test_exact_arc_matches_fine_euler_integration():
     exact = unicycle_step(pose, torch.tensor([1.0]), torch.tensor([-1.0]), 0.5)
     euler = pose.clone()
     for _ in range(10000):
-        euler = torch.stack([euler[:, 0] + 5e-5 * euler[:, 2].cos(), euler[:, 1] + 5e-5 * euler[:, 2].sin(), euler[:, 2] - 5e-5], -1)
+        euler = torch.stack(
+            [euler[:, 0] + 5e-5 * euler[:, 2].cos(), euler[:, 1] + 5e-5 * euler[:, 2].sin(), euler[:, 2] - 5e-5], -1
+        )
     torch.testing.assert_close(exact, euler, atol=1e-4, rtol=0)
 
 
@@ -37,4 +39,6 @@ def test_wrap_angle_range():
     angles = torch.tensor([-3 * math.pi, -math.pi, 0.0, math.pi, 2.5 * math.pi])
     wrapped = wrap_angle(angles)
     assert bool(((wrapped >= -math.pi) & (wrapped < math.pi)).all())
-    torch.testing.assert_close(wrapped, torch.tensor([-math.pi, -math.pi, 0.0, -math.pi, 0.5 * math.pi]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        wrapped, torch.tensor([-math.pi, -math.pi, 0.0, -math.pi, 0.5 * math.pi]), atol=1e-5, rtol=0
+    )

@@ -21,10 +21,24 @@ def test_short_training_beats_a_random_policy_on_the_same_episodes(tmp_path):
     from failsafe_nav.training.trainer import Trainer
 
     overrides = [
-        "map=scatter", "map.min_landmarks=12", "map.max_landmarks=20", "reward=baseline", "env.min_goal_distance=4",
-        "env.max_goal_distance=8", "env.max_steps=80", "agent.hidden_sizes=[128,128]", "agent.eps_anneal_frames=20000",
-        "agent.lr=1e-3", "train.updates_per_batch=16", "train.total_frames=50000", "train.init_random_frames=2048", "train.eval_episodes=100",
-        "train.eval_every_frames=0", "train.checkpoint_every_frames=0", "train.progress_bar=false", "logger=none",
+        "map=scatter",
+        "map.min_landmarks=12",
+        "map.max_landmarks=20",
+        "reward=baseline",
+        "env.min_goal_distance=4",
+        "env.max_goal_distance=8",
+        "env.max_steps=80",
+        "agent.hidden_sizes=[128,128]",
+        "agent.eps_anneal_frames=20000",
+        "agent.lr=1e-3",
+        "train.updates_per_batch=16",
+        "train.total_frames=50000",
+        "train.init_random_frames=2048",
+        "train.eval_episodes=100",
+        "train.eval_every_frames=0",
+        "train.checkpoint_every_frames=0",
+        "train.progress_bar=false",
+        "logger=none",
     ]
     cfg = load_config(overrides)
     trainer = Trainer(cfg, tmp_path)

@@ -21,8 +21,15 @@ def test_ground_truth_copies_the_true_pose():
 
 
 def test_dead_reckoning_drifts_with_execution_noise():
-    cfg = load_config(["localiser=dead_reckoning", "env.motion_noise.v_std=0.1", "env.motion_noise.w_std=0.1",
-                       "map=file", "map.path=open_field"])
+    cfg = load_config(
+        [
+            "localiser=dead_reckoning",
+            "env.motion_noise.v_std=0.1",
+            "env.motion_noise.w_std=0.1",
+            "map=file",
+            "map.path=open_field",
+        ]
+    )
     env = make_env(cfg, num_envs=64, seed=0)
     traj = _drive(env, 40)
     error = (traj["pose_estimate"][..., :2] - traj["pose"][..., :2]).norm(dim=-1)
@@ -50,7 +57,9 @@ def test_false_goals_end_truly_outside_the_tolerance_and_successes_inside():
 
     cfg = load_config(["localiser=dead_reckoning", "env.motion_noise.w_std=0.2", "map=scatter"])
     env = make_env(cfg, num_envs=64, seed=0)
-    summary, records = evaluate_policy(env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 3, cfg.env.max_steps)
+    summary, records = evaluate_policy(
+        env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 3, cfg.env.max_steps
+    )
     gap, outcome = records["final_goal_distance"], records["outcome"]
     success, false_goal = outcome == OUTCOMES.index("success"), outcome == OUTCOMES.index("false_goal")
     assert success.sum() >= 3 and false_goal.sum() >= 3

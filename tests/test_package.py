@@ -44,24 +44,24 @@ USER_PACKAGE = {
             def __init__(self, **kwargs):
                 raise RuntimeError("deliberately broken")
     ''',
-    "my_conf/reward/deepstop.yaml": '''
+    "my_conf/reward/deepstop.yaml": """
         _target_: deepstop_nav.DeepStopReward
         stop_tolerance: 0.3
         goal_tolerance: 0.4
         marker: ""
-    ''',
+    """,
     "my_conf/reward/broken.yaml": "_target_: deepstop_nav.BrokenReward\n",
-    "my_conf/localiser/labelled.yaml": '''
+    "my_conf/localiser/labelled.yaml": """
         _target_: deepstop_nav.LabelledFilter
         num_particles: 7
         label: seven
-    ''',
-    "my_conf/map/ring.yaml": '''
+    """,
+    "my_conf/map/ring.yaml": """
         defaults:
           - file
           - _self_
         path: pkg://deepstop_nav/ring.yaml
-    ''',
+    """,
     "deepstop_nav/ring.yaml": "landmarks: [[0, 0], [4, 0], [8, 0], [8, 4], [8, 8], [4, 8], [0, 8], [0, 4]]\n",
 }
 
@@ -104,7 +104,9 @@ def test_a_user_reward_must_derive_from_the_projects_and_a_missing_class_is_name
     (conf / "reward").mkdir(parents=True)
     (conf / "reward" / "alien.yaml").write_text("_target_: collections.OrderedDict\n")
     (conf / "reward" / "missing.yaml").write_text("_target_: no_such_module.Reward\n")
-    with pytest.raises(ConfigError, match="reward._target_='collections.OrderedDict' is not a subclass of .*FailsafeReward"):
+    with pytest.raises(
+        ConfigError, match="reward._target_='collections.OrderedDict' is not a subclass of .*FailsafeReward"
+    ):
         load_config(["reward=alien"], config_dirs=[conf])
     with pytest.raises(ConfigError, match="reward._target_='no_such_module.Reward' cannot be imported"):
         load_config(["reward=missing"], config_dirs=[conf])
@@ -117,9 +119,15 @@ def test_a_user_package_trains_through_the_search_path_without_touching_this_rep
     marker = tmp_path / "built.txt"
     run_dir = tmp_path / "run"
     result = run_cli(
-        "failsafe_nav.train", *quiet_overrides(tmp_path), "reward=deepstop", "localiser=labelled",
-        f"reward.marker={marker}", f"hydra.searchpath=[file://{user_package / 'my_conf'}]",
-        f"hydra.run.dir={run_dir}", "recorder=none", cwd=tmp_path,
+        "failsafe_nav.train",
+        *quiet_overrides(tmp_path),
+        "reward=deepstop",
+        "localiser=labelled",
+        f"reward.marker={marker}",
+        f"hydra.searchpath=[file://{user_package / 'my_conf'}]",
+        f"hydra.run.dir={run_dir}",
+        "recorder=none",
+        cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr[-2000:]
     assert marker.read_text() == "DeepStopReward stop_tolerance=0.3"
@@ -157,7 +165,10 @@ def test_map_path_names_a_file_a_package_file_or_a_shipped_example(tmp_path):
     assert resolve_map_path(str(tmp_path / "x.yaml")) == tmp_path / "x.yaml"
     env = make_env(load_config(["map=file", "map.path=crossing"]), num_envs=2)
     assert env.reset()["observation"].shape == (2, 74)
-    with pytest.raises(MapFileError, match=r"map file bays does not exist: not a file, and the example maps are \['bay', 'crossing', 'open_field'\]"):
+    with pytest.raises(
+        MapFileError,
+        match=r"map file bays does not exist: not a file, and the example maps are \['bay', 'crossing', 'open_field'\]",
+    ):
         FileMap("bays")
     with pytest.raises(MapFileError, match="package 'no_such_pkg' is not installed"):
         FileMap("pkg://no_such_pkg/m.yaml")
@@ -174,8 +185,13 @@ def test_map_path_without_map_file_gets_a_hint(tmp_path):
 
 def test_a_crash_leaves_its_dir_with_the_traceback_and_the_log(user_package, tmp_path):
     run_dir = tmp_path / "run"
-    result = run_cli("failsafe_nav.train", "reward=broken", f"hydra.searchpath=[file://{user_package / 'my_conf'}]",
-                     f"hydra.run.dir={run_dir}", "train.progress_bar=false")
+    result = run_cli(
+        "failsafe_nav.train",
+        "reward=broken",
+        f"hydra.searchpath=[file://{user_package / 'my_conf'}]",
+        f"hydra.run.dir={run_dir}",
+        "train.progress_bar=false",
+    )
     assert result.returncode == 1
     error = (run_dir / "error.txt").read_text()
     assert error.startswith("crash: Traceback") and "RuntimeError: deliberately broken" in error
@@ -185,23 +201,46 @@ def test_a_crash_leaves_its_dir_with_the_traceback_and_the_log(user_package, tmp
 @pytest.mark.slow
 def test_a_wheel_install_works_from_any_directory(tmp_path):
     wheels, site = tmp_path / "wheels", tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels)],
-                   check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     wheel = next(wheels.glob("failsafe_nav-*.whl"))
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
-                   check=True, capture_output=True, timeout=300)
-    assert {p.name for p in (site / "bin").iterdir()} >= {"failsafe-nav-train", "failsafe-nav-evaluate", "failsafe-nav-report", "failsafe-nav-bench"}
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    assert {p.name for p in (site / "bin").iterdir()} >= {
+        "failsafe-nav-train",
+        "failsafe-nav-evaluate",
+        "failsafe-nav-report",
+        "failsafe-nav-bench",
+    }
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    probe = ("import failsafe_nav; print(failsafe_nav.__file__); "
-             "cfg = failsafe_nav.load_config(['map=file', 'map.path=bay', 'localiser=ekf_slam']); "
-             "print(failsafe_nav.make_env(cfg, num_envs=2).reset()['observation'].shape[-1])")
+    probe = (
+        "import failsafe_nav; print(failsafe_nav.__file__); "
+        "cfg = failsafe_nav.load_config(['map=file', 'map.path=bay', 'localiser=ekf_slam']); "
+        "print(failsafe_nav.make_env(cfg, num_envs=2).reset()['observation'].shape[-1])"
+    )
     env = {"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"}
-    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=elsewhere, env=env, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, cwd=elsewhere, env=env, timeout=300
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.split() == [str(site / "failsafe_nav" / "__init__.py"), "74"]
-    help_text = subprocess.run([sys.executable, str(site / "bin" / "failsafe-nav-train"), "--help"], capture_output=True,
-                               text=True, cwd=elsewhere, env=env, timeout=300).stdout
+    help_text = subprocess.run(
+        [sys.executable, str(site / "bin" / "failsafe-nav-train"), "--help"],
+        capture_output=True,
+        text=True,
+        cwd=elsewhere,
+        env=env,
+        timeout=300,
+    ).stdout
     assert help_text.startswith("failsafe-nav-train") and "particle_filter_paper" in help_text
 
 

@@ -1,4 +1,3 @@
-
 import numpy as np
 import pytest
 import torch
@@ -46,8 +45,17 @@ def test_open_space_no_update_uncertainty_grows_and_estimate_follows_dead_reckon
     spreads = []
     for t in range(60):
         command = torch.tensor([[1.0, 1.0 if t % 4 == 0 else 0.0]])
-        pf.update(TensorDict({"odometry": command, "landmark_range": torch.zeros(1, 4),
-                              "landmark_bearing": torch.zeros(1, 4), "landmark_visible": torch.zeros(1, 4, dtype=torch.bool)}, [1]))
+        pf.update(
+            TensorDict(
+                {
+                    "odometry": command,
+                    "landmark_range": torch.zeros(1, 4),
+                    "landmark_bearing": torch.zeros(1, 4),
+                    "landmark_visible": torch.zeros(1, 4, dtype=torch.bool),
+                },
+                [1],
+            )
+        )
         dead = unicycle_step(dead, command[:, 0], command[:, 1], DT)
         out = pf.belief(None)
         spreads.append(float(out["pose_uncertainty"]))
@@ -80,7 +88,9 @@ def test_resampled_particles_own_independent_maps():
     assert bool((pf.landmark_means[0, :, 0] == torch.tensor([5.0, 5.0])).all())  # all descend from particle 3
     pf.landmark_means[0, 0, 0, 0] = -1.0
     pf.landmark_covariances[0, 0, 0, 0] = 7.0
-    assert float(pf.landmark_means[0, 1, 0, 0]) == 5.0 and float(pf.landmark_covariances[0, 1, 0, 0]) == pytest.approx(0.1)
+    assert float(pf.landmark_means[0, 1, 0, 0]) == 5.0 and float(pf.landmark_covariances[0, 1, 0, 0]) == pytest.approx(
+        0.1
+    )
     assert pf.landmark_seen[0].all(0)[0] and not pf.landmark_seen[0, :, 1:].any()
 
 
@@ -101,8 +111,15 @@ def test_long_runs_stay_finite(dense):
 def test_degenerate_landmark_at_zero_range_and_underflowing_weights():
     start = torch.zeros(2, 3)
     pf = make_filter(2, 20, 2, start, seed=0)
-    zero = TensorDict({"odometry": torch.zeros(2, 2), "landmark_range": torch.zeros(2, 2),
-                       "landmark_bearing": torch.zeros(2, 2), "landmark_visible": torch.ones(2, 2, dtype=torch.bool)}, [2])
+    zero = TensorDict(
+        {
+            "odometry": torch.zeros(2, 2),
+            "landmark_range": torch.zeros(2, 2),
+            "landmark_bearing": torch.zeros(2, 2),
+            "landmark_visible": torch.ones(2, 2, dtype=torch.bool),
+        },
+        [2],
+    )
     for _ in range(3):
         pf.update(zero)
     pf.log_weights = torch.full((2, 20), -1e30)
@@ -129,40 +146,69 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
     assert not pf.landmark_seen[1].any() and bool((pf.poses[1] == 0).all()) and int(pf.slots_used[1]) == 0
 
 
-@pytest.mark.parametrize("proposal,association,resampling", [
-    ("fastslam1", "known", "systematic"), ("fastslam1", "known", "stratified"),
-    ("fastslam1", "nearest", "systematic"), ("fastslam1", "nearest", "stratified"),
-    ("fastslam2", "known", "systematic"), ("fastslam2", "nearest", "stratified"),
-])
+@pytest.mark.parametrize(
+    "proposal,association,resampling",
+    [
+        ("fastslam1", "known", "systematic"),
+        ("fastslam1", "known", "stratified"),
+        ("fastslam1", "nearest", "systematic"),
+        ("fastslam1", "nearest", "stratified"),
+        ("fastslam2", "known", "systematic"),
+        ("fastslam2", "nearest", "stratified"),
+    ],
+)
 def test_matches_the_per_particle_reference_step_by_step(proposal, association, resampling):
     landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
     batch, particles = 2, 12
     scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
-    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, resampling=resampling, association=association,
-                  proposal=proposal)
+    kwargs = dict(
+        v_std=0.08,
+        w_std=0.08,
+        range_std=0.1,
+        bearing_std=0.03,
+        resampling=resampling,
+        association=association,
+        proposal=proposal,
+    )
     pf = make_filter(batch, particles, len(landmarks), scene.pose.clone(), motion_noise_scale=1.0, **kwargs)
-    refs = [ReferenceFastSLAM(scene.pose[b].double().numpy(), particles, DT, max_landmarks=len(landmarks), **kwargs) for b in range(batch)]
+    refs = [
+        ReferenceFastSLAM(scene.pose[b].double().numpy(), particles, DT, max_landmarks=len(landmarks), **kwargs)
+        for b in range(batch)
+    ]
     gen = torch.Generator().manual_seed(9)
     resampled = 0
     for t in range(120):
         measured = scene.step()
-        command, scan_range, scan_bearing, scan_visible = (measured[k] for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible"))
+        command, scan_range, scan_bearing, scan_visible = (
+            measured[k] for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
+        )
         noise, uniforms = torch.randn(batch, particles, 2, generator=gen), torch.rand(batch, particles, generator=gen)
         pf.step(command, scan_range, scan_bearing, scan_visible, noise, uniforms)
         for b, ref in enumerate(refs):
-            ref.step(command[b].double().numpy(), scan_range[b].double().numpy(), scan_bearing[b].double().numpy(),
-                     scan_visible[b].numpy(), noise[b].double().numpy(), uniforms[b].double().numpy())
+            ref.step(
+                command[b].double().numpy(),
+                scan_range[b].double().numpy(),
+                scan_bearing[b].double().numpy(),
+                scan_visible[b].numpy(),
+                noise[b].double().numpy(),
+                uniforms[b].double().numpy(),
+            )
             poses = np.array([p.pose for p in ref.particles])
             np.testing.assert_allclose(pf.poses[b].numpy(), poses, atol=1e-4, err_msg=f"poses at step {t}")
-            np.testing.assert_allclose(pf.log_weights[b].exp().numpy(), ref.weights(), atol=1e-4, err_msg=f"weights at step {t}")
+            np.testing.assert_allclose(
+                pf.log_weights[b].exp().numpy(), ref.weights(), atol=1e-4, err_msg=f"weights at step {t}"
+            )
             out = pf.belief(None)
             np.testing.assert_allclose(out["pose_estimate"][b].numpy(), ref.estimate(), atol=1e-4)
             np.testing.assert_allclose(out["pose_covariance"][b].numpy(), ref.covariance(), atol=1e-5, rtol=1e-4)
-            def map_slot(slot):
+
+            def map_slot(slot, b=b):
                 return int(pf.slot_of[b, slot]) if association == "known" else slot
 
             for i, particle in enumerate(ref.particles):
-                assert {map_slot(j) for j in particle.landmarks} == set(pf.landmark_seen[b, i, :-1].nonzero().flatten().tolist())
+                assert {map_slot(j) for j in particle.landmarks} == set(
+                    pf.landmark_seen[b, i, :-1].nonzero().flatten().tolist()
+                )
                 for slot, (mean, cov) in particle.landmarks.items():
                     np.testing.assert_allclose(pf.landmark_means[b, i, map_slot(slot)].numpy(), mean, atol=1e-4)
                     a, c_b, c = pf.landmark_covariances[b, i, map_slot(slot)].tolist()
@@ -173,7 +219,10 @@ def test_matches_the_per_particle_reference_step_by_step(proposal, association, 
 
 def test_compiled_update_matches_eager():
     landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
-    eager_scene, compiled_scene = LoopScene(4, landmarks, seed=6, turn_every=6), LoopScene(4, landmarks, seed=6, turn_every=6)
+    eager_scene, compiled_scene = (
+        LoopScene(4, landmarks, seed=6, turn_every=6),
+        LoopScene(4, landmarks, seed=6, turn_every=6),
+    )
     eager = make_filter(4, 16, len(landmarks), eager_scene.pose.clone(), seed=1)
     compiled = make_filter(4, 16, len(landmarks), compiled_scene.pose.clone(), seed=1, compile=True)
     for _ in range(40):

@@ -33,8 +33,14 @@ def test_wrap_angle_lands_in_range_and_keeps_the_direction(values):
 
 
 @SETTINGS
-@given(x=coordinate, y=coordinate, heading=angle, v=st.floats(-3, 3, width=32), w=st.floats(-10, 10, width=32),
-       dt=st.floats(0.125, 1.0, width=32))
+@given(
+    x=coordinate,
+    y=coordinate,
+    heading=angle,
+    v=st.floats(-3, 3, width=32),
+    w=st.floats(-10, 10, width=32),
+    dt=st.floats(0.125, 1.0, width=32),
+)
 def test_unicycle_moves_at_most_v_dt_and_wraps_heading(x, y, heading, v, w, dt):
     pose = torch.tensor([[x, y, heading]])
     out = unicycle_step(pose, torch.tensor([v]), torch.tensor([w]), dt)
@@ -45,11 +51,15 @@ def test_unicycle_moves_at_most_v_dt_and_wraps_heading(x, y, heading, v, w, dt):
     assert moved <= abs(v) * dt + 1e-6 * (abs(x) + abs(y)) + 1e-6
 
 
-scans = st.integers(1, 6).flatmap(lambda b: st.integers(1, 12).flatmap(lambda n: st.tuples(
-    arrays(np.float32, (b, 3), elements=st.floats(-20, 20, width=32)),
-    arrays(np.float32, (b, n, 2), elements=st.floats(-20, 20, width=32)),
-    arrays(np.bool_, (b, n)),
-)))
+scans = st.integers(1, 6).flatmap(
+    lambda b: st.integers(1, 12).flatmap(
+        lambda n: st.tuples(
+            arrays(np.float32, (b, 3), elements=st.floats(-20, 20, width=32)),
+            arrays(np.float32, (b, n, 2), elements=st.floats(-20, 20, width=32)),
+            arrays(np.bool_, (b, n)),
+        )
+    )
+)
 
 
 @SETTINGS

@@ -77,7 +77,9 @@ def test_trace_file_round_trips_one_episode(tmp_path):
     cfg = load_config(["localiser=dead_reckoning"])
     env = make_env(cfg, num_envs=4, seed=0)
     trace = EpisodeTrace(2)
-    _, records = evaluate_policy(env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 5, cfg.env.max_steps, trace)
+    _, records = evaluate_policy(
+        env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 5, cfg.env.max_steps, trace
+    )
     trace.save(tmp_path / "trajectories.npz")
     episode = load_trace_episode(tmp_path / "trajectories.npz", 1)
     assert len(episode["pose"]) == records["length"][1] + 1
@@ -90,7 +92,9 @@ def test_recording_draws_the_95_percent_ellipse_and_the_nees_series(tmp_path):
     cfg = load_config(["localiser=ekf_slam"])
     env = make_env(cfg, num_envs=4, seed=0)
     trace = EpisodeTrace(1)
-    _, records = evaluate_policy(env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 5, cfg.env.max_steps, trace)
+    _, records = evaluate_policy(
+        env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 5, cfg.env.max_steps, trace
+    )
     (path,) = RerunRecorder(episodes=1).write(trace, records["outcome"], tmp_path)
     episode = trace.episode(0)
     steps, ellipses = read_column(path, "/world/robot/estimate_95", "LineStrips2D:strips")

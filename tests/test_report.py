@@ -11,18 +11,36 @@ RATES = {"success_rate": 0.0, "collision_rate": 0.0, "lost_rate": 0.0, "false_go
 
 
 def metrics(success: float, rmse: float) -> dict:
-    return {**RATES, "success_rate": success, "collision_rate": 1 - success, "position_error_rmse": rmse,
-            "position_error_max": 2 * rmse, "lost_step_fraction": 0.1, "path_length": 10.0, "spl": success / 2, "mean_return": 100 * success, "episodes": 50}
+    return {
+        **RATES,
+        "success_rate": success,
+        "collision_rate": 1 - success,
+        "position_error_rmse": rmse,
+        "position_error_max": 2 * rmse,
+        "lost_step_fraction": 0.1,
+        "path_length": 10.0,
+        "spl": success / 2,
+        "mean_return": 100 * success,
+        "episodes": 50,
+    }
 
 
 def write_trace(path, steps: int = 4):
     pose = np.zeros((steps + 1, 1, 3), np.float32)
     pose[:, 0, 0] = np.arange(steps + 1)
-    np.savez(path, lengths=np.array([steps]), pose=pose, pose_estimate=pose + 0.1,
-             success=np.eye(1, steps + 1, steps, dtype=bool).T, collision=np.zeros((steps + 1, 1), bool),
-             lost=np.zeros((steps + 1, 1), bool),
-             static_landmarks=np.array([[[2.0, 1.0]]], np.float32), static_landmark_mask=np.array([[True]]),
-             static_goal=np.array([[4.0, 0.0]], np.float32), static_bounds=np.array([[-5, -5, 10, 10]], np.float32))
+    np.savez(
+        path,
+        lengths=np.array([steps]),
+        pose=pose,
+        pose_estimate=pose + 0.1,
+        success=np.eye(1, steps + 1, steps, dtype=bool).T,
+        collision=np.zeros((steps + 1, 1), bool),
+        lost=np.zeros((steps + 1, 1), bool),
+        static_landmarks=np.array([[[2.0, 1.0]]], np.float32),
+        static_landmark_mask=np.array([[True]]),
+        static_goal=np.array([[4.0, 0.0]], np.float32),
+        static_bounds=np.array([[-5, -5, 10, 10]], np.float32),
+    )
 
 
 def write_run(root, overrides: list[str], trained: dict, under: dict | None = None, finished: bool = True):
@@ -48,10 +66,18 @@ def write_run(root, overrides: list[str], trained: dict, under: dict | None = No
 @pytest.fixture
 def sweep(tmp_path):
     for seed, (a, b) in enumerate([(0.8, 0.6), (0.6, 0.2)]):
-        write_run(tmp_path, ["localiser=particle_filter", "reward=failsafe", f"seed={seed}", "+experiment=paper_ablation"],
-                  metrics(a, 0.2), metrics(a, 0.2))
-        write_run(tmp_path, ["localiser=particle_filter", "reward=baseline", f"seed={seed}", "+experiment=paper_ablation"],
-                  metrics(b, 0.5), metrics(b, 0.5))
+        write_run(
+            tmp_path,
+            ["localiser=particle_filter", "reward=failsafe", f"seed={seed}", "+experiment=paper_ablation"],
+            metrics(a, 0.2),
+            metrics(a, 0.2),
+        )
+        write_run(
+            tmp_path,
+            ["localiser=particle_filter", "reward=baseline", f"seed={seed}", "+experiment=paper_ablation"],
+            metrics(b, 0.5),
+            metrics(b, 0.5),
+        )
     return tmp_path
 
 
@@ -59,8 +85,12 @@ def test_report_aggregates_arms_over_seeds(sweep):
     assert report([str(sweep)]) == 0
     rows = list(csv.DictReader((sweep / "report" / "report.csv").open()))
     by_arm = {(row["arm"], row["evaluation"]): row for row in rows}
-    assert set(by_arm) == {("reward=baseline", "as trained"), ("reward=failsafe", "as trained"),
-                           ("reward=baseline", "particle_filter"), ("reward=failsafe", "particle_filter")}
+    assert set(by_arm) == {
+        ("reward=baseline", "as trained"),
+        ("reward=failsafe", "as trained"),
+        ("reward=baseline", "particle_filter"),
+        ("reward=failsafe", "particle_filter"),
+    }
     failsafe = by_arm["reward=failsafe", "particle_filter"]
     assert failsafe["seeds"] == "2" and failsafe["seed_list"] == "0 1" and failsafe["episodes"] == "100"
     assert float(failsafe["success_rate_mean"]) == pytest.approx(0.7)
@@ -104,7 +134,11 @@ def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
     for noise in ("default", "x7"):
         for arm, values in (("baseline", baseline), ("belief", belief), ("failsafe", failsafe)):
             for seed, success in enumerate(values):
-                write_run(tmp_path, [f"noise={noise}", f"arm={arm}", f"seed={seed}", "+experiment=failsafe_study"], metrics(success, 0.1))
+                write_run(
+                    tmp_path,
+                    [f"noise={noise}", f"arm={arm}", f"seed={seed}", "+experiment=failsafe_study"],
+                    metrics(success, 0.1),
+                )
     runs = find_runs(tmp_path).complete
     comparisons = compare(runs, "as trained")
     assert [c.context for c in comparisons] == ["noise=default", "noise=x7"]

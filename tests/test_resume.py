@@ -13,13 +13,23 @@ from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 from tests.conftest import quiet_overrides
 from tests.test_evaluate import run_cli
 
-RUN = ["train.total_frames=3072", "train.eval_every_frames=1024", "train.checkpoint_every_frames=1024",
-       "eval.episodes=8", "recorder=none", "train.log_every_batches=1"]
+RUN = [
+    "train.total_frames=3072",
+    "train.eval_every_frames=1024",
+    "train.checkpoint_every_frames=1024",
+    "eval.episodes=8",
+    "recorder=none",
+    "train.log_every_batches=1",
+]
 
 
 def read_logs(run_dir) -> dict[str, str]:
     scalars = run_dir / "logs" / "train" / "scalars"
-    return {str(p.relative_to(scalars)): p.read_text() for p in sorted(scalars.rglob("*.csv")) if p.name != "frames_per_s.csv"}
+    return {
+        str(p.relative_to(scalars)): p.read_text()
+        for p in sorted(scalars.rglob("*.csv"))
+        if p.name != "frames_per_s.csv"
+    }
 
 
 def stop_at(trainer: Trainer, frames: int) -> None:
@@ -59,16 +69,30 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, unint
     assert len(resumed.buffer) == len(straight.buffer) == 3072
     size = len(straight.buffer)
     assert torch.equal(resumed.buffer.storage[:size]["observation"], straight.buffer.storage[:size]["observation"])
-    for key in ("success_rate", "collision_rate", "mean_return", "position_error_rmse", "selected_frames", "train_episodes"):
+    for key in (
+        "success_rate",
+        "collision_rate",
+        "mean_return",
+        "position_error_rmse",
+        "selected_frames",
+        "train_episodes",
+    ):
         assert summary[key] == straight_summary[key], key
     assert read_logs(tmp_path) == read_logs(straight_dir)  # the CSV log continued, no repeated steps
 
 
 def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp_path):
     run_dir = tmp_path / "run"
-    overrides = [*quiet_overrides(tmp_path, "recorder=none", "train.log_every_batches=1", "eval.episodes=8"), f"hydra.run.dir={run_dir}"]
-    process = subprocess.Popen([sys.executable, "-m", "failsafe_nav.train", *overrides, "train.total_frames=200000"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    overrides = [
+        *quiet_overrides(tmp_path, "recorder=none", "train.log_every_batches=1", "eval.episodes=8"),
+        f"hydra.run.dir={run_dir}",
+    ]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "failsafe_nav.train", *overrides, "train.total_frames=200000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     log = run_dir / "logs" / "train" / "scalars" / "train" / "episodes.csv"
     deadline = time.monotonic() + 120
     while not (log.is_file() and log.read_text().count("\n") >= 3) and time.monotonic() < deadline:
@@ -88,8 +112,12 @@ def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp
     assert rerun.returncode == 0, rerun.stderr[-2000:]
     assert steps() == sorted(set(steps())) and steps()[-1] == frames + 512
     # resume= names the run from anywhere
-    result = run_cli("failsafe_nav.train", f"resume={run_dir}", f"train.total_frames={frames + 1024}",
-                     f"hydra.run.dir={tmp_path / 'resume_job'}")
+    result = run_cli(
+        "failsafe_nav.train",
+        f"resume={run_dir}",
+        f"train.total_frames={frames + 1024}",
+        f"hydra.run.dir={tmp_path / 'resume_job'}",
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     assert steps() == sorted(set(steps())) and steps()[-1] == frames + 1024
     assert json.loads((run_dir / "metrics.json").read_text())["train_frames"] == frames + 1024

@@ -71,8 +71,17 @@ def test_success_needs_the_true_distance_not_the_belief():
     assert out["reward"][:, 0].tolist() == [600.0, 600.0]
 
 
-def _belief_step(reward, sigma_before, sigma_after, distance, previous=None, collision=None, visible=3, true_gap=None,
-                 correlation=0.0):
+def _belief_step(
+    reward,
+    sigma_before,
+    sigma_after,
+    distance,
+    previous=None,
+    collision=None,
+    visible=3,
+    true_gap=None,
+    correlation=0.0,
+):
     """Rows with isotropic-ish position beliefs of largest std ``sigma_after`` (m)."""
     b = len(sigma_after)
 
@@ -83,18 +92,26 @@ def _belief_step(reward, sigma_before, sigma_after, distance, previous=None, col
         cov[:, 0, 1] = cov[:, 1, 0] = correlation * s * 0.5 * s
         return cov
 
-    now = TensorDict({"goal_distance": torch.tensor(previous or [d + 0.25 for d in distance])[:, None],
-                      "pose_covariance": covariance(sigma_before)}, [b])
-    nxt = TensorDict({
-        "landmark_visible": torch.arange(4)[None, :].expand(b, 4) < visible,
-        "collision": torch.tensor(collision or [False] * b)[:, None],
-        "goal_distance": torch.tensor(distance)[:, None],
-        "pose": torch.zeros(b, 3),
-        "goal": torch.stack([torch.tensor(true_gap or distance), torch.zeros(b)], -1),
-        "pose_covariance": covariance(sigma_after),
-        "terminated": torch.zeros(b, 1, dtype=torch.bool),
-        "done": torch.zeros(b, 1, dtype=torch.bool),
-    }, [b])
+    now = TensorDict(
+        {
+            "goal_distance": torch.tensor(previous or [d + 0.25 for d in distance])[:, None],
+            "pose_covariance": covariance(sigma_before),
+        },
+        [b],
+    )
+    nxt = TensorDict(
+        {
+            "landmark_visible": torch.arange(4)[None, :].expand(b, 4) < visible,
+            "collision": torch.tensor(collision or [False] * b)[:, None],
+            "goal_distance": torch.tensor(distance)[:, None],
+            "pose": torch.zeros(b, 3),
+            "goal": torch.stack([torch.tensor(true_gap or distance), torch.zeros(b)], -1),
+            "pose_covariance": covariance(sigma_after),
+            "terminated": torch.zeros(b, 1, dtype=torch.bool),
+            "done": torch.zeros(b, 1, dtype=torch.bool),
+        },
+        [b],
+    )
     return reward._step(now, nxt)
 
 
@@ -122,7 +139,9 @@ def test_belief_reward_cases_in_the_papers_order_with_lost_from_the_belief():
 def test_belief_reward_shapes_by_the_shrinking_spread():
     from failsafe_nav.transforms import BeliefReward
 
-    out = _belief_step(BeliefReward(uncertainty_factor=100.0), sigma_before=[0.2, 0.1], sigma_after=[0.1, 0.2], distance=[4.0, 4.0])
+    out = _belief_step(
+        BeliefReward(uncertainty_factor=100.0), sigma_before=[0.2, 0.1], sigma_after=[0.1, 0.2], distance=[4.0, 4.0]
+    )
     torch.testing.assert_close(out["reward"][:, 0], torch.tensor([2.5 + 10.0, 2.5 - 10.0]))
 
 
@@ -157,7 +176,9 @@ def test_goal_confidence_in_the_reward_and_its_reduction_to_the_papers_test():
     assert out["reward"][:, 0].tolist()[1:] == [600.0, 600.0]
 
 
-@pytest.mark.parametrize("kwargs, match", [({"goal_confidence": 1.0}, "goal_confidence"), ({"goal_confidence": -0.1}, "goal_confidence")])
+@pytest.mark.parametrize(
+    "kwargs, match", [({"goal_confidence": 1.0}, "goal_confidence"), ({"goal_confidence": -0.1}, "goal_confidence")]
+)
 def test_bad_goal_confidence_fails(kwargs, match):
     with pytest.raises(ValueError, match=match):
         FailsafeReward(**kwargs)

@@ -21,8 +21,15 @@ def test_bearing_is_in_robot_frame_and_wrapped():
     expected = torch.tensor([math.atan2(-0.1, -1.0) - 3.0, math.pi / 2 - 3.0])
     expected = torch.remainder(expected + math.pi, 2 * math.pi) - math.pi
     torch.testing.assert_close(scan.bearing[0], expected)
-    noisy = observe_landmarks(pose, landmarks.expand(500, -1, -1), torch.ones(500, 2, dtype=torch.bool), 5.0, 0.0, 1.0,
-                              torch.Generator().manual_seed(0))
+    noisy = observe_landmarks(
+        pose,
+        landmarks.expand(500, -1, -1),
+        torch.ones(500, 2, dtype=torch.bool),
+        5.0,
+        0.0,
+        1.0,
+        torch.Generator().manual_seed(0),
+    )
     assert bool(((noisy.bearing >= -math.pi) & (noisy.bearing < math.pi)).all())
 
 
@@ -38,6 +45,8 @@ def test_padding_slots_are_never_visible():
 def test_range_noise_has_the_configured_spread():
     pose = torch.zeros(4000, 3)
     landmarks = torch.tensor([[[3.0, 0.0]]]).expand(4000, 1, 2)
-    scan = observe_landmarks(pose, landmarks, torch.ones(4000, 1, dtype=torch.bool), 5.0, 0.2, 0.0, torch.Generator().manual_seed(2))
+    scan = observe_landmarks(
+        pose, landmarks, torch.ones(4000, 1, dtype=torch.bool), 5.0, 0.2, 0.0, torch.Generator().manual_seed(2)
+    )
     assert abs(float(scan.range.std()) - 0.2) < 0.01
     assert abs(float(scan.range.mean()) - 3.0) < 0.01

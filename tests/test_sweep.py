@@ -8,9 +8,19 @@ import yaml
 from tests.test_evaluate import run_cli
 
 TINY = [
-    "train.total_frames=512", "train.init_random_frames=256", "train.eval_every_frames=0", "train.eval_episodes=4",
-    "train.checkpoint_every_frames=0", "train.progress_bar=false", "env.num_envs=4", "train.frames_per_batch=128",
-    "agent.buffer_size=1024", "agent.batch_size=16", "agent.hidden_sizes=[16]", "eval.episodes=4", "recorder=none",
+    "train.total_frames=512",
+    "train.init_random_frames=256",
+    "train.eval_every_frames=0",
+    "train.eval_episodes=4",
+    "train.checkpoint_every_frames=0",
+    "train.progress_bar=false",
+    "env.num_envs=4",
+    "train.frames_per_batch=128",
+    "agent.buffer_size=1024",
+    "agent.batch_size=16",
+    "agent.hidden_sizes=[16]",
+    "eval.episodes=4",
+    "recorder=none",
     "logger=none",
 ]
 
@@ -45,8 +55,16 @@ def test_a_bad_job_fails_alone(tmp_path, launcher):
 
 def test_paper_ablation_through_submitit_local(tmp_path):
     result = run_cli(
-        "failsafe_nav.train", "-m", "+experiment=paper_ablation", "localiser=ground_truth", "reward=baseline,failsafe", "seed=0",
-        *TINY, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", f"hydra.sweep.dir={tmp_path}",
+        "failsafe_nav.train",
+        "-m",
+        "+experiment=paper_ablation",
+        "localiser=ground_truth",
+        "reward=baseline,failsafe",
+        "seed=0",
+        *TINY,
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=10",
+        f"hydra.sweep.dir={tmp_path}",
     )
     assert result.returncode == 0, result.stderr[-2000:]
     jobs = [job_dir(tmp_path, "reward=baseline"), job_dir(tmp_path, "reward=failsafe")]

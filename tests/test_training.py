@@ -14,8 +14,12 @@ def test_n_step_transitions_before_a_terminal_step_are_terminal():
         {
             "observation": torch.arange(T, dtype=torch.float32).view(1, T, 1),
             "action": torch.zeros(1, T, dtype=torch.long),
-            "next": {"observation": torch.arange(1, T + 1, dtype=torch.float32).view(1, T, 1), "reward": reward,
-                     "done": done, "terminated": done.clone()},
+            "next": {
+                "observation": torch.arange(1, T + 1, dtype=torch.float32).view(1, T, 1),
+                "reward": reward,
+                "done": done,
+                "terminated": done.clone(),
+            },
         },
         [1, T],
     )

@@ -61,11 +61,20 @@ class DQNAgent:
 def make_dqn(agent_cfg: DictConfig, observation_size: int, action_spec: Categorical, device=None) -> DQNAgent:
     actor = make_actor(agent_cfg, observation_size, action_spec, device)
     exploration = EGreedyModule(
-        action_spec, eps_init=agent_cfg.eps_init, eps_end=agent_cfg.eps_end,
-        annealing_num_steps=agent_cfg.eps_anneal_frames, device=device,
+        action_spec,
+        eps_init=agent_cfg.eps_init,
+        eps_end=agent_cfg.eps_end,
+        annealing_num_steps=agent_cfg.eps_anneal_frames,
+        device=device,
     )
     policy = TensorDictSequential(actor, exploration)
-    loss = DQNLoss(actor, loss_function=agent_cfg.loss_function, delay_value=True, double_dqn=agent_cfg.double_dqn, action_space=action_spec)
+    loss = DQNLoss(
+        actor,
+        loss_function=agent_cfg.loss_function,
+        delay_value=True,
+        double_dqn=agent_cfg.double_dqn,
+        action_space=action_spec,
+    )
     loss.make_value_estimator(gamma=agent_cfg.gamma)
     if agent_cfg.target_update == "soft":
         target_updater: TargetNetUpdater = SoftUpdate(loss, tau=agent_cfg.tau)

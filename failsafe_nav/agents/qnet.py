@@ -26,7 +26,9 @@ class QNetwork(nn.Module):
     ``V + A - mean(A)`` (Wang et al., 2016).
     """
 
-    def __init__(self, observation_size: int, num_actions: int, hidden_sizes: Sequence[int] = (512, 512), dueling: bool = False):
+    def __init__(
+        self, observation_size: int, num_actions: int, hidden_sizes: Sequence[int] = (512, 512), dueling: bool = False
+    ):
         super().__init__()
         hidden = list(hidden_sizes)
         self.dueling = dueling

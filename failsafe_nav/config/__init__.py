@@ -62,5 +62,11 @@ def load_config(
 
 
 __all__ = [
-    "CONFIG_DIR", "ConfigError", "config_dir", "load_config", "register_schema", "search_path_override", "validate",
+    "CONFIG_DIR",
+    "ConfigError",
+    "config_dir",
+    "load_config",
+    "register_schema",
+    "search_path_override",
+    "validate",
 ]

@@ -2,18 +2,28 @@
 
 Each YAML option in ``conf/<group>/`` lists its schema first in its defaults
 (``/schema/<group>/<name>@_here_``), so types are enforced and misspelt keys fail. The schemas live in
-their own ``schema/`` groups so that they are never offered, or selectable, as options of a group. Fields carry range checks (see ``checks.py``)
+their own ``schema/`` groups so that they are never offered, or selectable, as options of a group.
+Fields carry range checks (see ``checks.py``)
 that :func:`failsafe_nav.config.validate` runs at start-up.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
-from failsafe_nav.config.checks import at_least, checked, non_empty, non_negative, one_of, positive, probability, unit_interval_open
+from failsafe_nav.config.checks import (
+    at_least,
+    checked,
+    non_empty,
+    non_negative,
+    one_of,
+    positive,
+    probability,
+    unit_interval_open,
+)
 
 
 @dataclass
@@ -278,19 +288,25 @@ class Config:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     recorder: RecorderConfig = field(default_factory=RecorderConfig)
-    checkpoint: Optional[str] = None  # failsafe_nav.evaluate: a run dir or a checkpoint file
-    resume: Optional[str] = None  # failsafe_nav.train: a run dir to continue in place
+    checkpoint: str | None = None  # failsafe_nav.evaluate: a run dir or a checkpoint file
+    resume: str | None = None  # failsafe_nav.train: a run dir to continue in place
 
 
 SCHEMAS = {
     "env": {"default": EnvConfig},
     "map": {
-        "scatter": ScatterMapConfig, "clusters": ClustersMapConfig, "perimeter": PerimeterMapConfig,
-        "corridor": CorridorMapConfig, "mixed": MixedMapConfig, "file": FileMapConfig,
+        "scatter": ScatterMapConfig,
+        "clusters": ClustersMapConfig,
+        "perimeter": PerimeterMapConfig,
+        "corridor": CorridorMapConfig,
+        "mixed": MixedMapConfig,
+        "file": FileMapConfig,
     },
     "localiser": {
-        "ground_truth": GroundTruthConfig, "dead_reckoning": DeadReckoningConfig,
-        "particle_filter": ParticleFilterConfig, "ekf_slam": EKFSLAMConfig,
+        "ground_truth": GroundTruthConfig,
+        "dead_reckoning": DeadReckoningConfig,
+        "particle_filter": ParticleFilterConfig,
+        "ekf_slam": EKFSLAMConfig,
     },
     "reward": {"failsafe": RewardConfig, "belief": BeliefRewardConfig},
     "agent": {"dqn": DQNConfig},

@@ -14,9 +14,23 @@ from failsafe_nav.evaluation.held_out import METRICS, UNDER
 
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
-REPORTED = ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate", "lost_step_fraction",
-            "position_error_rmse", "position_error_max", "path_length", "spl", "mean_return",
-            "heading_error_rmse", "position_nees_mean", "position_nees_median", "nees_within_95_fraction")
+REPORTED = (
+    "success_rate",
+    "collision_rate",
+    "lost_rate",
+    "false_goal_rate",
+    "timeout_rate",
+    "lost_step_fraction",
+    "position_error_rmse",
+    "position_error_max",
+    "path_length",
+    "spl",
+    "mean_return",
+    "heading_error_rmse",
+    "position_nees_mean",
+    "position_nees_median",
+    "nees_within_95_fraction",
+)
 IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
 
 
@@ -99,9 +113,13 @@ def aggregate(runs: list[Run]) -> list[dict]:
             groups[(run.arm_overrides, evaluation)].append(run)
     rows = []
     for (arm, evaluation), members in sorted(groups.items(), key=lambda item: (item[0][1] != AS_TRAINED, item[0])):
-        row = {"arm": labels[arm], "evaluation": evaluation, "seeds": len(members),
-               "seed_list": " ".join(sorted(run.seed for run in members)),
-               "episodes": sum(run.evaluations[evaluation]["episodes"] for run in members)}
+        row = {
+            "arm": labels[arm],
+            "evaluation": evaluation,
+            "seeds": len(members),
+            "seed_list": " ".join(sorted(run.seed for run in members)),
+            "episodes": sum(run.evaluations[evaluation]["episodes"] for run in members),
+        }
         for key in REPORTED:
             row[f"{key}_mean"], row[f"{key}_std"] = mean_std([run.evaluations[evaluation].get(key) for run in members])
         rows.append(row)

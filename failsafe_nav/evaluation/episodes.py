@@ -34,8 +34,11 @@ def format_nees(summary: dict) -> str:
         if summary.get("position_error_rmse", 0.0) == 0.0:
             return "pose exact (the localiser is the ground truth)"
         return f"position RMSE {summary['position_error_rmse']:.3f} m, NEES n/a (the localiser reports no uncertainty)"
-    return (f"position RMSE {summary['position_error_rmse']:.3f} m, position NEES mean {summary['position_nees_mean']:.2f} median {summary['position_nees_median']:.2f}, "
-            f"{summary['nees_within_95_fraction']:.1%} of steps <= 5.99 (honest: 95%)")
+    return (
+        f"position RMSE {summary['position_error_rmse']:.3f} m, "
+        f"position NEES mean {summary['position_nees_mean']:.2f} median {summary['position_nees_median']:.2f}, "
+        f"{summary['nees_within_95_fraction']:.1%} of steps <= 5.99 (honest: 95%)"
+    )
 
 
 def nees_statistics(nees: torch.Tensor) -> dict[str, float | None]:
@@ -139,8 +142,12 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         "position_error_max": error_max,
         "heading_error_rmse": (heading_sq / steps).sqrt(),
         "position_nees_mean": torch.where(counted > 0, nees_zeroed.sum(1) / counted.clamp_min(1), undefined),
-        "position_nees_median": torch.where(counted > 0, nees.nanmedian(1).values if nees.shape[1] else undefined, undefined),
-        "nees_within_95_fraction": torch.where(counted > 0, (defined & (nees <= CHI2_2DOF_95)).sum(1) / counted.clamp_min(1), undefined),
+        "position_nees_median": torch.where(
+            counted > 0, nees.nanmedian(1).values if nees.shape[1] else undefined, undefined
+        ),
+        "nees_within_95_fraction": torch.where(
+            counted > 0, (defined & (nees <= CHI2_2DOF_95)).sum(1) / counted.clamp_min(1), undefined
+        ),
         "lost_steps": lost_steps,
         "position_nees": nees,
     }
@@ -171,14 +178,20 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
             "path_length": float(records["path_length"].mean()),
             "spl": float(spl.mean()),
             "position_error_mean": float(records["position_error_mean"].mean()),
-            "position_error_rmse": float(((records["position_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()),
+            "position_error_rmse": float(
+                ((records["position_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()
+            ),
             "position_error_max": float(records["position_error_max"].max()),
-            "heading_error_rmse": float(((records["heading_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()),
+            "heading_error_rmse": float(
+                ((records["heading_error_rmse"].square() * records["length"]).sum() / total_steps).sqrt()
+            ),
             # over every step of every episode: NEES mean and median, share inside the 95% bound
             **nees_statistics(records["position_nees"]),
             "lost_step_fraction": float(records["lost_steps"].sum() / total_steps),
             # how far from the goal the robot truly was when it believed it had arrived (m)
-            "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean()) if false_goal.any() else 0.0,
+            "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean())
+            if false_goal.any()
+            else 0.0,
         }
     )
     return summary
@@ -193,7 +206,9 @@ def wilson_interval(rate: float, n: int, z: float = 1.96) -> tuple[float, float]
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def evaluate_policy(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
+def evaluate_policy(
+    env: TransformedEnv, policy, seed: int, max_steps: int, trace=None
+) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
     """Summary and per-episode records of one seeded batch of episodes."""
     records = run_episodes(env, policy, seed, max_steps, trace)
     return summarise(records), records

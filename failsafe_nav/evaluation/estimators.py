@@ -29,15 +29,33 @@ ARMS = {
     "dead_reckoning": ["localiser=dead_reckoning", "localiser.motion_noise_scale=1"],
     "pf_fastslam1_P100": ["localiser=particle_filter", FS1, "localiser.motion_noise_scale=1"],
     "pf_fastslam1_P100_noise2x": ["localiser=particle_filter", FS1, "localiser.motion_noise_scale=2"],
-    "pf_fastslam1_P1000": ["localiser=particle_filter", FS1, "localiser.motion_noise_scale=1", "localiser.num_particles=1000"],
+    "pf_fastslam1_P1000": [
+        "localiser=particle_filter",
+        FS1,
+        "localiser.motion_noise_scale=1",
+        "localiser.num_particles=1000",
+    ],
     "pf_fastslam2_P100": ["localiser=particle_filter", FS2, "localiser.motion_noise_scale=1"],
     "pf_fastslam2_P100_noise1.25x": ["localiser=particle_filter", FS2, "localiser.motion_noise_scale=1.25"],
-    "pf_fastslam2_P1000": ["localiser=particle_filter", FS2, "localiser.motion_noise_scale=1", "localiser.num_particles=1000"],
+    "pf_fastslam2_P1000": [
+        "localiser=particle_filter",
+        FS2,
+        "localiser.motion_noise_scale=1",
+        "localiser.num_particles=1000",
+    ],
     "ekf_slam_known": ["localiser=ekf_slam", "localiser.association=known", "localiser.motion_noise_scale=1"],
     "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest", "localiser.motion_noise_scale=1"],
 }
-COLUMNS = ("success_rate", "false_goal_rate", "collision_rate", "position_error_rmse", "heading_error_rmse",
-           "position_nees_mean", "position_nees_median", "nees_within_95_fraction")
+COLUMNS = (
+    "success_rate",
+    "false_goal_rate",
+    "collision_rate",
+    "position_error_rmse",
+    "heading_error_rmse",
+    "position_nees_mean",
+    "position_nees_median",
+    "nees_within_95_fraction",
+)
 
 
 def run_overrides(run_dir: Path) -> list[str]:
@@ -45,11 +63,16 @@ def run_overrides(run_dir: Path) -> list[str]:
     saved = run_dir / ".hydra" / "overrides.yaml"
     if not saved.is_file():
         return []
-    return [o for o in yaml.safe_load(saved.read_text()) or [] if o.split("=", 1)[0].lstrip("+~").split(".")[0]
-            not in ("hydra", "resume", "checkpoint", "recorder", "train")]
+    return [
+        o
+        for o in yaml.safe_load(saved.read_text()) or []
+        if o.split("=", 1)[0].lstrip("+~").split(".")[0] not in ("hydra", "resume", "checkpoint", "recorder", "train")
+    ]
 
 
-def evaluate_arms(run_dir: Path, arms: dict[str, list[str]], episodes: int, seed: int, extra: list[str] = ()) -> dict[str, dict]:
+def evaluate_arms(
+    run_dir: Path, arms: dict[str, list[str]], episodes: int, seed: int, extra: list[str] = ()
+) -> dict[str, dict]:
     """Summary per arm of the run's policy on the same ``episodes`` episodes of ``seed``."""
     base = run_overrides(run_dir)
     policy = load_policy(run_dir)
@@ -79,8 +102,17 @@ def _cell(summary: dict, key: str) -> str:
 
 
 def markdown(results: dict[str, dict]) -> str:
-    headers = ["arm", "success % [95% CI]", "false goal %", "collision %", "RMSE m", "heading RMSE rad",
-               "NEES mean", "NEES median", "NEES <= 5.99 %"]
+    headers = [
+        "arm",
+        "success % [95% CI]",
+        "false goal %",
+        "collision %",
+        "RMSE m",
+        "heading RMSE rad",
+        "NEES mean",
+        "NEES median",
+        "NEES <= 5.99 %",
+    ]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for name, summary in results.items():
         lines.append("| " + " | ".join([name, *(_cell(summary, key) for key in COLUMNS)]) + " |")

@@ -20,7 +20,9 @@ METRICS = "metrics.json"
 EPISODES = "episodes.csv"
 TRAJECTORIES = "trajectories.npz"
 RECORDINGS = "recordings"
-UNDER = "eval_under"  # run_dir/eval_under/<name>/ holds the extra evaluations (other localisers, map_<name>: other maps)
+UNDER = (
+    "eval_under"  # run_dir/eval_under/<name>/ holds the extra evaluations (other localisers, map_<name>: other maps)
+)
 MAP_PREFIX = "map_"
 
 
@@ -53,7 +55,9 @@ def write_episodes_csv(records: dict[str, torch.Tensor], path: Path) -> None:
         writer = csv.writer(handle)
         writer.writerow(["episode", "outcome", *columns])
         for i in range(len(records["outcome"])):
-            writer.writerow([i, OUTCOMES[int(records["outcome"][i])], *(f"{float(records[c][i]):.6g}" for c in columns)])
+            writer.writerow(
+                [i, OUTCOMES[int(records["outcome"][i])], *(f"{float(records[c][i]):.6g}" for c in columns)]
+            )
 
 
 def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None) -> dict:
@@ -84,11 +88,19 @@ def evaluate_under(cfg: DictConfig, policy, run_dir: str | Path, device=None) ->
     """The same evaluation under each localiser of ``cfg.eval.under``, into ``run_dir/eval_under/<name>/``,
     and on each map of ``cfg.eval.maps`` (with the run's own localiser), into ``eval_under/map_<name>/``."""
     variants = [(name, with_localiser(cfg, localiser)) for name, localiser in cfg.eval.under.items()]
-    variants += [(MAP_PREFIX + name, with_section(cfg, "map", map_cfg)) for name, map_cfg in cfg.eval.get("maps", {}).items()]
+    variants += [
+        (MAP_PREFIX + name, with_section(cfg, "map", map_cfg)) for name, map_cfg in cfg.eval.get("maps", {}).items()
+    ]
     results = {}
     for name, variant in variants:
         results[name] = evaluate_to_dir(variant, policy, Path(run_dir) / UNDER / name, device)
-        log.info("under %s: success %.2f collision %.2f lost %.2f false goal %.2f position RMSE %.3f m", name,
-                 results[name]["success_rate"], results[name]["collision_rate"], results[name]["lost_rate"],
-                 results[name]["false_goal_rate"], results[name]["position_error_rmse"])
+        log.info(
+            "under %s: success %.2f collision %.2f lost %.2f false goal %.2f position RMSE %.3f m",
+            name,
+            results[name]["success_rate"],
+            results[name]["collision_rate"],
+            results[name]["lost_rate"],
+            results[name]["false_goal_rate"],
+            results[name]["position_error_rmse"],
+        )
     return results

@@ -82,7 +82,9 @@ def episode_outcome(data: dict[str, np.ndarray]) -> str:
     return "timeout"
 
 
-def plot_trajectories(runs: list[Run], evaluation: str, episode: int, path: Path, landmark_radius: float = 1.0) -> Path | None:
+def plot_trajectories(
+    runs: list[Run], evaluation: str, episode: int, path: Path, landmark_radius: float = 1.0
+) -> Path | None:
     """The same evaluation episode for each arm (first seed): landmarks and their discs, goal,
     true path (blue) and estimated path (red) with the estimated landmarks (red crosses)."""
     labels = arm_labels(runs)
@@ -91,7 +93,9 @@ def plot_trajectories(runs: list[Run], evaluation: str, episode: int, path: Path
         members = sorted((run for run in runs if run.arm_overrides == arm), key=lambda run: run.seed)
         member = next((run for run in members if trace_file(run, evaluation).is_file()), None)
         if member is not None:
-            panels.append((f"{label} (seed {member.seed})", load_trace_episode(trace_file(member, evaluation), episode)))
+            panels.append(
+                (f"{label} (seed {member.seed})", load_trace_episode(trace_file(member, evaluation), episode))
+            )
     if not panels:
         return None
     fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4.8), squeeze=False)
@@ -104,7 +108,14 @@ def plot_trajectories(runs: list[Run], evaluation: str, episode: int, path: Path
         ax.plot(*data["pose_estimate"][:, :2].T, c="tab:red", lw=1.2, ls="--", label="estimate")
         if "estimated_landmarks" in data:
             known = data["estimated_known"][-1]
-            ax.scatter(*data["estimated_landmarks"][-1][known].T, marker="x", c="tab:red", s=18, lw=1, label="estimated landmarks")
+            ax.scatter(
+                *data["estimated_landmarks"][-1][known].T,
+                marker="x",
+                c="tab:red",
+                s=18,
+                lw=1,
+                label="estimated landmarks",
+            )
         ax.scatter(*data["pose"][0, :2], marker="o", c="k", s=25, zorder=3, label="start")
         ax.scatter(*data["goal"], marker="*", c="tab:green", s=160, zorder=3, label="goal")
         outcome = episode_outcome(data)

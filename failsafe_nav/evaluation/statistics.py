@@ -20,7 +20,9 @@ from failsafe_nav.evaluation.aggregate import Run
 
 COMPARED_KEYS = ("arm", "reward")  # the override that names an arm's reward, first found wins
 REFERENCE = "baseline"
-BOOTSTRAP_REPS = 2000  # rliable's default is 50,000; 2,000 moves a 95% bound by < 0.01 here and takes a tenth of the time
+BOOTSTRAP_REPS = (
+    2000  # rliable's default is 50,000; 2,000 moves a 95% bound by < 0.01 here and takes a tenth of the time
+)
 
 
 def split_arm(run: Run) -> tuple[str, str, str]:
@@ -49,8 +51,14 @@ class Comparison:
     improvement: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # arm -> P(arm > reference)
 
 
-def compare(runs: list[Run], evaluation: str, metric: str = "success_rate", reference: str = REFERENCE,
-            reps: int = BOOTSTRAP_REPS, seed: int = 0) -> list[Comparison]:
+def compare(
+    runs: list[Run],
+    evaluation: str,
+    metric: str = "success_rate",
+    reference: str = REFERENCE,
+    reps: int = BOOTSTRAP_REPS,
+    seed: int = 0,
+) -> list[Comparison]:
     """One :class:`Comparison` per context with at least two arms, on ``metric`` of ``evaluation``."""
     from rliable import library as rly
     from rliable import metrics
@@ -73,7 +81,9 @@ def compare(runs: list[Run], evaluation: str, metric: str = "success_rate", refe
 
         with warnings.catch_warnings():  # arch deprecates the RandomState rliable hands it; the numbers are the same
             warnings.simplefilter("ignore", FutureWarning)
-            point, interval = rly.get_interval_estimates(scores, aggregates, reps=reps, random_state=np.random.RandomState(seed))
+            point, interval = rly.get_interval_estimates(
+                scores, aggregates, reps=reps, random_state=np.random.RandomState(seed)
+            )
         for arm in scores:
             comparison.iqm[arm] = (float(point[arm][0]), float(interval[arm][0, 0]), float(interval[arm][1, 0]))
             comparison.mean[arm] = (float(point[arm][1]), float(interval[arm][0, 1]), float(interval[arm][1, 1]))
@@ -83,11 +93,16 @@ def compare(runs: list[Run], evaluation: str, metric: str = "success_rate", refe
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", FutureWarning)
                     p_point, p_interval = rly.get_interval_estimates(
-                        pairs, metrics.probability_of_improvement, reps=reps, random_state=np.random.RandomState(seed))
+                        pairs, metrics.probability_of_improvement, reps=reps, random_state=np.random.RandomState(seed)
+                    )
                 for pair in pairs:
                     arm = pair.split(",")[0]
                     bounds = np.asarray(p_interval[pair]).reshape(-1)
-                    comparison.improvement[arm] = (float(np.asarray(p_point[pair]).reshape(-1)[0]), float(bounds[0]), float(bounds[-1]))
+                    comparison.improvement[arm] = (
+                        float(np.asarray(p_point[pair]).reshape(-1)[0]),
+                        float(bounds[0]),
+                        float(bounds[-1]),
+                    )
         out.append(comparison)
     return out
 
@@ -96,14 +111,20 @@ def markdown(comparisons: list[Comparison], metric: str = "success_rate") -> str
     """One table per context: IQM and mean of ``metric`` in % with 95% CIs, P(arm > reference)."""
     lines = []
     for c in comparisons:
-        lines += [f"**{c.context}** ({metric}, % over seeds; reference: {c.reference})", "",
-                  "| arm | seeds | IQM [95% CI] | mean [95% CI] | P(arm > reference) [95% CI] |", "|---|---|---|---|---|"]
+        lines += [
+            f"**{c.context}** ({metric}, % over seeds; reference: {c.reference})",
+            "",
+            "| arm | seeds | IQM [95% CI] | mean [95% CI] | P(arm > reference) [95% CI] |",
+            "|---|---|---|---|---|",
+        ]
         for arm in c.iqm:
             iqm, mean = c.iqm[arm], c.mean[arm]
             improvement = c.improvement.get(arm)
             p = f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}]" if improvement else "reference"
-            lines.append(f"| {arm} | {c.seeds[arm]} | {100 * iqm[0]:.1f} [{100 * iqm[1]:.1f}, {100 * iqm[2]:.1f}] | "
-                         f"{100 * mean[0]:.1f} [{100 * mean[1]:.1f}, {100 * mean[2]:.1f}] | {p} |")
+            lines.append(
+                f"| {arm} | {c.seeds[arm]} | {100 * iqm[0]:.1f} [{100 * iqm[1]:.1f}, {100 * iqm[2]:.1f}] | "
+                f"{100 * mean[0]:.1f} [{100 * mean[1]:.1f}, {100 * mean[2]:.1f}] | {p} |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -124,16 +145,27 @@ def plot(comparisons: list[Comparison], out_dir: Path, prefix: str) -> list[Path
         tag = "".join(ch if ch.isalnum() or ch in "=-" else "_" for ch in c.context)
         arms = list(c.iqm)
         point = {arm: 100 * np.array([c.iqm[arm][0], c.mean[arm][0]]) for arm in arms}
-        interval = {arm: 100 * np.array([[c.iqm[arm][1], c.mean[arm][1]], [c.iqm[arm][2], c.mean[arm][2]]]) for arm in arms}
-        figure, _ = plot_utils.plot_interval_estimates(point, interval, metric_names=["IQM", "Mean"], algorithms=arms,
-                                                       xlabel=f"success % ({c.context})", xlabel_y_coordinate=-0.4)
+        interval = {
+            arm: 100 * np.array([[c.iqm[arm][1], c.mean[arm][1]], [c.iqm[arm][2], c.mean[arm][2]]]) for arm in arms
+        }
+        figure, _ = plot_utils.plot_interval_estimates(
+            point,
+            interval,
+            metric_names=["IQM", "Mean"],
+            algorithms=arms,
+            xlabel=f"success % ({c.context})",
+            xlabel_y_coordinate=-0.4,
+        )
         path = out_dir / f"{prefix}_intervals_{tag}.png"
         figure.savefig(path, dpi=110, bbox_inches="tight")
         plt.close(figure)
         written.append(path)
         if c.improvement:
             pairs = {f"{arm},{c.reference}": c.improvement[arm][0] for arm in c.improvement}
-            bounds = {f"{arm},{c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]]) for arm in c.improvement}
+            bounds = {
+                f"{arm},{c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]])
+                for arm in c.improvement
+            }
             figure, ax = plt.subplots(figsize=(4.5, 0.8 + 0.5 * len(pairs)))
             plot_utils.plot_probability_of_improvement(pairs, bounds, ax=ax)
             ax.set_title(c.context, fontsize=9)

@@ -101,7 +101,9 @@ class EpisodeTrace:
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
-        np.savez_compressed(path, lengths=self.lengths, **self.frames(), **{f"static_{k}": v for k, v in self.static.items()})
+        np.savez_compressed(
+            path, lengths=self.lengths, **self.frames(), **{f"static_{k}": v for k, v in self.static.items()}
+        )
         return path
 
 

@@ -35,8 +35,7 @@ def check_finite(tensordict: TensorDictBase, keys, where: str, cause: str = INPU
         if not bool(finite.all()):
             rows = (~finite).reshape(value.shape[0], -1).any(-1).nonzero().squeeze(-1).tolist()
             raise NonFiniteInputError(
-                f"{where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; "
-                f"{cause}"
+                f"{where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; {cause}"
             )
 
 
@@ -71,8 +70,10 @@ class Localiser(Transform, abc.ABC):
     uncertainty_key = "pose_uncertainty"
 
     def __init__(self):
-        super().__init__(in_keys=list(MEASUREMENT_KEYS),
-                         out_keys=[self.out_key, self.covariance_key, self.uncertainty_key, *self.extra_specs()])
+        super().__init__(
+            in_keys=list(MEASUREMENT_KEYS),
+            out_keys=[self.out_key, self.covariance_key, self.uncertainty_key, *self.extra_specs()],
+        )
 
     def extra_specs(self) -> dict[str, Unbounded]:
         """Extra per-env outputs: key -> spec with the trailing shape (batch dims are added)."""
@@ -107,8 +108,12 @@ class Localiser(Transform, abc.ABC):
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
         for key, value in self.belief(tensordict).items():
             tensordict.set(key, value)
-        check_finite(tensordict, (self.out_key, self.covariance_key), f"{type(self).__name__} output",
-                     "the localiser's own arithmetic produced it (check its noise settings)")
+        check_finite(
+            tensordict,
+            (self.out_key, self.covariance_key),
+            f"{type(self).__name__} output",
+            "the localiser's own arithmetic produced it (check its noise settings)",
+        )
         return tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:

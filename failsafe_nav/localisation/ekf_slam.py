@@ -49,7 +49,9 @@ def times_h_transpose(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torc
     picked = matrix.gather(2, columns.reshape(batch, 1, 2 * k).expand(batch, n, 2 * k)).view(batch, n, k, 2)
     x, y = picked[..., 0], picked[..., 1]  # (B, n, K); written out: a broadcast product-and-sum is 10x slower on a CPU
     h = H_landmark[:, None]  # (B, 1, K, 2, 2)
-    landmark_part = torch.stack([x * h[..., 0, 0] + y * h[..., 0, 1], x * h[..., 1, 0] + y * h[..., 1, 1]], -1).reshape(batch, n, 2 * k)
+    landmark_part = torch.stack([x * h[..., 0, 0] + y * h[..., 0, 1], x * h[..., 1, 0] + y * h[..., 1, 1]], -1).reshape(
+        batch, n, 2 * k
+    )
     return torch.baddbmm(landmark_part, matrix[:, :, :POSE], H_pose.reshape(batch, 2 * k, POSE).transpose(1, 2))
 
 
@@ -60,7 +62,9 @@ def h_times(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
     picked = matrix.gather(1, columns.reshape(batch, 2 * k, 1).expand(batch, 2 * k, m)).view(batch, k, 2, m)
     x, y = picked[:, :, 0], picked[:, :, 1]  # (B, K, m)
     h = H_landmark[..., None]  # (B, K, 2, 2, 1)
-    landmark_part = torch.stack([h[:, :, 0, 0] * x + h[:, :, 0, 1] * y, h[:, :, 1, 0] * x + h[:, :, 1, 1] * y], 2).reshape(batch, 2 * k, m)
+    landmark_part = torch.stack(
+        [h[:, :, 0, 0] * x + h[:, :, 0, 1] * y, h[:, :, 1, 0] * x + h[:, :, 1, 1] * y], 2
+    ).reshape(batch, 2 * k, m)
     return torch.baddbmm(landmark_part, H_pose.reshape(batch, 2 * k, POSE), matrix[:, :POSE])
 
 
@@ -79,7 +83,9 @@ def joseph_update(mean, covariance, innovation, H_pose, H_landmark, columns, noi
     cholesky = torch.linalg.cholesky(S)
     gain = torch.cholesky_solve(cross.transpose(-1, -2), cholesky).transpose(-1, -2)  # (B, n, 2K)
     mean = mean + (gain @ innovation[..., None]).squeeze(-1)
-    residual = cross - gain @ S  # C - K S: zero for the exact gain, kept so that rounding in K cannot break symmetry or definiteness
+    residual = (
+        cross - gain @ S
+    )  # C - K S: zero for the exact gain, kept so that rounding in K cannot break symmetry or definiteness
     covariance = torch.baddbmm(covariance, gain, cross.transpose(-1, -2), alpha=-1)
     covariance = torch.baddbmm(covariance, residual, gain.transpose(-1, -2), alpha=-1)
     return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
@@ -105,7 +111,8 @@ class EKFSLAMLocaliser(Localiser):
     times ``motion_noise_scale``; range-bearing measurements with ``range_std`` (m),
     ``bearing_std`` (rad). Association by landmark slot (``"known"``) or by maximum likelihood
     with a chi-square 99% gate on each pair's joint innovation covariance (``"nearest"``; a new
-    landmark when none passes, so the true matches the gate turns away become duplicates). ``max_landmarks`` map slots per env (0 = the env's slot count);
+    landmark when none passes, so the true matches the gate turns away become duplicates).
+    ``max_landmarks`` map slots per env (0 = the env's slot count);
     landmarks beyond it are ignored. The state is kept in ``dtype`` (float64 by default: a
     100-entry covariance in float32 loses definiteness over long runs); outputs are float32.
 
@@ -263,17 +270,22 @@ class EKFSLAMLocaliser(Localiser):
         if live == 0:
             return torch.zeros(batch, k, 0, dtype=z.dtype, device=z.device)
         pose = self.mean[:, None, :POSE]
-        landmarks = self.mean[:, POSE:POSE + 2 * live].view(batch, live, 2)
+        landmarks = self.mean[:, POSE : POSE + 2 * live].view(batch, live, 2)
         z_hat, H_pose, H_landmark = observation_model(pose, landmarks)  # (B, U, 2), (B, U, 2, 3), (B, U, 2, 2)
         cov = self.covariance
         pose_block = cov[:, :POSE, :POSE]
-        cross = cov[:, :POSE, POSE:POSE + 2 * live].reshape(batch, POSE, live, 2).permute(0, 2, 1, 3)  # (B, U, 3, 2)
-        diagonal = torch.diagonal(cov[:, POSE:POSE + 2 * live, POSE:POSE + 2 * live].reshape(batch, live, 2, live, 2), dim1=1, dim2=3)
+        cross = cov[:, :POSE, POSE : POSE + 2 * live].reshape(batch, POSE, live, 2).permute(0, 2, 1, 3)  # (B, U, 3, 2)
+        diagonal = torch.diagonal(
+            cov[:, POSE : POSE + 2 * live, POSE : POSE + 2 * live].reshape(batch, live, 2, live, 2), dim1=1, dim2=3
+        )
         landmark_block = diagonal.permute(0, 3, 1, 2)  # (B, U, 2, 2)
         HxP = H_pose @ pose_block[:, None]
-        S = (HxP @ H_pose.transpose(-1, -2) + H_pose @ cross @ H_landmark.transpose(-1, -2)
-             + H_landmark @ cross.transpose(-1, -2) @ H_pose.transpose(-1, -2)
-             + H_landmark @ landmark_block @ H_landmark.transpose(-1, -2))
+        S = (
+            HxP @ H_pose.transpose(-1, -2)
+            + H_pose @ cross @ H_landmark.transpose(-1, -2)
+            + H_landmark @ cross.transpose(-1, -2) @ H_pose.transpose(-1, -2)
+            + H_landmark @ landmark_block @ H_landmark.transpose(-1, -2)
+        )
         S = S + torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=z.dtype, device=z.device))
         s11, s12, s22 = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
         innovation = (z[:, :, None, 0] - z_hat[:, None, :, 0], wrap_angle(z[:, :, None, 1] - z_hat[:, None, :, 1]))
@@ -298,7 +310,9 @@ class EKFSLAMLocaliser(Localiser):
         innovation = torch.where(known[..., None], innovation, 0.0).view(batch, 2 * k)
         variances = torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device)
         noise = torch.where(known[..., None], variances, 1.0).view(batch, 2 * k)
-        mean, covariance = joseph_update(self.mean[:, :n], self.covariance[:, :n, :n], innovation, H_pose, H_landmark, columns, noise)
+        mean, covariance = joseph_update(
+            self.mean[:, :n], self.covariance[:, :n, :n], innovation, H_pose, H_landmark, columns, noise
+        )
         mean[:, 2] = wrap_angle(mean[:, 2])
         self.mean[:, :n] = mean
         self.covariance[:, :n, :n] = covariance
@@ -348,6 +362,6 @@ class EKFSLAMLocaliser(Localiser):
     def estimated_landmarks(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Each env's map: means (B, M, 2) in map-slot order and the mask of used slots (B, M)."""
         slots = self.num_slots
-        means = self.mean[:, POSE:POSE + 2 * slots].reshape(-1, slots, 2).float()
+        means = self.mean[:, POSE : POSE + 2 * slots].reshape(-1, slots, 2).float()
         used = torch.arange(slots, device=means.device)[None, :] < self.slots_used[:, None]
         return means, used

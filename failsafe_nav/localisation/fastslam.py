@@ -18,7 +18,9 @@ MIN_RANGE = 1e-3  # m: below this the range-bearing Jacobian is singular
 COVARIANCE_FLOOR = 1e-6  # m^2 added to new landmark covariances so they stay invertible
 
 
-def sample_motion(poses: torch.Tensor, odometry: torch.Tensor, noise: torch.Tensor, v_std: float, w_std: float, dt: float) -> torch.Tensor:
+def sample_motion(
+    poses: torch.Tensor, odometry: torch.Tensor, noise: torch.Tensor, v_std: float, w_std: float, dt: float
+) -> torch.Tensor:
     """Move every particle ``poses`` (B, P, 3) by the commanded ``odometry`` (B, 2) plus its own
     standard-normal ``noise`` (B, P, 2) scaled by ``v_std`` (m/s) and ``w_std`` (rad/s)."""
     v = odometry[:, None, 0] + v_std * noise[..., 0]
@@ -85,7 +87,9 @@ def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):
     )
 
 
-def initialise_landmark(poses: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor, range_var: float, bearing_var: float):
+def initialise_landmark(
+    poses: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor, range_var: float, bearing_var: float
+):
     """Inverse measurement model: mean and covariance ``H^-1 R H^-T`` of a landmark first seen at
     ``rng`` (m), ``bearing`` (rad) from ``poses`` (..., 3), as the five entries (x, y, a, b, c)."""
     angle = poses[..., 2] + bearing
@@ -202,10 +206,18 @@ def proposal_terms(A, innovation, S) -> torch.Tensor:
     b12, b22 = i11 * a12 + i12 * a22, i12 * a12 + i22 * a22
     n1, n2 = innovation
     quad = (i11 * n1 + 2 * i12 * n2) * n1 + i22 * n2 * n2
-    return torch.stack([
-        a11 * b11 + a21 * b21, a11 * b12 + a21 * b22, a12 * b12 + a22 * b22,
-        b11 * n1 + b21 * n2, b12 * n1 + b22 * n2, quad, torch.log(det),
-    ], -1)
+    return torch.stack(
+        [
+            a11 * b11 + a21 * b21,
+            a11 * b12 + a21 * b22,
+            a12 * b12 + a22 * b22,
+            b11 * n1 + b21 * n2,
+            b12 * n1 + b22 * n2,
+            quad,
+            torch.log(det),
+        ],
+        -1,
+    )
 
 
 def sample_proposal(information, eta, v_var: float, w_var: float, noise):

@@ -23,4 +23,7 @@ class GroundTruthLocaliser(Localiser):
 
     def outputs(self, tensordict):
         pose = tensordict.get("pose")
-        return {self.out_key: pose.clone(), self.covariance_key: torch.zeros(*pose.shape, 3, dtype=pose.dtype, device=pose.device)}
+        return {
+            self.out_key: pose.clone(),
+            self.covariance_key: torch.zeros(*pose.shape, 3, dtype=pose.dtype, device=pose.device),
+        }

@@ -155,8 +155,11 @@ class ParticleFilterLocaliser(Localiser):
         batch, p = self.poses.shape[:2]
         noise = torch.randn(batch, p, 2, generator=self.rng, device=self.poses.device)
         uniforms = torch.rand(batch, p, generator=self.rng, device=self.poses.device)
-        self.step(*(tensordict.get(k) for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")),
-                  noise, uniforms)
+        self.step(
+            *(tensordict.get(k) for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")),
+            noise,
+            uniforms,
+        )
 
     def step(self, odometry, rng, bearing, visible, noise, uniforms) -> None:
         """One deterministic filter step given its random draws: motion ``noise`` (B, P, 2)
@@ -213,7 +216,9 @@ class ParticleFilterLocaliser(Localiser):
         rows = ((env[:, None] * p + particle) * (self.num_slots + 1) + target).reshape(-1)
         flat = self.landmarks.view(-1, 5)
         stored = flat.index_select(0, rows).view(len(env), p, 5)  # (N, P, 5)
-        merged, contribution, new = self._landmark_update(poses, stored, z_r, z_b, valid, self.range_var, self.bearing_var)
+        merged, contribution, new = self._landmark_update(
+            poses, stored, z_r, z_b, valid, self.range_var, self.bearing_var
+        )
         flat.index_copy_(0, rows, merged.reshape(-1, 5))
         self.landmarks[..., -1, :] = 0.0
         return contribution, new
@@ -239,12 +244,18 @@ class ParticleFilterLocaliser(Localiser):
             innovation = (z_r - r_hat, fs.wrap_angle(z_b - b_hat))
             V, _, _, _ = control_jacobian_entries(self.poses, v, w, self.dt)
             A = fs.noise_jacobian(H, tuple(entry[env] for entry in V), self.dt)
-            share = torch.cat([fs.proposal_terms(A, innovation, S), torch.ones_like(z_r.expand_as(r_hat))[..., None]], -1)
+            share = torch.cat(
+                [fs.proposal_terms(A, innovation, S), torch.ones_like(z_r.expand_as(r_hat))[..., None]], -1
+            )
             terms.index_add_(0, env, torch.where(known[..., None], share, 0.0))
         information, eta, quad, log_det, count = terms.split([3, 2, 1, 1, 1], -1)
         draw, explained, log_det_proposal = fs.sample_proposal(information, eta, self.v_std**2, self.w_std**2, noise)
         self.poses = unicycle_step(self.poses, v + draw[..., 0], w + draw[..., 1], self.dt)
-        gained = -0.5 * (quad[..., 0] - explained) - 0.5 * (log_det[..., 0] + log_det_proposal) - count[..., 0] * math.log(2 * math.pi)
+        gained = (
+            -0.5 * (quad[..., 0] - explained)
+            - 0.5 * (log_det[..., 0] + log_det_proposal)
+            - count[..., 0] * math.log(2 * math.pi)
+        )
         if len(env):
             _, new = self._update_maps(env, target, valid, self.poses[env], z_r, z_b)
             if new_loglik is not None:
@@ -258,7 +269,11 @@ class ParticleFilterLocaliser(Localiser):
             try:
                 return self._compiled(*args)
             except Exception as err:  # noqa: BLE001  (any backend failure means: run eagerly)
-                warnings.warn(f"torch.compile of the particle-filter update failed ({type(err).__name__}: {err}); running eagerly")
+                warnings.warn(
+                    f"torch.compile of the particle-filter update failed ({type(err).__name__}: {err}); "
+                    "running eagerly",
+                    stacklevel=2,
+                )
                 self._compiled = None
         return fs.landmark_update(*args)
 
@@ -321,10 +336,14 @@ class ParticleFilterLocaliser(Localiser):
             # Many envs resample: one gather over the whole batch, non-resampling rows keep
             # their particles (identity ancestors). Only the used map prefix is copied.
             ancestors = torch.arange(p, device=ess.device).expand(len(ess), p).clone()
-            ancestors[rows] = fs.resample_indices(self.log_weights[rows], fs.resampling_positions(self.resampling, uniforms[rows]))
+            ancestors[rows] = fs.resample_indices(
+                self.log_weights[rows], fs.resampling_positions(self.resampling, uniforms[rows])
+            )
             self.poses = self.poses.gather(1, ancestors[..., None].expand(-1, -1, 3))
             if live:
-                self.landmarks[:, :, :live] = self.landmarks[:, :, :live].gather(1, ancestors[..., None, None].expand(-1, -1, live, 5))
+                self.landmarks[:, :, :live] = self.landmarks[:, :, :live].gather(
+                    1, ancestors[..., None, None].expand(-1, -1, live, 5)
+                )
             self.log_weights[rows] = -math.log(p)
             return
         positions = fs.resampling_positions(self.resampling, uniforms[rows])

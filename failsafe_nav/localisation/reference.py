@@ -55,15 +55,31 @@ def _control_jacobian(pose, v, w, dt, step=1e-6):
 
 def _gaussian_log_pdf(residual, covariance):
     _, log_det = np.linalg.slogdet(covariance)
-    return float(-0.5 * residual @ np.linalg.solve(covariance, residual) - 0.5 * log_det - 0.5 * len(residual) * math.log(2 * math.pi))
+    return float(
+        -0.5 * residual @ np.linalg.solve(covariance, residual)
+        - 0.5 * log_det
+        - 0.5 * len(residual) * math.log(2 * math.pi)
+    )
 
 
 class ReferenceFastSLAM:
     """FastSLAM 1.0 or 2.0 (``proposal``) for one env, particle by particle."""
 
-    def __init__(self, start_pose, num_particles, dt, v_std, w_std, range_std, bearing_std,
-                 resample_threshold=0.5, resampling="systematic", association="known", max_landmarks=64,
-                 proposal="fastslam1"):
+    def __init__(
+        self,
+        start_pose,
+        num_particles,
+        dt,
+        v_std,
+        w_std,
+        range_std,
+        bearing_std,
+        resample_threshold=0.5,
+        resampling="systematic",
+        association="known",
+        max_landmarks=64,
+        proposal="fastslam1",
+    ):
         self.particles = [ReferenceParticle(start_pose) for _ in range(num_particles)]
         for p in self.particles:
             p.log_weight = -math.log(num_particles)
@@ -84,13 +100,15 @@ class ReferenceFastSLAM:
                 w = odometry[1] + self.w_std * noise[i][1]
                 p.pose = _move(p.pose, v, w, self.dt)
                 targets = self._associate(p, p.pose, observations)
-            for (slot, z_r, z_b), (target, is_new) in zip(observations, targets):
+            for (_slot, z_r, z_b), (target, is_new) in zip(observations, targets):
                 if target is None:
                     continue
                 if is_new:
                     self._initialise(p, target, z_r, z_b)
                     if self.association == "nearest":
-                        p.log_weight += -0.5 * GATE - 0.5 * math.log(self.R[0, 0] * self.R[1, 1]) - math.log(2 * math.pi)
+                        p.log_weight += (
+                            -0.5 * GATE - 0.5 * math.log(self.R[0, 0] * self.R[1, 1]) - math.log(2 * math.pi)
+                        )
                 else:
                     loglik = self._ekf(p, target, z_r, z_b)
                     if self.proposal == "fastslam1":
@@ -122,7 +140,7 @@ class ReferenceFastSLAM:
             A, r = np.vstack(rows), np.concatenate(residuals)
             Q = np.zeros((len(r), len(r)))
             for k, block in enumerate(blocks):
-                Q[2 * k:2 * k + 2, 2 * k:2 * k + 2] = block
+                Q[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = block
             C = np.linalg.inv(np.linalg.inv(M) + A.T @ np.linalg.solve(Q, A))
             mu = C @ A.T @ np.linalg.solve(Q, r)
             particle.log_weight += _gaussian_log_pdf(r, A @ M @ A.T + Q)
@@ -215,7 +233,9 @@ class ReferenceFastSLAM:
         """Weighted covariance of (x, y, heading) about :meth:`estimate`, heading residuals wrapped."""
         w = self.weights()
         mean = self.estimate()
-        residuals = np.array([[p.pose[0] - mean[0], p.pose[1] - mean[1], _wrap(p.pose[2] - mean[2])] for p in self.particles])
+        residuals = np.array(
+            [[p.pose[0] - mean[0], p.pose[1] - mean[1], _wrap(p.pose[2] - mean[2])] for p in self.particles]
+        )
         return (w[:, None, None] * residuals[:, :, None] * residuals[:, None, :]).sum(0)
 
 
@@ -264,12 +284,12 @@ class ReferenceEKFSLAM:
 
     def _observation(self, slot):
         """Predicted (range, bearing) of map ``slot`` and the dense Jacobian (2, n)."""
-        mean = self.mean[3 + 2 * slot: 5 + 2 * slot]
+        mean = self.mean[3 + 2 * slot : 5 + 2 * slot]
         z_hat, H_landmark = _predict(self.mean[:3], mean)
         H = np.zeros((2, len(self.mean)))
         H[:, :2] = -H_landmark
         H[1, 2] = -1.0
-        H[:, 3 + 2 * slot: 5 + 2 * slot] = H_landmark
+        H[:, 3 + 2 * slot : 5 + 2 * slot] = H_landmark
         return z_hat, H
 
     def _associate(self, observations):

@@ -28,7 +28,9 @@ class LoopScene:
     ``turn_every - 1`` straight steps at 1 m/s then one at w = 1 rad/s (a loop of radius
     ``turn_every`` m at dt = 0.25 s), executed with noise, observed within 5 m with noise."""
 
-    def __init__(self, batch, landmarks, v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, seed=0, turn_every=4, dt=0.25):
+    def __init__(
+        self, batch, landmarks, v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, seed=0, turn_every=4, dt=0.25
+    ):
         self.gen = torch.Generator().manual_seed(seed)
         self.turn_every, self.dt = turn_every, dt
         self.pose = torch.tensor([[turn_every * 1.0, 0.0, math.pi / 2]]).repeat(batch, 1)
@@ -47,8 +49,15 @@ class LoopScene:
         executed = command + torch.randn(batch, 2, generator=self.gen) * torch.tensor([v_std, w_std])
         self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], self.dt)
         scan = observe_landmarks(self.pose, self.landmarks, self.mask, 5.0, range_std, bearing_std, self.gen)
-        return TensorDict({"odometry": command, "landmark_range": scan.range, "landmark_bearing": scan.bearing,
-                           "landmark_visible": scan.visible}, [batch])
+        return TensorDict(
+            {
+                "odometry": command,
+                "landmark_range": scan.range,
+                "landmark_bearing": scan.bearing,
+                "landmark_visible": scan.visible,
+            },
+            [batch],
+        )
 
 
 @dataclass
@@ -67,8 +76,9 @@ def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, s
     landmarks = loop_landmarks()
     scene = LoopScene(batch, landmarks, seed=seed)
     localisers = {
-        "particle_filter": ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed, proposal="fastslam1",
-                                                   motion_noise_scale=1.0),
+        "particle_filter": ParticleFilterLocaliser(
+            num_particles=num_particles, dt=scene.dt, seed=seed, proposal="fastslam1", motion_noise_scale=1.0
+        ),
         "fastslam2": ParticleFilterLocaliser(num_particles=num_particles, dt=scene.dt, seed=seed),
         "ekf_slam": EKFSLAMLocaliser(dt=scene.dt),
         "dead_reckoning": DeadReckoningLocaliser(dt=scene.dt),
@@ -83,5 +93,10 @@ def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, s
             localiser.update(measured)
             errors[name].append((localiser.outputs(measured)["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1))
     stacked = {name: torch.stack(value) for name, value in errors.items()}
-    return LoopErrors(float(stacked["particle_filter"].mean()), float(stacked["dead_reckoning"].mean()),
-                      float(stacked["particle_filter"].max()), float(stacked["ekf_slam"].mean()), float(stacked["fastslam2"].mean()))
+    return LoopErrors(
+        float(stacked["particle_filter"].mean()),
+        float(stacked["dead_reckoning"].mean()),
+        float(stacked["particle_filter"].max()),
+        float(stacked["ekf_slam"].mean()),
+        float(stacked["fastslam2"].mean()),
+    )

@@ -60,7 +60,13 @@ def events(episode: dict[str, np.ndarray], outcome: str) -> list[tuple[int, str,
             out.append((step, "INFO", "goal reached (believed)"))
     last = len(lost) - 1
     level = "INFO" if outcome == "success" else "ERROR"
-    out.append((last, level, f"episode over after {last} steps: {'success' if outcome == 'success' else 'failure (' + outcome + ')'}"))
+    out.append(
+        (
+            last,
+            level,
+            f"episode over after {last} steps: {'success' if outcome == 'success' else 'failure (' + outcome + ')'}",
+        )
+    )
     return out
 
 
@@ -76,8 +82,14 @@ class RerunRecorder:
     next to the episodes themselves.
     """
 
-    def __init__(self, episodes: int = 5, particles: bool = True, rays: bool = True, landmark_radius: float = 1.0,
-                 application_id: str = "failsafe_nav"):
+    def __init__(
+        self,
+        episodes: int = 5,
+        particles: bool = True,
+        rays: bool = True,
+        landmark_radius: float = 1.0,
+        application_id: str = "failsafe_nav",
+    ):
         self.episodes = int(episodes)
         self.particles, self.rays = bool(particles), bool(rays)
         self.landmark_radius = float(landmark_radius)
@@ -106,8 +118,14 @@ class RerunRecorder:
     def _log_static(self, rec: rr.RecordingStream, episode: dict[str, np.ndarray]) -> None:
         landmarks = episode["landmarks"][episode["landmark_mask"]]
         rec.log("world/landmarks", rr.Points2D(landmarks, radii=0.12, colors=LANDMARK_COLOUR), static=True)
-        rec.log("world/obstacles", rr.Points2D(landmarks, radii=self.landmark_radius, colors=OBSTACLE_COLOUR, draw_order=-1.0), static=True)
-        rec.log("world/goal", rr.Points2D(episode["goal"][None], radii=0.5, colors=GOAL_COLOUR, labels="goal"), static=True)
+        rec.log(
+            "world/obstacles",
+            rr.Points2D(landmarks, radii=self.landmark_radius, colors=OBSTACLE_COLOUR, draw_order=-1.0),
+            static=True,
+        )
+        rec.log(
+            "world/goal", rr.Points2D(episode["goal"][None], radii=0.5, colors=GOAL_COLOUR, labels="goal"), static=True
+        )
         x0, y0, x1, y1 = episode["bounds"]
         box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]], dtype=np.float32)
         rec.log("world/bounds", rr.LineStrips2D([box], colors=LANDMARK_COLOUR, radii=0.05), static=True)
@@ -117,35 +135,81 @@ class RerunRecorder:
         time = [rr.TimeColumn("step", sequence=np.arange(steps))]
         for name, key, colour in (("true", "pose", TRUE_COLOUR), ("estimate", "pose_estimate", ESTIMATE_COLOUR)):
             pose = episode[key].astype(np.float32)
-            rec.send_columns(f"world/robot/{name}", indexes=time, columns=rr.Points2D.columns(
-                positions=pose[:, :2], radii=np.full(steps, 0.25, np.float32), colors=np.tile(np.array(colour, np.uint8), (steps, 1))))
+            rec.send_columns(
+                f"world/robot/{name}",
+                indexes=time,
+                columns=rr.Points2D.columns(
+                    positions=pose[:, :2],
+                    radii=np.full(steps, 0.25, np.float32),
+                    colors=np.tile(np.array(colour, np.uint8), (steps, 1)),
+                ),
+            )
             heading = 0.8 * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], -1)
-            rec.send_columns(f"world/robot/{name}_heading", indexes=time, columns=rr.Arrows2D.columns(
-                origins=pose[:, :2], vectors=heading, colors=np.tile(np.array(colour, np.uint8), (steps, 1))))
-            rec.send_columns(f"world/path/{name}", indexes=time, columns=rr.LineStrips2D.columns(
-                strips=[pose[: t + 1, :2] for t in range(steps)], colors=np.tile(np.array(colour, np.uint8), (steps, 1)),
-                radii=np.full(steps, 0.06, np.float32)))
+            rec.send_columns(
+                f"world/robot/{name}_heading",
+                indexes=time,
+                columns=rr.Arrows2D.columns(
+                    origins=pose[:, :2], vectors=heading, colors=np.tile(np.array(colour, np.uint8), (steps, 1))
+                ),
+            )
+            rec.send_columns(
+                f"world/path/{name}",
+                indexes=time,
+                columns=rr.LineStrips2D.columns(
+                    strips=[pose[: t + 1, :2] for t in range(steps)],
+                    colors=np.tile(np.array(colour, np.uint8), (steps, 1)),
+                    radii=np.full(steps, 0.06, np.float32),
+                ),
+            )
         if self.particles and "particles" in episode:
             cloud = episode["particles"][..., :2].astype(np.float32)
-            rec.send_columns("world/particles", indexes=time, columns=rr.Points2D.columns(
-                positions=cloud.reshape(-1, 2)).partition([cloud.shape[1]] * steps))
+            rec.send_columns(
+                "world/particles",
+                indexes=time,
+                columns=rr.Points2D.columns(positions=cloud.reshape(-1, 2)).partition([cloud.shape[1]] * steps),
+            )
             rec.log("world/particles", rr.Points2D.from_fields(radii=0.05, colors=PARTICLE_COLOUR), static=True)
         if "pose_covariance" in episode:
             ellipses = confidence_ellipses(episode["pose_estimate"][:, :2], episode["pose_covariance"][:, :2, :2])
-            rec.send_columns("world/robot/estimate_95", indexes=time, columns=rr.LineStrips2D.columns(
-                strips=list(ellipses), colors=np.tile(np.array(ELLIPSE_COLOUR, np.uint8), (steps, 1)),
-                radii=np.full(steps, 0.03, np.float32)))
+            rec.send_columns(
+                "world/robot/estimate_95",
+                indexes=time,
+                columns=rr.LineStrips2D.columns(
+                    strips=list(ellipses),
+                    colors=np.tile(np.array(ELLIPSE_COLOUR, np.uint8), (steps, 1)),
+                    radii=np.full(steps, 0.03, np.float32),
+                ),
+            )
         if "estimated_landmarks" in episode:
-            per_step = [crosses(means[known]) for means, known in zip(episode["estimated_landmarks"], episode["estimated_known"])]
-            rec.send_columns("world/estimated_landmarks", indexes=time, columns=rr.LineStrips2D.columns(
-                strips=[strip for step in per_step for strip in step]).partition([len(step) for step in per_step]))
-            rec.log("world/estimated_landmarks", rr.LineStrips2D.from_fields(colors=ESTIMATE_COLOUR, radii=0.04), static=True)
+            per_step = [
+                crosses(means[known])
+                for means, known in zip(episode["estimated_landmarks"], episode["estimated_known"])
+            ]
+            rec.send_columns(
+                "world/estimated_landmarks",
+                indexes=time,
+                columns=rr.LineStrips2D.columns(strips=[strip for step in per_step for strip in step]).partition(
+                    [len(step) for step in per_step]
+                ),
+            )
+            rec.log(
+                "world/estimated_landmarks",
+                rr.LineStrips2D.from_fields(colors=ESTIMATE_COLOUR, radii=0.04),
+                static=True,
+            )
         if self.rays:
             landmarks = episode["landmarks"]
-            rays = [[np.stack([pose[:2], landmarks[j]]).astype(np.float32) for j in np.flatnonzero(visible)]
-                    for pose, visible in zip(episode["pose"], episode["visible"])]
-            rec.send_columns("world/rays", indexes=time, columns=rr.LineStrips2D.columns(
-                strips=[ray for step in rays for ray in step]).partition([len(step) for step in rays]))
+            rays = [
+                [np.stack([pose[:2], landmarks[j]]).astype(np.float32) for j in np.flatnonzero(visible)]
+                for pose, visible in zip(episode["pose"], episode["visible"])
+            ]
+            rec.send_columns(
+                "world/rays",
+                indexes=time,
+                columns=rr.LineStrips2D.columns(strips=[ray for step in rays for ray in step]).partition(
+                    [len(step) for step in rays]
+                ),
+            )
             rec.log("world/rays", rr.LineStrips2D.from_fields(colors=RAY_COLOUR, radii=0.02), static=True)
         error = np.linalg.norm(episode["pose_estimate"][:, :2] - episode["pose"][:, :2], axis=-1)
         series = {"localisation/position_error": error, "reward/reward": episode["reward"]}
@@ -156,7 +220,12 @@ class RerunRecorder:
             series["consistency/position_nees"] = episode["position_nees"]
             series["consistency/bound_95"] = np.full(steps, CHI2_2DOF_95)
         for name, values in series.items():
-            rec.send_columns(f"metrics/{name}", indexes=time, columns=rr.Scalars.columns(scalars=values.astype(np.float64)))
+            rec.send_columns(
+                f"metrics/{name}", indexes=time, columns=rr.Scalars.columns(scalars=values.astype(np.float64))
+            )
         entries = events(episode, outcome)
-        rec.send_columns("events", indexes=[rr.TimeColumn("step", sequence=[step for step, _, _ in entries])],
-                         columns=rr.TextLog.columns(text=[text for _, _, text in entries], level=[level for _, level, _ in entries]))
+        rec.send_columns(
+            "events",
+            indexes=[rr.TimeColumn("step", sequence=[step for step, _, _ in entries])],
+            columns=rr.TextLog.columns(text=[text for _, _, text in entries], level=[level for _, level, _ in entries]),
+        )

@@ -145,10 +145,15 @@ class LandmarkNavEnv(EnvBase):
                     f"expected max_landmarks={self.num_landmark_slots}"
                 )
             start, goal, ok = sample_endpoints(maps, self.endpoint_rules, self.rng)
-            parts.append({
-                "landmarks": maps.landmarks[ok], "landmark_mask": maps.mask[ok], "bounds": maps.bounds[ok],
-                "pose": start[ok], "goal": goal[ok],
-            })
+            parts.append(
+                {
+                    "landmarks": maps.landmarks[ok],
+                    "landmark_mask": maps.mask[ok],
+                    "bounds": maps.bounds[ok],
+                    "pose": start[ok],
+                    "goal": goal[ok],
+                }
+            )
             missing -= int(ok.sum())
             if missing == 0:
                 return {key: torch.cat([p[key] for p in parts]) for key in parts[0]}

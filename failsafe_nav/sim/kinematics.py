@@ -50,19 +50,29 @@ def control_jacobian_entries(pose: torch.Tensor, v: torch.Tensor, w: torch.Tenso
     cos, sin = torch.cos(mid_heading), torch.sin(mid_heading)
     dchord_dv = dt * sinc
     dchord_dw = v * dt * slope * 0.5 * dt
-    entries = (dchord_dv * cos, dchord_dw * cos - chord * sin * 0.5 * dt, dchord_dv * sin, dchord_dw * sin + chord * cos * 0.5 * dt)
+    entries = (
+        dchord_dv * cos,
+        dchord_dw * cos - chord * sin * 0.5 * dt,
+        dchord_dv * sin,
+        dchord_dw * sin + chord * cos * 0.5 * dt,
+    )
     return entries, chord, cos, sin
 
 
-def unicycle_jacobians(pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+def unicycle_jacobians(
+    pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Jacobians of :func:`unicycle_step` at ``pose`` (..., 3), ``v`` (m/s), ``w`` (rad/s) (...):
     ``G`` (..., 3, 3) with respect to the pose and ``V`` (..., 3, 2) with respect to (v, w)."""
     (v11, v12, v21, v22), chord, cos, sin = control_jacobian_entries(pose, v, w, dt)
     zero, one = torch.zeros_like(chord), torch.ones_like(chord)
-    G = torch.stack([
-        torch.stack([one, zero, -chord * sin], -1),
-        torch.stack([zero, one, chord * cos], -1),
-        torch.stack([zero, zero, one], -1),
-    ], -2)
+    G = torch.stack(
+        [
+            torch.stack([one, zero, -chord * sin], -1),
+            torch.stack([zero, one, chord * cos], -1),
+            torch.stack([zero, zero, one], -1),
+        ],
+        -2,
+    )
     V = torch.stack([torch.stack([v11, v12], -1), torch.stack([v21, v22], -1), torch.stack([zero, zero + dt], -1)], -2)
     return G, V

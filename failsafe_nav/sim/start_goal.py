@@ -49,7 +49,9 @@ def _first_valid(candidates: torch.Tensor, valid: torch.Tensor) -> tuple[torch.T
     return chosen, valid.any(1)
 
 
-def sample_endpoints(maps: MapBatch, rules: EndpointRules, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def sample_endpoints(
+    maps: MapBatch, rules: EndpointRules, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Start poses (n, 3), goals (n, 2) and ``ok`` (n,) for every map row.
 
     Fixed starts/goals of the map are checked by the same rules; rows where no valid pair was

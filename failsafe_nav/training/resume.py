@@ -35,8 +35,11 @@ def flatten(tree: dict, prefix: str = "") -> dict[str, object]:
 def config_differences(saved: dict, current: dict) -> list[str]:
     """``key: saved -> current`` for every leaf that differs, ignoring RESUMABLE_OVERRIDES."""
     a, b = flatten(saved), flatten(current)
-    return [f"{k}: {a.get(k)!r} -> {b.get(k)!r}" for k in sorted(set(a) | set(b))
-            if k not in RESUMABLE_OVERRIDES and a.get(k) != b.get(k)]
+    return [
+        f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
+        for k in sorted(set(a) | set(b))
+        if k not in RESUMABLE_OVERRIDES and a.get(k) != b.get(k)
+    ]
 
 
 def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
@@ -45,8 +48,10 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, di
     given = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "resume"]
     refused = [o for o in given if o.split("=", 1)[0] not in RESUMABLE_OVERRIDES]
     if refused:
-        raise CheckpointError(f"resume={cfg.resume} continues that run's own config; only {', '.join(RESUMABLE_OVERRIDES)} "
-                              f"may change (got {' '.join(refused)})")
+        raise CheckpointError(
+            f"resume={cfg.resume} continues that run's own config; only {', '.join(RESUMABLE_OVERRIDES)} "
+            f"may change (got {' '.join(refused)})"
+        )
     state = load_resumable(cfg.resume, f"resume={cfg.resume}")
     saved = OmegaConf.create(state["config"])
     for key in RESUMABLE_OVERRIDES:

@@ -24,12 +24,24 @@ from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
 from failsafe_nav.training.snapshot import (
-    env_state, load_env_state, load_replay_state, load_rng_state, replay_state, rng_state,
+    env_state,
+    load_env_state,
+    load_replay_state,
+    load_rng_state,
+    replay_state,
+    rng_state,
 )
 
 log = logging.getLogger(__name__)
 
-REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
+REPLAY_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
 
 
 def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDictBase:
@@ -53,15 +65,19 @@ class TrainingInterrupted(Exception):
 
     def __init__(self, signum: int, frames: int, run_dir: Path):
         self.signum, self.frames, self.run_dir = signum, frames, run_dir
-        super().__init__(f"interrupted by {signal.Signals(signum).name} at {frames} frames; checkpoint written, "
-                         f"continue with: python -m failsafe_nav.train resume={run_dir}")
+        super().__init__(
+            f"interrupted by {signal.Signals(signum).name} at {frames} frames; checkpoint written, "
+            f"continue with: python -m failsafe_nav.train resume={run_dir}"
+        )
 
 
 def check_transitions(data: TensorDictBase) -> None:
     """Refuse transitions with NaN or Inf before they reach the replay buffer."""
     for key in ("observation", ("next", "observation"), ("next", "reward")):
         if not bool(torch.isfinite(data.get(key)).all()):
-            raise FloatingPointError(f"non-finite {key!r} in a collected batch: refusing to store it in the replay buffer")
+            raise FloatingPointError(
+                f"non-finite {key!r} in a collected batch: refusing to store it in the replay buffer"
+            )
 
 
 def whole_batches(frames: int, frames_per_batch: int) -> int:
@@ -130,7 +146,9 @@ class Trainer:
                 truncate_csv_logs(self.output_dir / "logs", self.frames)
         self.logger = None
         if cfg.logger.backend != "none":
-            self.logger = get_logger(cfg.logger.backend, logger_name=str(self.output_dir / "logs"), experiment_name="train")
+            self.logger = get_logger(
+                cfg.logger.backend, logger_name=str(self.output_dir / "logs"), experiment_name="train"
+            )
         (self.output_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
 
     @staticmethod
@@ -149,9 +167,17 @@ class Trainer:
         }
         if full:
             state["resume"] = {
-                "batches": self.batches, "elapsed": self.elapsed, "best": self.best, "validated_at": self.validated_at,
-                "window": self.window, "losses": self.losses, "rng": rng_state(), "env": env_state(self.env),
-                "carrier": carrier.clone() if (carrier := getattr(self.collector, "_carrier", None)) is not None else None,
+                "batches": self.batches,
+                "elapsed": self.elapsed,
+                "best": self.best,
+                "validated_at": self.validated_at,
+                "window": self.window,
+                "losses": self.losses,
+                "rng": rng_state(),
+                "env": env_state(self.env),
+                "carrier": carrier.clone()
+                if (carrier := getattr(self.collector, "_carrier", None)) is not None
+                else None,
                 "replay": replay_state(self.buffer) if self.cfg.train.checkpoint_replay_buffer else None,
             }
         return state
@@ -183,7 +209,9 @@ class Trainer:
         if self._stop_signal is not None:
             raise KeyboardInterrupt
         self._stop_signal = signum
-        log.warning("%s received: writing a checkpoint after this batch (again to stop at once)", signal.Signals(signum).name)
+        log.warning(
+            "%s received: writing a checkpoint after this batch (again to stop at once)", signal.Signals(signum).name
+        )
 
     def _install_signal_handlers(self) -> dict:
         try:
@@ -213,14 +241,27 @@ class Trainer:
         summary = self.evaluate()
         self.validated_at = self.frames
         if self.logger is not None:
-            for key in ("success_rate", "collision_rate", "lost_rate", "timeout_rate", "mean_return", "position_error_rmse"):
+            for key in (
+                "success_rate",
+                "collision_rate",
+                "lost_rate",
+                "timeout_rate",
+                "mean_return",
+                "position_error_rmse",
+            ):
                 self.logger.log_scalar(f"eval/{key}", summary[key], step=self.frames)
         score = (summary["success_rate"], summary["mean_return"])
         if self.best is None or score > self.best["score"]:
             self.best = {"score": score, "frames": self.frames, "actor": copy.deepcopy(self.agent.actor.state_dict())}
             save_checkpoint({**self.checkpoint_state(), "actor": self.best["actor"]}, self.output_dir, BEST)
-        log.info("validation at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f", self.frames,
-                 summary["success_rate"], summary["collision_rate"], summary["lost_rate"], summary["timeout_rate"])
+        log.info(
+            "validation at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f",
+            self.frames,
+            summary["success_rate"],
+            summary["collision_rate"],
+            summary["lost_rate"],
+            summary["timeout_rate"],
+        )
         return summary
 
     def _log(self, window: dict[str, list[torch.Tensor]], losses: list[torch.Tensor], fps: float) -> dict[str, float]:
@@ -229,7 +270,9 @@ class Trainer:
             scalars["loss"] = float(torch.stack(losses).mean())
         if window["return"]:
             for key, values in window.items():
-                scalars[f"episode_{key}" if key in ("return", "length") else f"{key}_rate"] = float(torch.cat(values).mean())
+                scalars[f"episode_{key}" if key in ("return", "length") else f"{key}_rate"] = float(
+                    torch.cat(values).mean()
+                )
         if self.logger is not None:
             for key, value in scalars.items():
                 self.logger.log_scalar(f"train/{key}", value, step=self.frames)
@@ -239,19 +282,28 @@ class Trainer:
         cfg = self.cfg.train
         total = whole_batches(cfg.total_frames, cfg.frames_per_batch)
         if self.frames >= total:
-            log.info("the checkpoint is at %d frames, train.total_frames=%d: nothing left to train", self.frames, cfg.total_frames)
+            log.info(
+                "the checkpoint is at %d frames, train.total_frames=%d: nothing left to train",
+                self.frames,
+                cfg.total_frames,
+            )
         self.collector = collector = Collector(
-            self.env, self.agent.policy, frames_per_batch=cfg.frames_per_batch,
+            self.env,
+            self.agent.policy,
+            frames_per_batch=cfg.frames_per_batch,
             total_frames=max(total - self.frames, cfg.frames_per_batch),
             init_random_frames=max(whole_batches(cfg.init_random_frames, cfg.frames_per_batch) - self.frames, 0),
-            device=self.device, auto_register_policy_transforms=False,
+            device=self.device,
+            auto_register_policy_transforms=False,
         )
         if self._resume is not None:
             self._continue_collection(collector)
         every_eval, every_checkpoint = cfg.eval_every_frames, cfg.checkpoint_every_frames
         next_eval = (self.frames // every_eval + 1) * every_eval if every_eval else None
         next_checkpoint = (self.frames // every_checkpoint + 1) * every_checkpoint if every_checkpoint else None
-        bar = tqdm(total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True)
+        bar = tqdm(
+            total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True
+        )
         previous_handlers = self._install_signal_handlers()
         started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
         scale = self.cfg.agent.reward_scale
@@ -282,7 +334,11 @@ class Trainer:
                     scalars = self._log(self.window, self.losses, (self.frames - last_frames) / (now - last_log))
                     last_log, last_frames = now, self.frames
                     if "success_rate" in scalars:
-                        bar.set_postfix(success=f"{scalars['success_rate']:.2f}", ret=f"{scalars['episode_return']:.0f}", eps=f"{scalars['epsilon']:.2f}")
+                        bar.set_postfix(
+                            success=f"{scalars['success_rate']:.2f}",
+                            ret=f"{scalars['episode_return']:.0f}",
+                            eps=f"{scalars['epsilon']:.2f}",
+                        )
                     self.window, self.losses = self._empty_window(), []
                 if next_eval is not None and self.frames >= next_eval:
                     self.validate()
@@ -304,9 +360,13 @@ class Trainer:
             self.validate()
         if cfg.keep_best:
             self.agent.actor.load_state_dict(self.best["actor"])
-        return self.final_evaluation({
-            "selected_frames": self.best["frames"] if cfg.keep_best else self.frames,
-            "validation_success_rate": self.best["score"][0],
-            "train_frames": self.frames, "train_episodes": self.episodes, "train_seconds": self.elapsed,
-            "train_frames_per_s": self.frames / max(self.elapsed, 1e-9),
-        })
+        return self.final_evaluation(
+            {
+                "selected_frames": self.best["frames"] if cfg.keep_best else self.frames,
+                "validation_success_rate": self.best["score"][0],
+                "train_frames": self.frames,
+                "train_episodes": self.episodes,
+                "train_seconds": self.elapsed,
+                "train_frames_per_s": self.frames / max(self.elapsed, 1e-9),
+            }
+        )

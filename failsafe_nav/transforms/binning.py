@@ -46,10 +46,19 @@ class LandmarkBinning(Transform):
     evaluated under any other.
     """
 
-    def __init__(self, n_bins: int = 36, sensor_range: float = 5.0, normalise: bool = True, goal_distance_scale: float = 10.0,
-                 observe_uncertainty: bool = False, uncertainty_scale: float = 1.0):
+    def __init__(
+        self,
+        n_bins: int = 36,
+        sensor_range: float = 5.0,
+        normalise: bool = True,
+        goal_distance_scale: float = 10.0,
+        observe_uncertainty: bool = False,
+        uncertainty_scale: float = 1.0,
+    ):
         in_keys = ["landmark_range", "landmark_bearing", "landmark_visible", "goal_distance", "goal_heading"]
-        super().__init__(in_keys=in_keys + (["pose_covariance"] if observe_uncertainty else []), out_keys=["observation"])
+        super().__init__(
+            in_keys=in_keys + (["pose_covariance"] if observe_uncertainty else []), out_keys=["observation"]
+        )
         self.n_bins, self.sensor_range = int(n_bins), float(sensor_range)
         self.normalise, self.goal_distance_scale = bool(normalise), float(goal_distance_scale)
         self.observe_uncertainty, self.uncertainty_scale = bool(observe_uncertainty), float(uncertainty_scale)
@@ -68,8 +77,11 @@ class LandmarkBinning(Transform):
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         nearest, counts = bin_landmarks(
-            next_tensordict.get("landmark_range"), next_tensordict.get("landmark_bearing"),
-            next_tensordict.get("landmark_visible"), self.n_bins, self.sensor_range,
+            next_tensordict.get("landmark_range"),
+            next_tensordict.get("landmark_bearing"),
+            next_tensordict.get("landmark_visible"),
+            self.n_bins,
+            self.sensor_range,
         )
         distance, heading = next_tensordict.get("goal_distance"), next_tensordict.get("goal_heading")
         if self.normalise:

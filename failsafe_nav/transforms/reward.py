@@ -77,7 +77,9 @@ class FailsafeReward(Transform):
         distance = td.get("goal_distance")
         if self.goal_confidence == 0:
             return distance < self.goal_tolerance
-        return distance < confident_tolerance(self.goal_tolerance, self.goal_confidence, position_std(td.get("pose_covariance")))
+        return distance < confident_tolerance(
+            self.goal_tolerance, self.goal_confidence, position_std(td.get("pose_covariance"))
+        )
 
     def _flags(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         return self.is_lost(td), self.has_arrived(td)
@@ -103,7 +105,9 @@ class FailsafeReward(Transform):
             ends = ends | lost
         terminated = next_tensordict.get("terminated") | ends
         done = next_tensordict.get("done") | terminated
-        true_gap = torch.linalg.vector_norm(next_tensordict.get("goal") - next_tensordict.get("pose")[:, :2], dim=-1, keepdim=True)
+        true_gap = torch.linalg.vector_norm(
+            next_tensordict.get("goal") - next_tensordict.get("pose")[:, :2], dim=-1, keepdim=True
+        )
         next_tensordict.update(
             {
                 "reward": reward,

@@ -9,6 +9,14 @@ from failsafe_nav.sim.maps.perimeter import PerimeterMap
 from failsafe_nav.sim.maps.scatter import ScatterMap
 
 __all__ = [
-    "MapBatch", "MapGenerator", "ClustersMap", "CorridorMap", "FileMap", "MapFileError",
-    "read_map_file", "MixedMap", "PerimeterMap", "ScatterMap",
+    "MapBatch",
+    "MapGenerator",
+    "ClustersMap",
+    "CorridorMap",
+    "FileMap",
+    "MapFileError",
+    "read_map_file",
+    "MixedMap",
+    "PerimeterMap",
+    "ScatterMap",
 ]

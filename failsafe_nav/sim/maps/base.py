@@ -30,7 +30,7 @@ class MapBatch:
     has_goal: torch.Tensor
 
     @classmethod
-    def without_endpoints(cls, landmarks: torch.Tensor, mask: torch.Tensor, bounds: torch.Tensor) -> "MapBatch":
+    def without_endpoints(cls, landmarks: torch.Tensor, mask: torch.Tensor, bounds: torch.Tensor) -> MapBatch:
         n, device = landmarks.shape[0], landmarks.device
         no = torch.zeros(n, dtype=torch.bool, device=device)
         return cls(
@@ -47,7 +47,7 @@ class MapBatch:
     def num_slots(self) -> int:
         return self.landmarks.shape[1]
 
-    def pad_to(self, num_slots: int) -> "MapBatch":
+    def pad_to(self, num_slots: int) -> MapBatch:
         """Pad (never truncate) the landmark slots to ``num_slots``."""
         extra = num_slots - self.num_slots
         if extra < 0:
@@ -66,7 +66,7 @@ class MapBatch:
         )
 
     @staticmethod
-    def scatter(n: int, rows: list[torch.Tensor], parts: list["MapBatch"]) -> "MapBatch":
+    def scatter(n: int, rows: list[torch.Tensor], parts: list[MapBatch]) -> MapBatch:
         """One batch of ``n`` rows where ``parts[k]`` fills ``rows[k]``; all parts share a slot count."""
         merged = {}
         for f in fields(MapBatch):

@@ -48,7 +48,9 @@ class CorridorMap(MapGenerator):
         arc = torch.arange(per_wall, device=device) * self.spacing
         arc = arc.expand(n, per_wall)
         on_line, segment = points_at(centreline, arc)
-        normal = direction.gather(1, segment[..., None].expand(-1, -1, 2)).flip(-1) * torch.tensor([-1.0, 1.0], device=device)
+        normal = direction.gather(1, segment[..., None].expand(-1, -1, 2)).flip(-1) * torch.tensor(
+            [-1.0, 1.0], device=device
+        )
         walls = torch.cat([on_line + self.half_width * normal, on_line - self.half_width * normal], 1)
         total = segment_lengths(centreline).sum(1, keepdim=True)
         mask = (arc <= total).repeat(1, 2)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import math
 import importlib.resources
+import math
 from pathlib import Path
 
 import torch
@@ -42,7 +42,7 @@ def resolve_map_path(path: str | Path) -> Path:
     """
     text = str(path)
     if text.startswith(PACKAGE_URL):
-        package, _, relative = text[len(PACKAGE_URL):].partition("/")
+        package, _, relative = text[len(PACKAGE_URL) :].partition("/")
         try:
             root = importlib.resources.files(package)
         except ModuleNotFoundError:
@@ -60,7 +60,8 @@ def example_map_names() -> list[str]:
 
 
 def read_map_file(path: str | Path, sensor_range: float = 5.0) -> dict:
-    """Parse and check a map file; return ``landmarks`` (L, 2), ``start`` (3,) or None, ``goal`` (2,) or None, ``bounds`` (4,).
+    """Parse and check a map file; return ``landmarks`` (L, 2), ``start`` (3,) or None, ``goal`` (2,)
+    or None, ``bounds`` (4,).
 
     Format: ``landmarks: [[x, y], ...]`` (m), optional ``start: [x, y, heading]`` (m, m, rad),
     optional ``goal: [x, y]``, optional ``bounds: [xmin, ymin, xmax, ymax]`` (default: bounding
@@ -70,7 +71,9 @@ def read_map_file(path: str | Path, sensor_range: float = 5.0) -> dict:
     path = resolve_map_path(path)
     if not path.is_file():
         if "/" not in named and not Path(named).suffix:
-            raise MapFileError(f"map file {named} does not exist: not a file, and the example maps are {example_map_names()}")
+            raise MapFileError(
+                f"map file {named} does not exist: not a file, and the example maps are {example_map_names()}"
+            )
         raise MapFileError(f"map file {path} does not exist")
     try:
         data = yaml.safe_load(path.read_text())
@@ -94,7 +97,9 @@ def read_map_file(path: str | Path, sensor_range: float = 5.0) -> dict:
     if "bounds" in data:
         bounds = torch.tensor(_numbers(path, "bounds", data["bounds"], 4))
         if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
-            raise MapFileError(f"{path}: 'bounds' must be [xmin, ymin, xmax, ymax] with min < max, got {bounds.tolist()}")
+            raise MapFileError(
+                f"{path}: 'bounds' must be [xmin, ymin, xmax, ymax] with min < max, got {bounds.tolist()}"
+            )
     else:
         bounds = torch.cat([every.amin(0) - sensor_range, every.amax(0) + sensor_range])
     return {"landmarks": landmarks, "start": start, "goal": goal, "bounds": bounds}
@@ -112,7 +117,10 @@ class FileMap(MapGenerator):
         content = read_map_file(path, sensor_range)
         self.path = path
         self.landmarks, self.start, self.goal, self.bounds = (
-            content["landmarks"], content["start"], content["goal"], content["bounds"]
+            content["landmarks"],
+            content["start"],
+            content["goal"],
+            content["bounds"],
         )
         self.max_landmarks = self.landmarks.shape[0]
         for name, point in (("start", self.start), ("goal", self.goal)):

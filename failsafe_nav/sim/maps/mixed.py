@@ -24,7 +24,9 @@ class MixedMap(MapGenerator):
             raise ValueError(f"map.weights names unknown components {sorted(unknown)}; known: {self.names}")
         self.weights = torch.tensor([float(weights.get(name, 1.0)) for name in self.names])
         if (self.weights < 0).any() or self.weights.sum() <= 0:
-            raise ValueError(f"map.weights must be >= 0 with a positive sum, got {dict(zip(self.names, self.weights.tolist()))}")
+            raise ValueError(
+                f"map.weights must be >= 0 with a positive sum, got {dict(zip(self.names, self.weights.tolist()))}"
+            )
         self.max_landmarks = max(c.max_landmarks for c in self.components)
 
     def generate(self, n, generator, device):
@@ -32,5 +34,7 @@ class MixedMap(MapGenerator):
         choice = torch.multinomial(probs.expand(n, -1), 1, replacement=True, generator=generator)[:, 0]
         # Each component generates only its own rows: one call per component, none per env.
         rows = [(choice == k).nonzero().squeeze(-1) for k in range(len(self.components))]
-        parts = [c.generate(len(r), generator, device).pad_to(self.max_landmarks) for c, r in zip(self.components, rows)]
+        parts = [
+            c.generate(len(r), generator, device).pad_to(self.max_landmarks) for c, r in zip(self.components, rows)
+        ]
         return MapBatch.scatter(n, rows, parts)

@@ -49,7 +49,9 @@ class PerimeterMap(MapGenerator):
 
         perimeter = segment_lengths(ring).sum(1)
         index = torch.arange(self.max_landmarks, device=device)
-        arc = (index + 0.5) * self.spacing + uniform((n, self.max_landmarks), -self.jitter, self.jitter, generator, device)
+        arc = (index + 0.5) * self.spacing + uniform(
+            (n, self.max_landmarks), -self.jitter, self.jitter, generator, device
+        )
         landmarks, _ = points_at(ring, arc)
         mask = arc < perimeter[:, None] - 0.5 * self.spacing
         return MapBatch.without_endpoints(landmarks, mask, square_bounds(n, self.size, device))

@@ -17,7 +17,7 @@ def points_at(vertices: torch.Tensor, arc: torch.Tensor) -> tuple[torch.Tensor, 
     """
     lengths = segment_lengths(vertices)
     cumulative = torch.cat([lengths.new_zeros(lengths.shape[0], 1), torch.cumsum(lengths, 1)], 1)
-    segment = (torch.searchsorted(cumulative.contiguous(), arc.contiguous(), right=True) - 1)
+    segment = torch.searchsorted(cumulative.contiguous(), arc.contiguous(), right=True) - 1
     segment = segment.clamp(0, lengths.shape[1] - 1)
     start = vertices.gather(1, segment[..., None].expand(-1, -1, 2))
     end = vertices.gather(1, (segment + 1)[..., None].expand(-1, -1, 2))
