@@ -77,11 +77,11 @@ def reference_step_rate(batch: int, steps: int, landmarks: int = 40, n_bins: int
 
 
 def _scan(batch: int, slots: int, visible_per_env: int, gen: torch.Generator):
-    rng = 1.0 + 3.5 * torch.rand(batch, slots, generator=gen)
+    ranges = 1.0 + 3.5 * torch.rand(batch, slots, generator=gen)
     bearing = (2 * torch.rand(batch, slots, generator=gen) - 1) * math.pi
     visible = torch.zeros(batch, slots, dtype=torch.bool)
     visible[:, :visible_per_env] = True
-    return rng, bearing, visible
+    return ranges, bearing, visible
 
 
 def particle_update_figures(
@@ -105,9 +105,9 @@ def particle_update_figures(
     counter = {"i": 0}
 
     def step():
-        rng, bearing, visible = scans[counter["i"] % 4]
+        ranges, bearing, visible = scans[counter["i"] % 4]
         counter["i"] += 1
-        pf.step(odometry, rng, bearing, visible, noise, uniforms)
+        pf.step(odometry, ranges, bearing, visible, noise, uniforms)
 
     steps_per_s = _rate(step, steps, 1)
     return {
@@ -130,9 +130,9 @@ def reference_particle_update_us(particles: int, steps: int, slots: int = 40, vi
     counter = {"i": 0}
 
     def step():
-        rng, bearing, visible = scans[counter["i"] % 4]
+        ranges, bearing, visible = scans[counter["i"] % 4]
         counter["i"] += 1
-        ref.step(np.array([1.0, 0.0]), rng, bearing, visible.astype(bool), noise, uniforms)
+        ref.step(np.array([1.0, 0.0]), ranges, bearing, visible.astype(bool), noise, uniforms)
 
     steps_per_s = _rate(step, steps, 1, repeats=2)
     return 1e6 / (steps_per_s * particles * visible_per_env)
@@ -203,15 +203,15 @@ def localiser_figures(quick: bool, batches=(32, 256), thread_counts=(1, 2)) -> d
 
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
-    from failsafe_nav.training.trainer import Trainer
+    from failsafe_nav.training.trainer import DQNTrainer
 
     cfg = load_config(
         [
             f"train.total_frames={frames}",
             "train.init_random_frames=2560",
-            "train.eval_every_frames=0",
+            "train.validation_every_frames=0",
             "train.checkpoint_every_frames=0",
-            "train.eval_episodes=10",
+            "train.validation_episodes=10",
             "train.progress_bar=false",
             "logger=none",
             "eval.episodes=10",
@@ -219,7 +219,7 @@ def training_rate(frames: int) -> dict[str, float]:
         ]
     )
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, tmp)
+        trainer = DQNTrainer(cfg, tmp)
         start = time.perf_counter()
         summary = trainer.train()
         total = time.perf_counter() - start

@@ -24,6 +24,7 @@ from hydra.errors import InstantiationException
 from hydra.types import RunMode
 
 from failsafe_nav.config import ConfigError, validate
+from failsafe_nav.config.checks import check_renamed_keys
 from failsafe_nav.sim.maps.file import MapFileError
 
 ERROR_FILE = "error.txt"
@@ -160,6 +161,10 @@ def hydra_main(config_name: str):
         @functools.wraps(task)
         def main():
             hint = map_path_hint(sys.argv[1:])
+            try:
+                check_renamed_keys(a for a in sys.argv[1:] if not a.startswith("-"))
+            except ConfigError as err:
+                hint = f"config error: {err}"
             if hint:
                 print(hint, file=sys.stderr)
                 sys.exit(EXIT_USAGE)

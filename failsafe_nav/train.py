@@ -66,7 +66,7 @@ def update_latest_link(output_dir: str | Path) -> Path | None:
 
 def train(cfg: DictConfig, output_dir: str) -> dict:
     from failsafe_nav.training.resume import existing_run, resume_config
-    from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
+    from failsafe_nav.training.trainer import DQNTrainer, TrainingInterrupted
 
     if cfg.resume:
         output_dir = cfg.resume
@@ -75,7 +75,7 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
     else:
         state = existing_run(cfg, output_dir) if cfg.train.auto_resume else None
     try:
-        summary = Trainer(cfg, output_dir, resume=state).train()
+        summary = DQNTrainer(cfg, output_dir, resume=state).train()
     except TrainingInterrupted as stop:
         print(stop, file=sys.stderr)
         sys.exit(128 + stop.signum)

@@ -8,9 +8,9 @@ from failsafe_nav.transforms.binning import bin_landmarks
 def test_bin_edges_empty_bins_and_two_landmarks_in_one_bin():
     width = 2 * math.pi / 36
     bearing = torch.tensor([[-math.pi, -math.pi + width - 1e-4, -math.pi + width, 0.0, 0.01, math.pi - 1e-4]])
-    rng = torch.tensor([[1.0, 2.0, 3.0, 4.0, 2.5, 0.5]])
+    ranges = torch.tensor([[1.0, 2.0, 3.0, 4.0, 2.5, 0.5]])
     visible = torch.ones(1, 6, dtype=torch.bool)
-    nearest, counts = bin_landmarks(rng, bearing, visible, 36, 5.0)
+    nearest, counts = bin_landmarks(ranges, bearing, visible, 36, 5.0)
     assert nearest.shape == counts.shape == (1, 36)
     assert counts[0, 0] == 2 and nearest[0, 0] == 1.0  # two in bin 0, nearest wins
     assert counts[0, 1] == 1 and nearest[0, 1] == 3.0  # exactly on an edge goes to the upper bin
@@ -22,10 +22,10 @@ def test_bin_edges_empty_bins_and_two_landmarks_in_one_bin():
 
 
 def test_hidden_slots_do_not_count():
-    rng = torch.tensor([[1.0, 0.0]])
+    ranges = torch.tensor([[1.0, 0.0]])
     bearing = torch.tensor([[0.5, 0.0]])
     visible = torch.tensor([[False, False]])
-    nearest, counts = bin_landmarks(rng, bearing, visible, 8, 5.0)
+    nearest, counts = bin_landmarks(ranges, bearing, visible, 8, 5.0)
     assert counts.sum() == 0 and bool((nearest == 5.0).all())
 
 

@@ -2,7 +2,9 @@
 
 import pytest
 
-from tests.test_evaluate import run_cli
+from tests.helpers import run_cli
+
+pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
 
 @pytest.mark.parametrize(

@@ -6,13 +6,7 @@ from hydra.errors import ConfigCompositionException
 
 from failsafe_nav import ConfigError, load_config, make_env
 from failsafe_nav.config import CONFIG_DIR
-from tests.conftest import quiet_overrides
-
-GROUPS = {
-    group: sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
-    for group in ("env", "map", "localiser", "reward", "agent", "train", "logger")
-}
-
+from tests.helpers import quiet_overrides
 
 LOCALISER_CLASSES = {
     "ground_truth": "GroundTruthLocaliser",
@@ -23,25 +17,91 @@ LOCALISER_CLASSES = {
 }
 
 
-def test_every_combination_of_group_options_composes(tmp_path):
-    (tmp_path / "m.yaml").write_text("landmarks: [[0, 0], [3, 0], [0, 3], [4, 4]]\n")
-    names = list(GROUPS)
-    combos = list(itertools.product(*GROUPS.values()))
-    assert len(combos) >= 6 * 2 * 2 * 4
+MAP_CLASSES = {
+    "scatter": "ScatterMap",
+    "clusters": "ClustersMap",
+    "perimeter": "PerimeterMap",
+    "corridor": "CorridorMap",
+    "mixed": "MixedMap",
+    "file": "FileMap",
+}
+REWARD_CLASSES = {"failsafe": "FailsafeReward", "baseline": "FailsafeReward", "belief": "BeliefReward"}
+
+
+def class_name(node) -> str:
+    return node._target_.rsplit(".", 1)[-1]
+
+
+def expected_choice(cfg, group: str, option: str) -> None:
+    """The composed ``cfg`` holds what ``group=option`` picks: its class, backend, or settings."""
+    if group == "map":
+        assert class_name(cfg.map) == MAP_CLASSES[option]
+    elif group == "localiser":
+        assert class_name(cfg.localiser) == LOCALISER_CLASSES[option]
+        if option.startswith("particle_filter"):
+            assert cfg.localiser.proposal == ("fastslam1" if option.endswith("_paper") else "fastslam2")
+    elif group == "reward":
+        assert class_name(cfg.reward) == REWARD_CLASSES[option]
+        assert cfg.reward.penalise_lost == (option != "baseline")
+    elif group == "logger":
+        assert cfg.logger.backend == option
+    elif group == "arm":
+        assert class_name(cfg.reward) == REWARD_CLASSES[option]
+        assert cfg.env.observe_uncertainty == (option == "belief")
+        assert cfg.reward.goal_confidence == (0.5 if option == "belief" else 0.0)
+    elif group == "noise":
+        scale = {"default": 1, "x3": 3, "x7": 7}[option]
+        assert cfg.env.motion_noise.v_std == pytest.approx(0.05 * scale)
+        assert cfg.env.motion_noise.w_std == pytest.approx(0.05 * scale)
+
+
+def expected_observation_size(cfg) -> int:
+    return 2 * cfg.env.n_bins + 2 + (2 if cfg.env.observe_uncertainty else 0)
+
+
+def options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+
+
+@pytest.fixture
+def map_file(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("landmarks: [[0, 0], [3, 0], [0, 3], [4, 4]]\n")
+    return path
+
+
+def with_map_file(overrides: list[str], map_file) -> list[str]:
+    return [*overrides, f"map.path={map_file}"] if "map=file" in overrides else overrides
+
+
+@pytest.mark.parametrize("group", ["map", "localiser", "reward", "logger", "arm", "noise", "agent", "env", "train"])
+def test_each_option_picks_its_class_and_the_env_has_the_observation_size_it_implies(group, map_file):
+    for option in options(group):
+        cfg = load_config(with_map_file([f"{group}={option}"], map_file))
+        expected_choice(cfg, group, option)
+        if group in ("localiser", "arm"):
+            env = make_env(cfg, num_envs=2)
+            td = env.reset()
+            assert env.observation_spec["observation"].shape == (2, expected_observation_size(cfg))
+            assert td["observation"].shape == (2, expected_observation_size(cfg))
+            assert td["pose_estimate"].shape == (2, 3) and td["pose_covariance"].shape == (2, 3, 3)
+
+
+@pytest.mark.slow
+def test_every_combination_of_group_options_composes_with_its_classes(map_file):
+    names = ["map", "localiser", "reward", "logger", "arm"]
+    combos = list(itertools.product(*(options(g) for g in names[:-1]), ["none", *options("arm")]))
+    assert len(combos) >= 6 * 5 * 3 * 4 * 4
     for combo in combos:
-        overrides = [f"{g}={o}" for g, o in zip(names, combo)]
-        if "map=file" in overrides:
-            overrides.append(f"map.path={tmp_path / 'm.yaml'}")
-        cfg = load_config(overrides)
-        assert cfg.env.n_bins == 36
-        assert cfg.localiser._target_.rsplit(".", 1)[-1] == LOCALISER_CLASSES[combo[names.index("localiser")]]
-        assert cfg.reward._target_.rsplit(".", 1)[-1] == (
-            "BeliefReward" if "reward=belief" in overrides else "FailsafeReward"
-        )
-    for localiser in GROUPS["localiser"]:
-        env = make_env(load_config([f"localiser={localiser}"]), num_envs=2)
-        td = env.reset()
-        assert td["pose_estimate"].shape == (2, 3) and td["pose_covariance"].shape == (2, 3, 3)
+        overrides = [f"{g}={o}" for g, o in zip(names, combo) if o != "none"]
+        cfg = load_config(with_map_file(overrides, map_file))
+        for group, option in zip(names, combo):
+            if option != "none" and not (group == "reward" and combo[-1] != "none"):  # an arm sets the reward
+                expected_choice(cfg, group, option)
+        from failsafe_nav.transforms.binning import observation_size
+
+        size = observation_size(cfg.env.n_bins, cfg.env.observe_uncertainty)
+        assert size == expected_observation_size(cfg) == (76 if combo[-1] == "belief" else 74)
 
 
 def test_the_config_keys_users_rely_on_exist(cfg):
@@ -117,13 +177,13 @@ def test_unknown_keys_and_options_fail(override):
         load_config([override])
 
 
-@pytest.mark.parametrize("localiser", ["ground_truth", "particle_filter"])
+@pytest.mark.parametrize("localiser", ["ground_truth", pytest.param("particle_filter", marks=pytest.mark.slow)])
 def test_short_training_writes_checkpoint_log_and_summary(tmp_path, localiser):
     from failsafe_nav import load_policy
-    from failsafe_nav.training.trainer import Trainer
+    from failsafe_nav.training.trainer import DQNTrainer
 
     cfg = load_config(quiet_overrides(tmp_path, f"localiser={localiser}"))
-    summary = Trainer(cfg, tmp_path).train()
+    summary = DQNTrainer(cfg, tmp_path).train()
     assert summary["train_frames"] == 2048 and summary["episodes"] == 8
     saved = json.loads((tmp_path / "metrics.json").read_text())
     rates = sum(saved[f"{k}_rate"] for k in ("success", "collision", "lost", "false_goal", "timeout"))
@@ -152,6 +212,7 @@ def test_bad_belief_values_name_the_key(override, key):
         load_config(override.split())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("experiment, jobs", [("failsafe_study", 45), ("failsafe_study_paper_filter", 20)])
 def test_the_failsafe_study_composes_every_job(experiment, jobs):
     from hydra import compose, initialize_config_dir
@@ -187,3 +248,17 @@ def test_the_failsafe_study_composes_every_job(experiment, jobs):
         assert reward_module.penalise_lost == (chosen["arm"] != "baseline")
         assert reward_module.goal_confidence == (0.5 if belief else 0.0)
         assert env.observation_spec["observation"].shape[-1] == (76 if belief else 74)
+
+
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        ("train.eval_every_frames", "train.validation_every_frames"),
+        ("train.eval_episodes", "train.validation_episodes"),
+        ("train.eval_seed", "train.validation_seed"),
+    ],
+)
+def test_renamed_keys_fail_with_the_new_name(old, new):
+    with pytest.raises(ConfigError, match=rf"^{old} was renamed {new}: use {new}=\.\.\.$"):
+        load_config([f"{old}=5"])
+    assert load_config([f"{new}=5"]).train[new.split(".")[1]] == 5

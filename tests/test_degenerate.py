@@ -11,8 +11,8 @@ from tensordict import TensorDictBase
 from failsafe_nav import load_config, make_env
 from failsafe_nav.localisation.base import NonFiniteInputError
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
-from failsafe_nav.training.trainer import Trainer, check_transitions
-from tests.conftest import quiet_overrides
+from failsafe_nav.training.trainer import DQNTrainer, check_transitions
+from tests.helpers import quiet_overrides
 
 # rules a degenerate world needs: starts may touch obstacles, see nothing, sit on the goal
 LOOSE = [
@@ -159,6 +159,7 @@ def test_non_finite_transitions_never_reach_the_replay_buffer(cfg):
         check_transitions(data)
 
 
+@pytest.mark.slow
 def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_path):
     cfg = load_config(
         quiet_overrides(
@@ -175,7 +176,7 @@ def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_pat
             "env.max_steps=30",
         )
     )
-    trainer = Trainer(cfg, tmp_path)
+    trainer = DQNTrainer(cfg, tmp_path)
     localiser = trainer.env.transform[0]
     initialise = localiser.initialise
     resets = []

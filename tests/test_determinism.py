@@ -1,9 +1,12 @@
 import json
 
+import pytest
+
 from failsafe_nav import load_config
-from failsafe_nav.training.trainer import Trainer
-from tests.conftest import quiet_overrides
-from tests.test_resume import read_logs
+from failsafe_nav.training.trainer import DQNTrainer
+from tests.helpers import quiet_overrides, read_logs
+
+pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
 TIMINGS = {"train_seconds", "train_frames_per_s"}
 
@@ -16,11 +19,11 @@ def run(run_dir, *extra):
             "localiser.num_particles=20",
             "recorder=none",
             "train.log_every_batches=1",
-            "train.eval_every_frames=1024",
+            "train.validation_every_frames=1024",
             *extra,
         )
     )
-    Trainer(cfg, run_dir).train()
+    DQNTrainer(cfg, run_dir).train()
     metrics = json.loads((run_dir / "metrics.json").read_text())
     return {k: v for k, v in metrics.items() if k not in TIMINGS}, read_logs(run_dir)
 

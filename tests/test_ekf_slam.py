@@ -89,6 +89,7 @@ def test_covariance_stays_symmetric_positive_definite_and_error_small_on_long_lo
     assert float((out["pose_estimate"][:, :2] - scene.pose[:, :2]).norm(dim=-1).max()) < 0.3
 
 
+@pytest.mark.slow
 def test_loop_error_no_worse_than_fastslam1():
     errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
     assert errors.ekf_slam <= errors.particle_filter, errors

@@ -1,26 +1,22 @@
 import csv
 import json
-import subprocess
-import sys
 
 import pytest
 
 from failsafe_nav import load_config
-from failsafe_nav.training.trainer import Trainer
-from tests.conftest import quiet_overrides
+from failsafe_nav.training.trainer import DQNTrainer
+from tests.helpers import quiet_overrides, run_cli
+
+pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
 EVAL = ["eval.episodes=6", "eval.trace_episodes=2", "recorder.episodes=2"]
-
-
-def run_cli(module: str, *args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("run")
     cfg = load_config(quiet_overrides(run_dir, *EVAL, "+experiment=paper_ablation"))
-    summary = Trainer(cfg, run_dir).train()
+    summary = DQNTrainer(cfg, run_dir).train()
     return run_dir, summary
 
 

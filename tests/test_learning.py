@@ -1,10 +1,13 @@
 """Behavioural checks of the task and the learner on seeded episodes."""
 
+import pytest
 from torchrl.envs.utils import RandomPolicy
 
 from failsafe_nav import load_config, make_env
 from failsafe_nav.agents.scripted import GoalSeekingPolicy
 from failsafe_nav.evaluation import evaluate_policy
+
+pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
 
 def test_driving_straight_at_the_goal_fails_on_default_maps():
@@ -18,7 +21,7 @@ def test_driving_straight_at_the_goal_fails_on_default_maps():
 
 
 def test_short_training_beats_a_random_policy_on_the_same_episodes(tmp_path):
-    from failsafe_nav.training.trainer import Trainer
+    from failsafe_nav.training.trainer import DQNTrainer
 
     overrides = [
         "map=scatter",
@@ -34,17 +37,19 @@ def test_short_training_beats_a_random_policy_on_the_same_episodes(tmp_path):
         "train.updates_per_batch=16",
         "train.total_frames=50000",
         "train.init_random_frames=2048",
-        "train.eval_episodes=100",
-        "train.eval_every_frames=0",
+        "train.validation_episodes=100",
+        "train.validation_every_frames=0",
         "train.checkpoint_every_frames=0",
         "train.progress_bar=false",
         "logger=none",
     ]
     cfg = load_config(overrides)
-    trainer = Trainer(cfg, tmp_path)
+    trainer = DQNTrainer(cfg, tmp_path)
     learned = trainer.train()
     env = make_env(cfg, num_envs=100)
-    random_summary, _ = evaluate_policy(env, RandomPolicy(env.action_spec), cfg.train.eval_seed, cfg.env.max_steps)
+    random_summary, _ = evaluate_policy(
+        env, RandomPolicy(env.action_spec), cfg.train.validation_seed, cfg.env.max_steps
+    )
     assert random_summary["success_rate"] < 0.15
     assert learned["success_rate"] > random_summary["success_rate"] + 0.3
     assert learned["mean_return"] > random_summary["mean_return"] + 100

@@ -2,6 +2,7 @@
 package on Hydra's search path, ``--help``, map files by name, and no husks from failed runs."""
 
 import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -13,8 +14,7 @@ from hydra.errors import ConfigCompositionException
 from failsafe_nav import ConfigError, load_config, make_env
 from failsafe_nav.cli import map_path_hint
 from failsafe_nav.sim.maps.file import FileMap, MapFileError, resolve_map_path
-from tests.conftest import quiet_overrides
-from tests.test_evaluate import run_cli
+from tests.helpers import quiet_overrides, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -142,6 +142,7 @@ def test_schema_entries_are_not_options():
         load_config(["+schema/localiser=particle_filter"])
 
 
+@pytest.mark.slow
 def test_help_lists_every_group_with_its_options_and_the_main_keys():
     result = run_cli("failsafe_nav.train", "--help")
     assert result.returncode == 0
@@ -174,6 +175,7 @@ def test_map_path_names_a_file_a_package_file_or_a_shipped_example(tmp_path):
         FileMap("pkg://no_such_pkg/m.yaml")
 
 
+@pytest.mark.slow
 def test_map_path_without_map_file_gets_a_hint(tmp_path):
     assert map_path_hint(["map.path=bay"]).startswith("config error: map.path needs map=file")
     assert map_path_hint(["map=file", "map.path=bay"]) is None
@@ -183,6 +185,7 @@ def test_map_path_without_map_file_gets_a_hint(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_a_crash_leaves_its_dir_with_the_traceback_and_the_log(user_package, tmp_path):
     run_dir = tmp_path / "run"
     result = run_cli(
@@ -200,9 +203,24 @@ def test_a_crash_leaves_its_dir_with_the_traceback_and_the_log(user_package, tmp
 
 @pytest.mark.slow
 def test_a_wheel_install_works_from_any_directory(tmp_path):
-    wheels, site = tmp_path / "wheels", tmp_path / "site"
+    wheels, site, source = tmp_path / "wheels", tmp_path / "site", tmp_path / "source"
+    # build from a copy: an in-tree build would leave build/ in the checkout
+    shutil.copytree(REPO / "failsafe_nav", source / "failsafe_nav", ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, source / name)
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(source),
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(wheels),
+        ],
         check=True,
         capture_output=True,
         timeout=300,

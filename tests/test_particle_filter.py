@@ -30,6 +30,7 @@ def test_zero_noise_estimate_equals_truth():
         torch.testing.assert_close(estimate, scene.pose, atol=1e-3, rtol=0)
 
 
+@pytest.mark.slow
 def test_loop_among_landmarks_beats_dead_reckoning_fivefold():
     errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
     assert errors.particle_filter < 0.3, errors
@@ -94,7 +95,7 @@ def test_resampled_particles_own_independent_maps():
     assert pf.landmark_seen[0].all(0)[0] and not pf.landmark_seen[0, :, 1:].any()
 
 
-@pytest.mark.parametrize("dense", [True, False])
+@pytest.mark.parametrize("dense", [pytest.param(True, marks=pytest.mark.slow), False])
 def test_long_runs_stay_finite(dense):
     landmarks = ring(12, 6.0) if dense else ring(12, 60.0)
     scene = LoopScene(4, landmarks, seed=2, turn_every=6)
@@ -150,10 +151,10 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
     "proposal,association,resampling",
     [
         ("fastslam1", "known", "systematic"),
-        ("fastslam1", "known", "stratified"),
-        ("fastslam1", "nearest", "systematic"),
-        ("fastslam1", "nearest", "stratified"),
-        ("fastslam2", "known", "systematic"),
+        pytest.param("fastslam1", "known", "stratified", marks=pytest.mark.slow),
+        pytest.param("fastslam1", "nearest", "systematic", marks=pytest.mark.slow),
+        pytest.param("fastslam1", "nearest", "stratified", marks=pytest.mark.slow),
+        pytest.param("fastslam2", "known", "systematic", marks=pytest.mark.slow),
         ("fastslam2", "nearest", "stratified"),
     ],
 )
@@ -217,6 +218,7 @@ def test_matches_the_per_particle_reference_step_by_step(proposal, association, 
     assert resampled > 3  # resampling was exercised
 
 
+@pytest.mark.slow
 def test_compiled_update_matches_eager():
     landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
     eager_scene, compiled_scene = (

@@ -81,6 +81,7 @@ def sweep(tmp_path):
     return tmp_path
 
 
+@pytest.mark.slow
 def test_report_aggregates_arms_over_seeds(sweep):
     assert report([str(sweep)]) == 0
     rows = list(csv.DictReader((sweep / "report" / "report.csv").open()))
@@ -102,6 +103,7 @@ def test_report_aggregates_arms_over_seeds(sweep):
         assert (sweep / "report" / name).stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_incomplete_runs_are_listed_and_never_overwrite_a_report(sweep, capsys):
     assert report([str(sweep)]) == 0
     complete = (sweep / "report" / "report.md").read_text()
@@ -124,6 +126,7 @@ def test_no_runs_writes_nothing(tmp_path, capsys):
     assert report([str(tmp_path / "missing")]) == 2
 
 
+@pytest.mark.slow
 def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
     from failsafe_nav.evaluation.aggregate import find_runs
     from failsafe_nav.evaluation.statistics import compare

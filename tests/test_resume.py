@@ -9,13 +9,14 @@ import torch
 
 from failsafe_nav import load_config
 from failsafe_nav.training.checkpoint import load_checkpoint
-from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
-from tests.conftest import quiet_overrides
-from tests.test_evaluate import run_cli
+from failsafe_nav.training.trainer import DQNTrainer, TrainingInterrupted
+from tests.helpers import quiet_overrides, read_logs, run_cli
+
+pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
 RUN = [
     "train.total_frames=3072",
-    "train.eval_every_frames=1024",
+    "train.validation_every_frames=1024",
     "train.checkpoint_every_frames=1024",
     "eval.episodes=8",
     "recorder=none",
@@ -23,16 +24,7 @@ RUN = [
 ]
 
 
-def read_logs(run_dir) -> dict[str, str]:
-    scalars = run_dir / "logs" / "train" / "scalars"
-    return {
-        str(p.relative_to(scalars)): p.read_text()
-        for p in sorted(scalars.rglob("*.csv"))
-        if p.name != "frames_per_s.csv"
-    }
-
-
-def stop_at(trainer: Trainer, frames: int) -> None:
+def stop_at(trainer: DQNTrainer, frames: int) -> None:
     """Deliver SIGTERM to the trainer once ``frames`` frames are collected, as a signal would."""
     extend = trainer.buffer.extend
 
@@ -48,7 +40,7 @@ def stop_at(trainer: Trainer, frames: int) -> None:
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("straight")
-    trainer = Trainer(load_config(quiet_overrides(run_dir, *RUN)), run_dir)
+    trainer = DQNTrainer(load_config(quiet_overrides(run_dir, *RUN)), run_dir)
     return run_dir, trainer, trainer.train()
 
 
@@ -56,14 +48,14 @@ def uninterrupted(tmp_path_factory):
 def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, uninterrupted, interrupt_at):
     straight_dir, straight, straight_summary = uninterrupted
     cfg = load_config(quiet_overrides(tmp_path, *RUN))
-    first = Trainer(cfg, tmp_path)
+    first = DQNTrainer(cfg, tmp_path)
     stop_at(first, interrupt_at)
     with pytest.raises(TrainingInterrupted, match=f"SIGTERM at {interrupt_at} frames"):
         first.train()
     state = load_checkpoint(tmp_path)
     assert state["frames"] == interrupt_at and len(state["resume"]["replay"]["data"]) == interrupt_at
 
-    resumed = Trainer(cfg, tmp_path, resume=state)
+    resumed = DQNTrainer(cfg, tmp_path, resume=state)
     summary = resumed.train()
     assert (resumed.frames, resumed.episodes, resumed.updates) == (straight.frames, straight.episodes, straight.updates)
     assert len(resumed.buffer) == len(straight.buffer) == 3072
@@ -131,9 +123,9 @@ def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp
 def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_path):
     cfg_for = lambda run_dir: load_config(quiet_overrides(run_dir, *RUN, "localiser=ekf_slam"))  # noqa: E731
     straight_dir, interrupted_dir = tmp_path / "straight", tmp_path / "interrupted"
-    straight = Trainer(cfg_for(straight_dir), straight_dir)
+    straight = DQNTrainer(cfg_for(straight_dir), straight_dir)
     straight_summary = straight.train()
-    first = Trainer(cfg_for(interrupted_dir), interrupted_dir)
+    first = DQNTrainer(cfg_for(interrupted_dir), interrupted_dir)
     stop_at(first, 1280)
     with pytest.raises(TrainingInterrupted):
         first.train()
@@ -141,7 +133,7 @@ def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_pa
     localiser_state = state["resume"]["env"]["transforms"][0]
     assert set(localiser_state) == {"mean", "covariance", "slot_of", "slots_used"}
     assert int(localiser_state["slots_used"].sum()) > 0  # the filter's map was saved mid-episode
-    resumed = Trainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
+    resumed = DQNTrainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
     summary = resumed.train()
     assert torch.equal(resumed.buffer.storage[:3072]["observation"], straight.buffer.storage[:3072]["observation"])
     for key in ("success_rate", "mean_return", "position_error_rmse", "position_nees_mean", "nees_within_95_fraction"):

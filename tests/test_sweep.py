@@ -5,13 +5,15 @@ import json
 import pytest
 import yaml
 
-from tests.test_evaluate import run_cli
+from tests.helpers import run_cli
+
+pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
 TINY = [
     "train.total_frames=512",
     "train.init_random_frames=256",
-    "train.eval_every_frames=0",
-    "train.eval_episodes=4",
+    "train.validation_every_frames=0",
+    "train.validation_episodes=4",
     "train.checkpoint_every_frames=0",
     "train.progress_bar=false",
     "env.num_envs=4",

@@ -1,3 +1,4 @@
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data.postprocs import MultiStep
@@ -31,16 +32,17 @@ def test_n_step_transitions_before_a_terminal_step_are_terminal():
     torch.testing.assert_close(out["next", "reward"][0, 2, 0], torch.tensor(2 + 0.5 * 3 + 0.25 * 4))
 
 
+@pytest.mark.slow
 def test_the_belief_arm_trains_end_to_end_and_its_policy_loads_with_the_larger_state(tmp_path):
     import json
 
     from failsafe_nav import load_config, make_env
     from failsafe_nav.policy import load_policy
-    from failsafe_nav.training.trainer import Trainer
-    from tests.conftest import quiet_overrides
+    from failsafe_nav.training.trainer import DQNTrainer
+    from tests.helpers import quiet_overrides
 
     cfg = load_config(quiet_overrides(tmp_path, "arm=belief", "localiser=ekf_slam", "recorder=none"))
-    summary = Trainer(cfg, tmp_path).train()
+    summary = DQNTrainer(cfg, tmp_path).train()
     assert summary["train_frames"] == 2048 and summary["position_nees_mean"] > 0
     env = make_env(cfg, num_envs=3)
     assert env.observation_spec["observation"].shape == (3, 76)

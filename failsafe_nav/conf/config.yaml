@@ -33,7 +33,7 @@ hydra:
       Main keys (key=value, current values shown):
         seed=${seed}  device=${device}
         train.total_frames=${train.total_frames}  train.frames_per_batch=${train.frames_per_batch}
-        train.eval_every_frames=${train.eval_every_frames}  train.progress_bar=${train.progress_bar}
+        train.validation_every_frames=${train.validation_every_frames}  train.progress_bar=${train.progress_bar}
         env.num_envs=${env.num_envs}  env.max_steps=${env.max_steps}  env.sensor_range=${env.sensor_range} (m)
         env.observe_uncertainty=${env.observe_uncertainty}
         reward.goal_tolerance=${reward.goal_tolerance} (m)  reward.goal_confidence=${reward.goal_confidence}

@@ -13,7 +13,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from failsafe_nav.config import schema  # noqa: F401  (registers the schemas)
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.config.checks import ConfigError, check_renamed_keys
 from failsafe_nav.config.resolvers import register_resolvers
 from failsafe_nav.config.schema import register_schema
 from failsafe_nav.config.validate import validate
@@ -56,6 +56,7 @@ def load_config(
     """
     from hydra import compose, initialize_config_dir
 
+    check_renamed_keys(overrides)
     with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
         cfg = compose(config_name=config_name, overrides=[*overrides, *search_path_override(config_dirs)])
     return validate(cfg)

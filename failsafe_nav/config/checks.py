@@ -11,6 +11,22 @@ class ConfigError(ValueError):
     """A config value out of range; the message names the full key, the value and what is allowed."""
 
 
+# old key -> new key: an old name on the command line fails with the new one named
+RENAMED_KEYS = {
+    "train.eval_every_frames": "train.validation_every_frames",
+    "train.eval_episodes": "train.validation_episodes",
+    "train.eval_seed": "train.validation_seed",
+}
+
+
+def check_renamed_keys(overrides) -> None:
+    """Raise :class:`ConfigError` naming the new key for an override that uses a renamed one."""
+    for override in overrides:
+        key = override.lstrip("+~").split("=", 1)[0]
+        if key in RENAMED_KEYS:
+            raise ConfigError(f"{key} was renamed {RENAMED_KEYS[key]}: use {RENAMED_KEYS[key]}=...")
+
+
 def _check(test: Callable[[Any], bool], allowed: str) -> dict:
     return {"check": test, "allowed": allowed}
 

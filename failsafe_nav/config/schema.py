@@ -232,9 +232,9 @@ class TrainConfig:
     frames_per_batch: int = checked(256, at_least(1))
     init_random_frames: int = checked(10_000, at_least(0))
     updates_per_batch: int = checked(8, at_least(0))
-    eval_every_frames: int = checked(125_000, at_least(0))  # 0: only at the end
-    eval_episodes: int = checked(200, at_least(1))  # validation episodes
-    eval_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
+    validation_every_frames: int = checked(125_000, at_least(0))  # 0: only at the end
+    validation_episodes: int = checked(200, at_least(1))  # validation episodes
+    validation_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
     checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer, so resume loses nothing
@@ -249,7 +249,7 @@ class EvalConfig:
     """The held-out evaluation: at the end of training and in ``failsafe_nav.evaluate``."""
 
     episodes: int = checked(100, at_least(1))
-    seed: int = 54321  # held-out episodes, distinct from train.eval_seed
+    seed: int = 54321  # held-out episodes, distinct from train.validation_seed
     trace_episodes: int = checked(5, at_least(0))  # first episodes kept step by step (trajectories.npz)
     # extra localisers to evaluate the final policy under, name -> localiser config; fill it with
     # a defaults entry such as ``/localiser@eval.under.particle_filter: particle_filter``

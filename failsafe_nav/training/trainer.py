@@ -96,7 +96,7 @@ def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
     }
 
 
-class Trainer:
+class DQNTrainer:
     """Trains a DQN navigator for ``cfg`` and writes everything under ``output_dir``:
     ``logs/`` (TorchRL logger), ``checkpoints/latest.pt`` (the last state, to resume from),
     ``checkpoints/best.pt`` (the weights with the best validation success), ``config.yaml`` and
@@ -104,7 +104,7 @@ class Trainer:
     (``metrics.json``, ``episodes.csv``, ``trajectories.npz``, ``recordings/``), repeated under
     every localiser of ``eval.under`` in ``eval_under/<name>/``.
 
-    Validation episodes (``train.eval_seed``) pick the weights; ``metrics.json`` reports them on
+    Validation episodes (``train.validation_seed``) pick the weights; ``metrics.json`` reports them on
     held-out episodes (``eval.seed``), so the selection does not flatter the figures.
 
     ``latest.pt`` holds everything needed to continue exactly (``resume``): weights, target
@@ -122,7 +122,9 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.device = resolve_device(cfg.device)
         self.env = make_env(cfg, seed=cfg.seed, device=self.device)
-        self.eval_env = make_env(cfg, num_envs=cfg.train.eval_episodes, seed=cfg.train.eval_seed, device=self.device)
+        self.validation_env = make_env(
+            cfg, num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
+        )
         observation_size = self.env.observation_spec["observation"].shape[-1]
         self.agent = make_dqn(cfg.agent, observation_size, self.env.action_spec_unbatched, self.device)
         self.buffer = TensorDictReplayBuffer(
@@ -220,9 +222,11 @@ class Trainer:
             return {}
 
     def evaluate(self) -> dict[str, float]:
-        """Greedy evaluation on the validation episodes (``train.eval_seed``)."""
+        """Greedy evaluation on the validation episodes (``train.validation_seed``)."""
         self.agent.actor.eval()
-        summary, _ = evaluate_policy(self.eval_env, self.agent.actor, self.cfg.train.eval_seed, self.cfg.env.max_steps)
+        summary, _ = evaluate_policy(
+            self.validation_env, self.agent.actor, self.cfg.train.validation_seed, self.cfg.env.max_steps
+        )
         self.agent.actor.train()
         return summary
 
@@ -298,7 +302,7 @@ class Trainer:
         )
         if self._resume is not None:
             self._continue_collection(collector)
-        every_eval, every_checkpoint = cfg.eval_every_frames, cfg.checkpoint_every_frames
+        every_eval, every_checkpoint = cfg.validation_every_frames, cfg.checkpoint_every_frames
         next_eval = (self.frames // every_eval + 1) * every_eval if every_eval else None
         next_checkpoint = (self.frames // every_checkpoint + 1) * every_checkpoint if every_checkpoint else None
         bar = tqdm(

@@ -13,16 +13,16 @@ from failsafe_nav.localisation.base import position_std
 
 
 def bin_landmarks(
-    rng: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor, n_bins: int, sensor_range: float
+    ranges: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor, n_bins: int, sensor_range: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Nearest range (B, n_bins) in m (``sensor_range`` where a bin is empty) and landmark count
     (B, n_bins) per bearing bin. Bin ``k`` covers bearings [-pi + k w, -pi + (k + 1) w), w = 2 pi / n_bins."""
     width = 2 * math.pi / n_bins
     index = ((bearing + math.pi) / width).long().clamp(0, n_bins - 1)
-    far = torch.full((), sensor_range, dtype=rng.dtype, device=rng.device)
-    nearest = torch.full((rng.shape[0], n_bins), sensor_range, dtype=rng.dtype, device=rng.device)
-    nearest = nearest.scatter_reduce(1, index, torch.where(visible, rng.clamp_max(sensor_range), far), "amin")
-    counts = torch.zeros_like(nearest).scatter_add_(1, index, visible.to(rng.dtype))
+    far = torch.full((), sensor_range, dtype=ranges.dtype, device=ranges.device)
+    nearest = torch.full((ranges.shape[0], n_bins), sensor_range, dtype=ranges.dtype, device=ranges.device)
+    nearest = nearest.scatter_reduce(1, index, torch.where(visible, ranges.clamp_max(sensor_range), far), "amin")
+    counts = torch.zeros_like(nearest).scatter_add_(1, index, visible.to(ranges.dtype))
     return nearest, counts
 
 

@@ -26,7 +26,7 @@ recorder:
 
 train:
   total_frames: 400000
-  eval_every_frames: 100000
+  validation_every_frames: 100000
   checkpoint_every_frames: 100000
   progress_bar: false
 
