@@ -12,6 +12,7 @@ import json
 import math
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -229,14 +230,18 @@ def training_rate(frames: int) -> dict[str, float]:
         for _ in range(updates):
             trainer.agent.update(batch)
         update_ms = (time.perf_counter() - start) / updates * 1e3
+        folder = Path(tmp) / "checkpoints"
+        completed_mb = sum(p.stat().st_size for p in folder.glob("*.pt")) / 1e6  # latest.pt (no buffer) + best.pt
+        without_buffer = (folder / "latest.pt").stat().st_size
         start = time.perf_counter()
-        path = trainer.save()  # the full resumable checkpoint, replay buffer included
+        path = trainer.save()  # the full resumable checkpoint, replay buffer included, as while training
         save_s = time.perf_counter() - start
         checkpoint_mb = path.stat().st_size / 1e6
     return {
         "checkpoint_save_s": save_s,
         "checkpoint_mb": checkpoint_mb,
-        "checkpoint_bytes_per_buffered_frame": checkpoint_mb * 1e6 / len(trainer.buffer),
+        "checkpoint_bytes_per_buffered_frame": (checkpoint_mb * 1e6 - without_buffer) / len(trainer.buffer),
+        "completed_run_checkpoints_mb": completed_mb,
         "frames_per_s": summary["train_frames_per_s"],
         "wall_s_incl_final_eval": total,
         "update_ms": update_ms,

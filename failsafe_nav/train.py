@@ -74,6 +74,8 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
         check_writable(output_dir, "resume")
     else:
         state = existing_run(cfg, output_dir) if cfg.train.auto_resume else None
+    if state is not None:
+        print(f"continuing from frame {state['frames']} of {output_dir}", flush=True)
     try:
         summary = DQNTrainer(cfg, output_dir, resume=state).train()
     except TrainingInterrupted as stop:

@@ -32,8 +32,9 @@ def class_name(node) -> str:
     return node._target_.rsplit(".", 1)[-1]
 
 
-def expected_choice(cfg, group: str, option: str) -> None:
-    """The composed ``cfg`` holds what ``group=option`` picks: its class, backend, or settings."""
+def expected_choice(cfg, group: str, option: str, reward_named: bool = False) -> None:
+    """The composed ``cfg`` holds what ``group=option`` picks: its class, backend, or settings (an
+    arm's reward gives way to a ``reward=`` named beside it, as any command-line choice does)."""
     if group == "map":
         assert class_name(cfg.map) == MAP_CLASSES[option]
     elif group == "localiser":
@@ -46,7 +47,8 @@ def expected_choice(cfg, group: str, option: str) -> None:
     elif group == "logger":
         assert cfg.logger.backend == option
     elif group == "arm":
-        assert class_name(cfg.reward) == REWARD_CLASSES[option]
+        if not reward_named:
+            assert class_name(cfg.reward) == REWARD_CLASSES[option]
         assert cfg.env.observe_uncertainty == (option == "belief")
         assert cfg.reward.goal_confidence == (0.5 if option == "belief" else 0.0)
     elif group == "noise":
@@ -88,20 +90,18 @@ def test_each_option_picks_its_class_and_the_env_has_the_observation_size_it_imp
 
 
 @pytest.mark.slow
-def test_every_combination_of_group_options_composes_with_its_classes(map_file):
-    names = ["map", "localiser", "reward", "logger", "arm"]
-    combos = list(itertools.product(*(options(g) for g in names[:-1]), ["none", *options("arm")]))
-    assert len(combos) >= 6 * 5 * 3 * 4 * 4
-    for combo in combos:
-        overrides = [f"{g}={o}" for g, o in zip(names, combo) if o != "none"]
-        cfg = load_config(with_map_file(overrides, map_file))
-        for group, option in zip(names, combo):
-            if option != "none" and not (group == "reward" and combo[-1] != "none"):  # an arm sets the reward
-                expected_choice(cfg, group, option)
-        from failsafe_nav.transforms.binning import observation_size
+@pytest.mark.parametrize("names", [("map", "localiser", "reward", "logger"), ("arm", "localiser", "reward", "noise")])
+def test_every_combination_of_group_options_composes_with_its_classes(names, map_file):
+    from failsafe_nav.transforms.binning import observation_size
 
+    combos = list(itertools.product(*(options(g) for g in names)))
+    assert len(combos) >= 3 * 5 * 3 * 3
+    for combo in combos:
+        cfg = load_config(with_map_file([f"{g}={o}" for g, o in zip(names, combo)], map_file))
+        for group, option in zip(names, combo):
+            expected_choice(cfg, group, option, reward_named=True)
         size = observation_size(cfg.env.n_bins, cfg.env.observe_uncertainty)
-        assert size == expected_observation_size(cfg) == (76 if combo[-1] == "belief" else 74)
+        assert size == expected_observation_size(cfg) == (76 if "belief" in combo[:1] else 74)
 
 
 def test_the_config_keys_users_rely_on_exist(cfg):

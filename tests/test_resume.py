@@ -30,7 +30,7 @@ def stop_at(trainer: DQNTrainer, frames: int) -> None:
 
     def extend_then_maybe_stop(data):
         out = extend(data)
-        if trainer.frames >= frames and trainer._stop_signal is None:
+        if trainer.frames >= frames and not trainer.stop_requested:
             trainer.request_stop(signal.SIGTERM)
         return out
 
@@ -53,7 +53,7 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, unint
     with pytest.raises(TrainingInterrupted, match=f"SIGTERM at {interrupt_at} frames"):
         first.train()
     state = load_checkpoint(tmp_path)
-    assert state["frames"] == interrupt_at and len(state["resume"]["replay"]["data"]) == interrupt_at
+    assert state["frames"] == interrupt_at and len(state["resume"]["replay"]["data"]["transitions"]) == interrupt_at
 
     resumed = DQNTrainer(cfg, tmp_path, resume=state)
     summary = resumed.train()

@@ -237,7 +237,9 @@ class TrainConfig:
     validation_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
-    checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer, so resume loses nothing
+    checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer while training: resume loses nothing
+    # a finished run's latest.pt keeps it too (hundreds of MB; then training it longer stays exact)
+    keep_replay_buffer: bool = False
     auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True

@@ -11,6 +11,10 @@ from failsafe_nav.config.checks import ConfigError
 
 LATEST = "latest.pt"
 BEST = "best.pt"
+# what a checkpoint's layout is; resume reads this format only (2: packed replay buffer, writer
+# state through its state_dict, torchrl.modules.MLP parameter names for the dueling network)
+FORMAT_VERSION = 2
+FORMAT_KEY = "format_version"
 
 
 class CheckpointError(ConfigError):
@@ -28,7 +32,7 @@ def save_checkpoint(state: dict, run_dir: str | Path, name: str = LATEST) -> Pat
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / name
     partial = target.with_suffix(target.suffix + ".partial")
-    torch.save(state, partial)
+    torch.save({FORMAT_KEY: FORMAT_VERSION, **state}, partial)
     os.replace(partial, target)
     return target
 
@@ -48,4 +52,26 @@ def resolve_checkpoint(path: str | Path, prefer: str = LATEST) -> Path:
 
 
 def load_checkpoint(path: str | Path, device="cpu", prefer: str = LATEST) -> dict:
-    return torch.load(resolve_checkpoint(path, prefer), map_location=device, weights_only=False)
+    """The state saved in a checkpoint file (or a run dir's ``prefer`` one); an unreadable file (a
+    truncated copy, another kind of file) raises :class:`CheckpointError` naming it."""
+    file = resolve_checkpoint(path, prefer)
+    try:
+        state = torch.load(file, map_location=device, weights_only=False)
+    except Exception as err:  # noqa: BLE001  (torch.load fails in many ways on a damaged file)
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise CheckpointError(
+            f"checkpoint {file} is unreadable ({reason}): truncated or not a checkpoint; nothing was changed"
+        ) from None
+    if not isinstance(state, dict) or "config" not in state:
+        raise CheckpointError(f"checkpoint {file} is not a failsafe-nav checkpoint (no config in it)")
+    return state
+
+
+def check_format(state: dict, file: str | Path) -> None:
+    """Refuse to resume from a checkpoint of another layout (see :data:`FORMAT_VERSION`)."""
+    version = state.get(FORMAT_KEY, 1)
+    if version != FORMAT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {file} has format {version}; this failsafe-nav resumes format {FORMAT_VERSION} only "
+            "(written by another version): start a new run, or use the version that wrote it"
+        )

@@ -7,7 +7,14 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from failsafe_nav.training.checkpoint import LATEST, CheckpointError, checkpoint_dir, load_checkpoint
+from failsafe_nav.training.checkpoint import (
+    LATEST,
+    CheckpointError,
+    check_format,
+    checkpoint_dir,
+    load_checkpoint,
+    resolve_checkpoint,
+)
 
 # what may differ between a run and its continuation; everything else is the run's own config
 RESUMABLE_OVERRIDES = ("train.total_frames", "train.progress_bar")
@@ -17,8 +24,9 @@ def load_resumable(run_dir: str | Path, what: str) -> dict:
     """The full training state of ``run_dir``'s ``latest.pt`` (``what`` names it in errors)."""
     try:
         state = load_checkpoint(run_dir, "cpu", prefer=LATEST)
-    except (FileNotFoundError, RuntimeError, EOFError) as err:
+    except (FileNotFoundError, CheckpointError) as err:
         raise CheckpointError(f"{what}: {err}") from None
+    check_format(state, resolve_checkpoint(run_dir, LATEST))
     if "resume" not in state:
         raise CheckpointError(f"{what}: its latest.pt holds weights only, not a resumable training state")
     return state

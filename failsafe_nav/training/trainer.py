@@ -11,6 +11,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
+from torchrl.checkpoint import GlobalRNGState, StopOnSignal
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.postprocs import MultiStep
@@ -23,13 +24,12 @@ from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
+from failsafe_nav.training.memory import check_memory
 from failsafe_nav.training.snapshot import (
     env_state,
     load_env_state,
     load_replay_state,
-    load_rng_state,
     replay_state,
-    rng_state,
 )
 
 log = logging.getLogger(__name__)
@@ -114,6 +114,7 @@ class DQNTrainer:
     """
 
     def __init__(self, cfg: DictConfig, output_dir: str | Path, resume: dict | None = None):
+        check_memory(cfg)
         self.cfg = cfg
         self.output_dir = Path(output_dir)
         self.output_dir.mkdir(parents=True, exist_ok=True)
@@ -141,7 +142,8 @@ class DQNTrainer:
         self.losses: list[torch.Tensor] = []
         self.collector: Collector | None = None
         self._resume = resume
-        self._stop_signal: int | None = None
+        # SIGINT/SIGTERM: a checkpoint at the end of the batch, then stop; a second one stops at once
+        self.stop = StopOnSignal(on_request=self._log_stop_request)
         if resume is not None:
             self._load_counters(resume)
             if self.cfg.logger.backend == "csv":
@@ -158,7 +160,7 @@ class DQNTrainer:
         return {key: [] for key in ("return", "length", *OUTCOMES)}
 
     # -- checkpoints -----------------------------------------------------------------------
-    def checkpoint_state(self, full: bool = False) -> dict:
+    def checkpoint_state(self, full: bool = False, replay: bool = True) -> dict:
         state = {
             "config": OmegaConf.to_container(self.cfg, resolve=True),
             "actor": self.agent.actor.state_dict(),
@@ -175,18 +177,19 @@ class DQNTrainer:
                 "validated_at": self.validated_at,
                 "window": self.window,
                 "losses": self.losses,
-                "rng": rng_state(),
+                "rng": GlobalRNGState().state_dict(),
                 "env": env_state(self.env),
                 "carrier": carrier.clone()
                 if (carrier := getattr(self.collector, "_carrier", None)) is not None
                 else None,
-                "replay": replay_state(self.buffer) if self.cfg.train.checkpoint_replay_buffer else None,
+                "replay": replay_state(self.buffer) if replay and self.cfg.train.checkpoint_replay_buffer else None,
             }
         return state
 
-    def save(self) -> Path:
-        """Write the full resumable state to ``checkpoints/latest.pt`` (atomically)."""
-        return save_checkpoint(self.checkpoint_state(full=True), self.output_dir)
+    def save(self, replay: bool = True) -> Path:
+        """Write the full resumable state to ``checkpoints/latest.pt`` (atomically); ``replay=False``
+        leaves the replay buffer out (a resumed run then refills it)."""
+        return save_checkpoint(self.checkpoint_state(full=True, replay=replay), self.output_dir)
 
     def _load_counters(self, state: dict) -> None:
         self.agent.load_state_dict(state["agent"])
@@ -196,6 +199,11 @@ class DQNTrainer:
         self.validated_at, self.window, self.losses = extra["validated_at"], extra["window"], extra["losses"]
         if extra["replay"] is not None:
             load_replay_state(self.buffer, extra["replay"])
+        elif self.frames:
+            log.warning(
+                "the checkpoint holds no replay buffer (train.keep_replay_buffer / train.checkpoint_replay_buffer "
+                "were false): the continued run refills it, so it is not the run an uninterrupted one would be"
+            )
 
     def _continue_collection(self, collector: Collector) -> None:
         """Put the envs, the collector's current step and the RNGs where the checkpoint left them."""
@@ -203,23 +211,20 @@ class DQNTrainer:
         load_env_state(self.env, extra["env"])
         if extra["carrier"] is not None:
             collector._carrier = extra["carrier"].to(self.device)
-        load_rng_state(extra["rng"])
+        GlobalRNGState().load_state_dict(extra["rng"])
 
     # -- signals ---------------------------------------------------------------------------
-    def request_stop(self, signum: int = signal.SIGINT, frame=None) -> None:
-        """Stop after the current batch, with a checkpoint; a second request stops at once."""
-        if self._stop_signal is not None:
-            raise KeyboardInterrupt
-        self._stop_signal = signum
-        log.warning(
-            "%s received: writing a checkpoint after this batch (again to stop at once)", signal.Signals(signum).name
-        )
+    @staticmethod
+    def _log_stop_request(signal_name: str) -> None:
+        log.warning("%s received: writing a checkpoint after this batch (again to stop at once)", signal_name)
 
-    def _install_signal_handlers(self) -> dict:
-        try:
-            return {sig: signal.signal(sig, self.request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-        except ValueError:  # not the main thread: leave the handlers alone
-            return {}
+    def request_stop(self, signum: int = signal.SIGINT, frame=None) -> None:
+        """What a signal does (see :attr:`stop`): stop after the current batch, with a checkpoint."""
+        self.stop(signum, frame)
+
+    @property
+    def stop_requested(self) -> bool:
+        return self.stop.requested
 
     def evaluate(self) -> dict[str, float]:
         """Greedy evaluation on the validation episodes (``train.validation_seed``)."""
@@ -308,7 +313,7 @@ class DQNTrainer:
         bar = tqdm(
             total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True
         )
-        previous_handlers = self._install_signal_handlers()
+        self.stop.__enter__()  # installs the handlers (main thread only); left in the finally below
         started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
         scale = self.cfg.agent.reward_scale
         try:
@@ -351,13 +356,14 @@ class DQNTrainer:
                 if next_checkpoint is not None and self.frames >= next_checkpoint:
                     self.save()
                     next_checkpoint += every_checkpoint
-                if self._stop_signal is not None:
+                if self.stop.requested:
                     self.save()
-                    raise TrainingInterrupted(self._stop_signal, self.frames, self.output_dir)
-            self.save()  # before the collector shuts down: it holds the envs' current step
+                    raise TrainingInterrupted(signal.Signals[self.stop.signal_name], self.frames, self.output_dir)
+            # before the collector shuts down (it holds the envs' current step); a finished run keeps
+            # its replay buffer only with train.keep_replay_buffer (to train it longer, exactly)
+            self.save(replay=cfg.keep_replay_buffer or self.frames < total)
         finally:
-            for sig, handler in previous_handlers.items():
-                signal.signal(sig, handler)
+            self.stop.__exit__(None, None, None)
             bar.close()
             collector.shutdown()
         if self.validated_at != self.frames:

@@ -1,0 +1,94 @@
+"""A start-up estimate of the memory a configuration needs, so that one too large for this machine
+is refused in one line (naming the keys that drive it) instead of failing in torch's allocator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.transforms.binning import observation_size
+
+# the update's temporaries (resampling gathers, proposals, Joseph-form products) hold about this
+# many copies of the filter's state at once
+WORKING_COPIES = 3
+GB = 1e9
+
+
+@dataclass
+class MemoryPart:
+    what: str
+    bytes: float
+    keys: str  # the config keys that drive it
+
+
+def available_bytes() -> float | None:
+    """``MemAvailable`` of /proc/meminfo; None where the system does not say."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def landmark_slots(cfg: DictConfig) -> int:
+    """Landmark slots per env: the localiser's ``max_landmarks`` if set, else the map generator's."""
+    configured = int(cfg.localiser.get("max_landmarks", 0) or 0)
+    return configured or int(instantiate(cfg.map).max_landmarks)
+
+
+def estimate(cfg: DictConfig) -> list[MemoryPart]:
+    """The large allocations of a training run of ``cfg`` (bytes, an estimate)."""
+    obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
+    # observation and next observation (float32), action and steps_to_next_obs (int64), reward, flags
+    frame = 2 * 4 * obs + 8 + 8 + 4 + 2
+    parts = [MemoryPart("replay buffer", cfg.agent.buffer_size * frame, f"agent.buffer_size={cfg.agent.buffer_size}")]
+    envs = cfg.env.num_envs + max(cfg.train.validation_episodes, cfg.eval.episodes)
+    env_keys = (
+        f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
+        f"eval.episodes={cfg.eval.episodes}) = {envs} envs"
+    )
+    localiser = cfg.localiser
+    if "num_particles" in localiser:
+        slots = landmark_slots(cfg)
+        # per particle: landmark means and covariances (5 floats) and a seen flag per slot, pose, weight
+        particle = (slots + 1) * (5 * 4 + 1) + 4 * 4
+        parts.append(
+            MemoryPart(
+                "particle filter",
+                WORKING_COPIES * envs * localiser.num_particles * particle,
+                f"localiser.num_particles={localiser.num_particles} x {env_keys} x {slots} landmark slots",
+            )
+        )
+    elif str(localiser.get("_target_", "")).endswith("EKFSLAMLocaliser"):
+        slots = landmark_slots(cfg)
+        state = 3 + 2 * slots
+        width = 8 if localiser.get("dtype", "float64") == "float64" else 4
+        parts.append(
+            MemoryPart(
+                "EKF-SLAM", WORKING_COPIES * envs * state * state * width, f"{env_keys} x {slots} landmark slots"
+            )
+        )
+    return parts
+
+
+def check_memory(cfg: DictConfig, available: float | None = None) -> None:
+    """Refuse a configuration whose estimate exceeds the memory available (one line: the total,
+    each part with its keys, and what is available)."""
+    available = available_bytes() if available is None else available
+    if available is None:
+        return
+    parts = estimate(cfg)
+    total = sum(p.bytes for p in parts)
+    if total <= available:
+        return
+    detail = "; ".join(f"{p.what} {p.bytes / GB:.1f} GB ({p.keys})" for p in parts if p.bytes >= 0.01 * total)
+    raise ConfigError(
+        f"this configuration needs about {total / GB:.1f} GB of memory, more than the {available / GB:.1f} GB "
+        f"available: {detail}"
+    )

@@ -1,0 +1,98 @@
+"""Compact, exact checkpoints: the replay buffer packed without repeating observations, a finished
+run that keeps only megabytes, and damaged or foreign checkpoints refused in one line."""
+
+import io
+
+import pytest
+import torch
+
+from failsafe_nav import ConfigError, load_config
+from failsafe_nav.training.checkpoint import FORMAT_KEY, CheckpointError, load_checkpoint
+from failsafe_nav.training.memory import check_memory
+from failsafe_nav.training.resume import existing_run
+from failsafe_nav.training.snapshot import pack_transitions, replay_state, unpack_transitions
+from failsafe_nav.training.trainer import DQNTrainer
+from tests.helpers import quiet_overrides
+
+MAX_BYTES_PER_FRAME = 400
+MAX_COMPLETED_RUN_MB = 20
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A finished run with the default network (74-512-512-5) and 3-step returns."""
+    run_dir = tmp_path_factory.mktemp("run")
+    overrides = [o for o in quiet_overrides(run_dir, "recorder=none") if not o.startswith("agent.hidden_sizes")]
+    trainer = DQNTrainer(load_config(overrides), run_dir)
+    trainer.train()
+    return run_dir, trainer
+
+
+def test_packed_replay_buffer_round_trips_bit_for_bit_and_stays_under_400_bytes_per_frame(finished):
+    _, trainer = finished
+    data = trainer.buffer.storage[: len(trainer.buffer)]
+    ended = data.get(("next", "done")).squeeze(-1)
+    assert ended.any() and (data.get("steps_to_next_obs") < 3).any()  # episode ends and short n-step tails
+    packed = pack_transitions(data)
+    restored = unpack_transitions(packed)
+    for key in data.keys(include_nested=True, leaves_only=True):
+        assert torch.equal(restored.get(key), data.get(key)), key
+    next_observation = data.get(("next", "observation"))
+    # a terminal observation is no stored frame's observation: it is the one kind kept as a row
+    assert len(packed["next_observation_extra"]) <= trainer.episodes + trainer.cfg.env.num_envs
+    assert not torch.equal(next_observation[ended][0], data.get("observation")[ended][0])
+    buffer = io.BytesIO()
+    torch.save(replay_state(trainer.buffer), buffer)
+    per_frame = buffer.getbuffer().nbytes / len(trainer.buffer)
+    unpacked = io.BytesIO()
+    torch.save(data.clone(), unpacked)  # the layout before packing: every observation twice
+    assert per_frame <= MAX_BYTES_PER_FRAME < unpacked.getbuffer().nbytes / len(trainer.buffer)
+
+
+def test_a_finished_run_keeps_megabytes_unless_told_to_keep_its_buffer(finished, tmp_path):
+    run_dir, trainer = finished
+    folder = run_dir / "checkpoints"
+    assert sum(p.stat().st_size for p in folder.glob("*.pt")) <= MAX_COMPLETED_RUN_MB * 1e6
+    assert load_checkpoint(folder / "latest.pt")["resume"]["replay"] is None
+    assert trainer.save()  # while training, latest.pt holds the buffer
+    assert load_checkpoint(folder / "latest.pt")["resume"]["replay"]["data"] is not None
+    kept = DQNTrainer(
+        load_config(quiet_overrides(tmp_path, "recorder=none", "train.keep_replay_buffer=true")), tmp_path
+    )
+    kept.train()
+    replay = load_checkpoint(tmp_path / "checkpoints" / "latest.pt")["resume"]["replay"]
+    assert len(replay["data"]["transitions"]) == len(kept.buffer) == 2048
+
+
+def test_a_truncated_latest_pt_is_refused_and_left_as_it_is(finished, tmp_path):
+    run_dir, trainer = finished
+    latest = tmp_path / "checkpoints" / "latest.pt"
+    latest.parent.mkdir()
+    whole = (run_dir / "checkpoints" / "latest.pt").read_bytes()
+    latest.write_bytes(whole[: len(whole) // 2])
+    with pytest.raises(CheckpointError, match=r"output dir .*: checkpoint .*latest.pt is unreadable \(.*\): truncated"):
+        existing_run(trainer.cfg, tmp_path)
+    assert latest.read_bytes() == whole[: len(whole) // 2]  # nothing overwritten, no fresh start
+
+
+def test_a_checkpoint_of_another_format_is_refused_for_resume(finished, tmp_path):
+    run_dir, trainer = finished
+    state = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
+    state[FORMAT_KEY] = 1
+    (tmp_path / "checkpoints").mkdir()
+    torch.save(state, tmp_path / "checkpoints" / "latest.pt")
+    with pytest.raises(CheckpointError, match="has format 1; this failsafe-nav resumes format 2 only"):
+        existing_run(trainer.cfg, tmp_path)
+
+
+def test_a_configuration_too_large_for_memory_is_refused_naming_its_keys():
+    cfg = load_config(["localiser=particle_filter", "localiser.num_particles=2000000", "env.num_envs=8"])
+    with pytest.raises(
+        ConfigError,
+        match=r"needs about \d+\.\d GB of memory, more than the 24.0 GB available: "
+        r"particle filter .*localiser.num_particles=2000000 x env.num_envs=8",
+    ):
+        check_memory(cfg, available=24e9)
+    check_memory(load_config(["localiser=particle_filter"]), available=24e9)
+    with pytest.raises(ConfigError, match=r"replay buffer .* \(agent.buffer_size=100000000\)"):
+        check_memory(load_config(["agent.buffer_size=100000000"]), available=24e9)
