@@ -32,7 +32,17 @@ class LandmarkNavEnv(EnvBase):
     """
 
     # what a checkpoint copies to continue mid-episode (failsafe_nav.training.snapshot)
-    RUNTIME_STATE = ("pose", "goal", "landmarks", "landmark_mask", "bounds", "_pool", "_pool_next", "_last", "rng")
+    RUNTIME_STATE = (
+        "pose",
+        "goal",
+        "landmarks",
+        "landmark_mask",
+        "bounds",
+        "episode_pool",
+        "pool_cursor",
+        "last_observation",
+        "rng",
+    )
 
     def __init__(
         self,
@@ -66,8 +76,8 @@ class LandmarkNavEnv(EnvBase):
         self.endpoint_rules = endpoint_rules or EndpointRules(sensor_range=self.sensor_range)
         self.max_map_attempts = max_map_attempts
         self.episode_pool_size = int(episode_pool_size)
-        self._pool: dict[str, torch.Tensor] | None = None
-        self._pool_next = 0
+        self.episode_pool: dict[str, torch.Tensor] | None = None
+        self.pool_cursor = 0
         v = torch.tensor(list(linear_velocities), dtype=torch.float32)
         w = torch.tensor(list(angular_velocities), dtype=torch.float32)
         self.action_table = torch.cartesian_prod(v, w).to(self.device)  # (A, 2): index = i_v * len(w) + i_w
@@ -80,7 +90,7 @@ class LandmarkNavEnv(EnvBase):
         self.landmarks = torch.zeros(b, slots, 2, **zeros)
         self.landmark_mask = torch.zeros(b, slots, dtype=torch.bool, **zeros)
         self.bounds = torch.zeros(b, 4, **zeros)
-        self._last = None
+        self.last_observation = None
         self.rng = torch.Generator(device=self.device)
         self._make_specs()
         self.set_seed(0 if seed is None else seed)
@@ -113,7 +123,7 @@ class LandmarkNavEnv(EnvBase):
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng.manual_seed(int(seed) if seed is not None else 0)
-        self._pool, self._pool_next = None, 0
+        self.episode_pool, self.pool_cursor = None, 0
 
     def _observation(self, rows: torch.Tensor | slice, odometry: torch.Tensor) -> dict:
         """Observation of ``rows`` after a move; ``collision`` from the same (true) ranges."""
@@ -171,34 +181,34 @@ class LandmarkNavEnv(EnvBase):
         """
         taken = 0
         while taken < len(rows):
-            if self._pool is None or self._pool_next >= len(self._pool["pose"]):
-                self._pool, self._pool_next = self._generate_episodes(max(self.episode_pool_size, 1)), 0
-            count = min(len(rows) - taken, len(self._pool["pose"]) - self._pool_next)
+            if self.episode_pool is None or self.pool_cursor >= len(self.episode_pool["pose"]):
+                self.episode_pool, self.pool_cursor = self._generate_episodes(max(self.episode_pool_size, 1)), 0
+            count = min(len(rows) - taken, len(self.episode_pool["pose"]) - self.pool_cursor)
             target = rows[taken : taken + count]
-            source = slice(self._pool_next, self._pool_next + count)
-            for key, value in self._pool.items():
+            source = slice(self.pool_cursor, self.pool_cursor + count)
+            for key, value in self.episode_pool.items():
                 getattr(self, key)[target] = value[source]
-            self._pool_next += count
+            self.pool_cursor += count
             taken += count
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)
-        if reset is None or self._last is None:
+        if reset is None or self.last_observation is None:
             rows = torch.arange(self.num_envs, device=self.device)
         else:
             rows = reset.reshape(self.num_envs).nonzero().squeeze(-1)
         self._new_episodes(rows)
         n = len(rows)
         fresh = self._observation(rows, torch.zeros(n, 2, device=self.device))
-        if self._last is None:
-            self._last = TensorDict(fresh, batch_size=[self.num_envs], device=self.device)
+        if self.last_observation is None:
+            self.last_observation = TensorDict(fresh, batch_size=[self.num_envs], device=self.device)
         else:
             # A copy, not an in-place write: the previous step's output shares these tensors,
             # and its terminal rows must keep their values.
-            last = self._last.clone()
+            last = self.last_observation.clone()
             last[rows] = TensorDict(fresh, batch_size=[n], device=self.device)
-            self._last = last
-        out = self._last.clone(recurse=False)
+            self.last_observation = last
+        out = self.last_observation.clone(recurse=False)
         out.set("done", torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device))
         out.set("terminated", torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device))
         return out
@@ -208,8 +218,10 @@ class LandmarkNavEnv(EnvBase):
         noise = torch.randn(self.num_envs, 2, generator=self.rng, device=self.device)
         executed = command + noise * torch.tensor([self.v_std, self.w_std], device=self.device)
         self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], self.dt)
-        self._last = TensorDict(self._observation(slice(None), command), batch_size=[self.num_envs], device=self.device)
-        out = self._last.clone(recurse=False)
+        self.last_observation = TensorDict(
+            self._observation(slice(None), command), batch_size=[self.num_envs], device=self.device
+        )
+        out = self.last_observation.clone(recurse=False)
         collision = out.get("collision")
         out.set("reward", torch.zeros(self.num_envs, 1, device=self.device))
         out.set("done", collision.clone())

@@ -206,7 +206,12 @@ class DQNTrainer:
             )
 
     def _continue_collection(self, collector: Collector) -> None:
-        """Put the envs, the collector's current step and the RNGs where the checkpoint left them."""
+        """Put the envs, the collector's current step and the RNGs where the checkpoint left them.
+
+        TorchRL's Collector keeps the step it continues from in ``_carrier`` and offers no public
+        way to read or set it (its ``state_dict`` holds the env and policy, not the step); without it
+        a resumed run would reset every env and differ from an uninterrupted one.
+        """
         extra = self._resume["resume"]
         load_env_state(self.env, extra["env"])
         if extra["carrier"] is not None:
