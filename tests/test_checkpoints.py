@@ -49,6 +49,7 @@ def test_packed_replay_buffer_round_trips_bit_for_bit_and_stays_under_400_bytes_
     assert per_frame <= MAX_BYTES_PER_FRAME < unpacked.getbuffer().nbytes / len(trainer.buffer)
 
 
+@pytest.mark.slow
 def test_a_finished_run_keeps_megabytes_unless_told_to_keep_its_buffer(finished, tmp_path):
     run_dir, trainer = finished
     folder = run_dir / "checkpoints"
