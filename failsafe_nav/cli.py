@@ -83,13 +83,16 @@ def hydra_task(task):
 
 
 def remove_unused_run_dir(output_dir: str | Path) -> None:
-    """Delete a single run's dir (and its emptied parents under ``outputs/``) when it holds only what
-    Hydra wrote before the run failed (``.hydra/``, the log), so failed runs leave no husks."""
-    folder = Path(output_dir)
+    """Delete a single run's dir (and the parents it leaves empty, below the working directory) when
+    it holds only what Hydra wrote before the run failed (``.hydra/``, the log): no husks."""
+    folder = Path(output_dir).absolute()
     if not folder.is_dir() or any(p.name != ".hydra" and p.suffix != ".log" for p in folder.iterdir()):
         return
     shutil.rmtree(folder, ignore_errors=True)
+    cwd = Path.cwd()
     for parent in folder.parents:
+        if cwd not in parent.parents:  # never the working directory or anything above it
+            break
         try:
             parent.rmdir()  # only when empty
         except OSError:
