@@ -63,6 +63,9 @@ USER_PACKAGE = {
         path: pkg://deepstop_nav/ring.yaml
     """,
     "deepstop_nav/ring.yaml": "landmarks: [[0, 0], [4, 0], [8, 0], [8, 4], [8, 8], [4, 8], [0, 8], [0, 4]]\n",
+    # the same option shipped inside the user's package, for hydra.searchpath=[pkg://deepstop_nav.conf]
+    "deepstop_nav/conf/__init__.py": "",
+    "deepstop_nav/conf/reward/deepstop.yaml": "_target_: deepstop_nav.DeepStopReward\nstop_tolerance: 0.2\n",
 }
 
 
@@ -97,6 +100,8 @@ def test_a_users_classes_with_arguments_of_their_own_compose_and_keep_the_range_
     # the same options through Hydra's own search-path key
     cfg = load_config(["reward=deepstop", f"hydra.searchpath=[file://{conf}]"])
     assert cfg.reward.stop_tolerance == 0.3
+    cfg = load_config(["reward=deepstop"], config_dirs=["pkg://deepstop_nav.conf"])
+    assert (cfg.reward.stop_tolerance, cfg.reward.goal_tolerance) == (0.2, 0.5)
 
 
 def test_a_user_reward_must_derive_from_the_projects_and_a_missing_class_is_named(user_package, tmp_path):
