@@ -25,7 +25,12 @@ MAP_CLASSES = {
     "mixed": "MixedMap",
     "file": "FileMap",
 }
-REWARD_CLASSES = {"failsafe": "FailsafeReward", "baseline": "FailsafeReward", "belief": "BeliefReward"}
+REWARD_CLASSES = {
+    "failsafe": "FailsafeReward",
+    "baseline": "FailsafeReward",
+    "belief": "BeliefReward",
+    "belief_stop": "BeliefReward",
+}
 
 
 def class_name(node) -> str:
@@ -47,10 +52,14 @@ def expected_choice(cfg, group: str, option: str, reward_named: bool = False) ->
     elif group == "logger":
         assert cfg.logger.backend == option
     elif group == "arm":
+        belief = option.startswith("belief")
         if not reward_named:
             assert class_name(cfg.reward) == REWARD_CLASSES[option]
-        assert cfg.env.observe_uncertainty == (option == "belief")
-        assert cfg.reward.goal_confidence == (0.5 if option == "belief" else 0.0)
+            assert cfg.reward.penalise_lost == cfg.reward.terminate_on_lost == (option in ("failsafe", "belief"))
+        assert cfg.env.observe_uncertainty == belief
+        assert cfg.reward.goal_confidence == (0.5 if belief else 0.0)
+        if option == "belief_stop":  # set in the arm's body: it holds whatever reward is named
+            assert not cfg.reward.terminate_on_lost and not cfg.reward.penalise_lost
     elif group == "noise":
         scale = {"default": 1, "x3": 3, "x7": 7}[option]
         assert cfg.env.motion_noise.v_std == pytest.approx(0.05 * scale)
@@ -101,7 +110,7 @@ def test_every_combination_of_group_options_composes_with_its_classes(names, map
         for group, option in zip(names, combo):
             expected_choice(cfg, group, option, reward_named=True)
         size = observation_size(cfg.env.n_bins, cfg.env.observe_uncertainty)
-        assert size == expected_observation_size(cfg) == (76 if "belief" in combo[:1] else 74)
+        assert size == expected_observation_size(cfg) == (76 if combo[0].startswith("belief") else 74)
 
 
 def test_the_config_keys_users_rely_on_exist(cfg):
