@@ -8,6 +8,7 @@ binning), training against the bare cost of its gradient updates.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import tempfile
@@ -204,6 +205,7 @@ def localiser_figures(quick: bool, batches=(32, 256), thread_counts=(1, 2)) -> d
 
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
+    from failsafe_nav.training.snapshot import replay_state
     from failsafe_nav.training.trainer import DQNTrainer
 
     cfg = load_config(
@@ -232,7 +234,8 @@ def training_rate(frames: int) -> dict[str, float]:
         update_ms = (time.perf_counter() - start) / updates * 1e3
         folder = Path(tmp) / "checkpoints"
         completed_mb = sum(p.stat().st_size for p in folder.glob("*.pt")) / 1e6  # latest.pt (no buffer) + best.pt
-        without_buffer = (folder / "latest.pt").stat().st_size
+        packed = io.BytesIO()
+        torch.save(replay_state(trainer.buffer), packed)  # the buffer as latest.pt holds it while training
         start = time.perf_counter()
         path = trainer.save()  # the full resumable checkpoint, replay buffer included, as while training
         save_s = time.perf_counter() - start
@@ -240,7 +243,7 @@ def training_rate(frames: int) -> dict[str, float]:
     return {
         "checkpoint_save_s": save_s,
         "checkpoint_mb": checkpoint_mb,
-        "checkpoint_bytes_per_buffered_frame": (checkpoint_mb * 1e6 - without_buffer) / len(trainer.buffer),
+        "checkpoint_bytes_per_buffered_frame": packed.getbuffer().nbytes / len(trainer.buffer),
         "completed_run_checkpoints_mb": completed_mb,
         "frames_per_s": summary["train_frames_per_s"],
         "wall_s_incl_final_eval": total,
