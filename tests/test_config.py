@@ -48,7 +48,8 @@ def expected_choice(cfg, group: str, option: str, reward_named: bool = False) ->
             assert cfg.localiser.proposal == ("fastslam1" if option.endswith("_paper") else "fastslam2")
     elif group == "reward":
         assert class_name(cfg.reward) == REWARD_CLASSES[option]
-        assert cfg.reward.penalise_lost == (option != "baseline")
+        if cfg.reward.terminate_on_lost or option == "baseline":  # arm=belief_stop switches the lost case off
+            assert cfg.reward.penalise_lost == (option != "baseline")
     elif group == "logger":
         assert cfg.logger.backend == option
     elif group == "arm":
