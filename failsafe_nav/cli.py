@@ -195,5 +195,6 @@ def help_groups() -> str:
                 yield group
             yield from groups(group)
 
-    width = max((len(g) for g in groups()), default=0)
-    return "\n".join(f"  {g.ljust(width)}  {', '.join(sorted(loader.get_group_options(g)))}" for g in groups())
+    listed = list(groups())
+    width = max((len(g) for g in listed), default=0)
+    return "\n".join(f"  {g.ljust(width)}  {', '.join(sorted(loader.get_group_options(g)))}" for g in listed)

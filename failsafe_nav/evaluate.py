@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 
 from failsafe_nav.cli import hydra_main, written_outputs
 from failsafe_nav.config import validate
-from failsafe_nav.evaluation import format_nees
+from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
@@ -97,10 +97,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     summary = evaluate_to_dir(
         cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint), "training_overrides": inherited}
     )
-    rates = "  ".join(
-        f"{key.removesuffix('_rate')} {summary[key]:.1%}"
-        for key in ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate")
-    )
+    rates = format_rates(summary)
     print(
         f"{summary['episodes']} episodes: {rates}\n"
         f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "

@@ -12,15 +12,12 @@ import csv
 import sys
 from pathlib import Path
 
+from failsafe_nav.evaluation import OUTCOME_RATES
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
 
 EXIT_INCOMPLETE = 1
 PERCENT = {
-    "success_rate",
-    "collision_rate",
-    "lost_rate",
-    "false_goal_rate",
-    "timeout_rate",
+    *OUTCOME_RATES,
     "lost_step_fraction",
     "spl",
     "nees_within_95_fraction",

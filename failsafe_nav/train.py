@@ -16,14 +16,11 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from failsafe_nav.cli import check_writable, hydra_main, written_outputs
-from failsafe_nav.evaluation import format_nees
+from failsafe_nav.evaluation import format_nees, format_rates
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
-    rates = "  ".join(
-        f"{k.removesuffix('_rate')} {summary[k]:.1%}"
-        for k in ("success_rate", "collision_rate", "lost_rate", "false_goal_rate", "timeout_rate")
-    )
+    rates = format_rates(summary)
     lines = [
         f"evaluation over {summary['episodes']} held-out seeded episodes (weights of frame "
         f"{summary['selected_frames']}, validation success {summary['validation_success_rate']:.1%}): {rates}",

@@ -10,16 +10,13 @@ from pathlib import Path
 
 import yaml
 
+from failsafe_nav.evaluation.episodes import OUTCOME_RATES
 from failsafe_nav.evaluation.held_out import METRICS, UNDER
 
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
 REPORTED = (
-    "success_rate",
-    "collision_rate",
-    "lost_rate",
-    "false_goal_rate",
-    "timeout_rate",
+    *OUTCOME_RATES,
     "lost_step_fraction",
     "position_error_rmse",
     "position_error_max",

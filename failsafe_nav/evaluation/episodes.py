@@ -13,6 +13,7 @@ from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
 
 OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout")
+OUTCOME_RATES = tuple(f"{outcome}_rate" for outcome in OUTCOMES)  # the summary keys of their shares
 CHI2_2DOF_95 = 5.991  # 95% point of chi-square with 2 dof: an honest filter's NEES stays below it 95% of the time
 SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
 
@@ -26,6 +27,11 @@ def position_nees(estimate: torch.Tensor, truth: torch.Tensor, covariance: torch
     det = a * c - b * b
     nees = (c * e1 * e1 - 2 * b * e1 * e2 + a * e2 * e2) / det
     return torch.where(det > SINGULAR_DETERMINANT, nees, torch.nan).float()
+
+
+def format_rates(summary: dict) -> str:
+    """The share of each outcome in words: ``success 80.0%  collision 5.0%  ...``."""
+    return "  ".join(f"{outcome} {summary[f'{outcome}_rate']:.1%}" for outcome in OUTCOMES)
 
 
 def format_nees(summary: dict) -> str:

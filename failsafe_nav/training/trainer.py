@@ -318,59 +318,58 @@ class DQNTrainer:
         bar = tqdm(
             total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True
         )
-        self.stop.__enter__()  # installs the handlers (main thread only); left in the finally below
         started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
         scale = self.cfg.agent.reward_scale
-        try:
-            for data in collector if self.frames < total else ():
-                self.frames += data.numel()
-                self.batches += 1
-                stats = episode_stats(data.reshape(-1))
-                self.episodes += len(stats["return"])
-                for key, value in stats.items():
-                    self.window[key].append(value)
-                if self.multi_step is not None:
-                    # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
-                    data = n_step_transitions(data, self.multi_step)
-                data = data.reshape(-1)
-                check_transitions(data)
-                self.buffer.extend(data.select(*self.replay_keys))
-                self.agent.exploration.step(data.numel())
-                if self.frames >= cfg.init_random_frames:
-                    for _ in range(cfg.updates_per_batch):
-                        sample = self.buffer.sample()
-                        sample.set(("next", "reward"), sample.get(("next", "reward")) * scale)
-                        self.losses.append(self.agent.update(sample)["loss"])
-                        self.updates += 1
-                bar.update(data.numel())
-                if self.batches % cfg.log_every_batches == 0:
-                    now = time.perf_counter()
-                    scalars = self._log(self.window, self.losses, (self.frames - last_frames) / (now - last_log))
-                    last_log, last_frames = now, self.frames
-                    if "success_rate" in scalars:
-                        bar.set_postfix(
-                            success=f"{scalars['success_rate']:.2f}",
-                            ret=f"{scalars['episode_return']:.0f}",
-                            eps=f"{scalars['epsilon']:.2f}",
-                        )
-                    self.window, self.losses = self._empty_window(), []
-                if next_eval is not None and self.frames >= next_eval:
-                    self.validate()
-                    next_eval += every_eval
-                self.elapsed = time.perf_counter() - started
-                if next_checkpoint is not None and self.frames >= next_checkpoint:
-                    self.save()
-                    next_checkpoint += every_checkpoint
-                if self.stop.requested:
-                    self.save()
-                    raise TrainingInterrupted(signal.Signals[self.stop.signal_name], self.frames, self.output_dir)
-            # before the collector shuts down (it holds the envs' current step); a finished run keeps
-            # its replay buffer only with train.keep_replay_buffer (to train it longer, exactly)
-            self.save(replay=cfg.keep_replay_buffer or self.frames < total)
-        finally:
-            self.stop.__exit__(None, None, None)
-            bar.close()
-            collector.shutdown()
+        with self.stop:  # SIGINT/SIGTERM handlers (main thread only) while collecting
+            try:
+                for data in collector if self.frames < total else ():
+                    self.frames += data.numel()
+                    self.batches += 1
+                    stats = episode_stats(data.reshape(-1))
+                    self.episodes += len(stats["return"])
+                    for key, value in stats.items():
+                        self.window[key].append(value)
+                    if self.multi_step is not None:
+                        # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
+                        data = n_step_transitions(data, self.multi_step)
+                    data = data.reshape(-1)
+                    check_transitions(data)
+                    self.buffer.extend(data.select(*self.replay_keys))
+                    self.agent.exploration.step(data.numel())
+                    if self.frames >= cfg.init_random_frames:
+                        for _ in range(cfg.updates_per_batch):
+                            sample = self.buffer.sample()
+                            sample.set(("next", "reward"), sample.get(("next", "reward")) * scale)
+                            self.losses.append(self.agent.update(sample)["loss"])
+                            self.updates += 1
+                    bar.update(data.numel())
+                    if self.batches % cfg.log_every_batches == 0:
+                        now = time.perf_counter()
+                        scalars = self._log(self.window, self.losses, (self.frames - last_frames) / (now - last_log))
+                        last_log, last_frames = now, self.frames
+                        if "success_rate" in scalars:
+                            bar.set_postfix(
+                                success=f"{scalars['success_rate']:.2f}",
+                                ret=f"{scalars['episode_return']:.0f}",
+                                eps=f"{scalars['epsilon']:.2f}",
+                            )
+                        self.window, self.losses = self._empty_window(), []
+                    if next_eval is not None and self.frames >= next_eval:
+                        self.validate()
+                        next_eval += every_eval
+                    self.elapsed = time.perf_counter() - started
+                    if next_checkpoint is not None and self.frames >= next_checkpoint:
+                        self.save()
+                        next_checkpoint += every_checkpoint
+                    if self.stop.requested:
+                        self.save()
+                        raise TrainingInterrupted(signal.Signals[self.stop.signal_name], self.frames, self.output_dir)
+                # before the collector shuts down (it holds the envs' current step); a finished run keeps
+                # its replay buffer only with train.keep_replay_buffer (to train it longer, exactly)
+                self.save(replay=cfg.keep_replay_buffer or self.frames < total)
+            finally:
+                bar.close()
+                collector.shutdown()
         if self.validated_at != self.frames:
             self.validate()
         if cfg.keep_best:
