@@ -121,3 +121,29 @@ def test_evaluate_takes_over_the_training_runs_overrides(trained_run, tmp_path):
         assert metrics["mean_length"] <= 40
     finally:
         (run_dir / ".hydra" / "overrides.yaml").unlink()
+
+
+def test_plots_and_recordings_name_the_outcome_classify_gives():
+    """A believed arrival with the lost flag set under a reward whose lost case is off: the
+    trajectory plot's title and the recording's last event say false goal, as the tables do."""
+    import numpy as np
+
+    from failsafe_nav.evaluation.plots import episode_outcome
+    from failsafe_nav.recording.rerun_recorder import events
+    from failsafe_nav.transforms import TERMINATION_CAUSES
+
+    goal = TERMINATION_CAUSES.index("goal_believed")
+    episode = {
+        "lost": np.array([False, True, True]),
+        "collision": np.zeros(3, dtype=bool),
+        "reached_goal": np.array([False, False, True]),
+        "success": np.zeros(3, dtype=bool),
+        "terminated": np.array([False, False, True]),
+        "termination": np.array([0, 0, goal]),
+    }
+    assert episode_outcome(episode) == "false goal"
+    last = "episode over after 2 steps: failure (false_goal), ended by goal_believed"
+    assert events(episode, "false_goal")[-1][2] == last
+    episode["success"][-1] = True
+    assert episode_outcome(episode) == "success"
+    assert episode_outcome({k: v for k, v in episode.items() if k != "termination"}).startswith("unknown")

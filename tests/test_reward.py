@@ -182,3 +182,70 @@ def test_goal_confidence_in_the_reward_and_its_reduction_to_the_papers_test():
 def test_bad_goal_confidence_fails(kwargs, match):
     with pytest.raises(ValueError, match=match):
         FailsafeReward(**kwargs)
+
+
+def _cause_names(out):
+    from failsafe_nav.transforms import TERMINATION_CAUSES
+
+    return [TERMINATION_CAUSES[i] for i in out["termination"][:, 0].tolist()]
+
+
+def test_termination_cause_follows_the_case_order_of_every_reward():
+    from failsafe_nav.transforms import BeliefReward
+
+    # rows: lost+collision+goal, collision+goal, goal, progress, lost only, lost+goal
+    visible, collision = [1, 3, 3, 3, 1, 1], [True, True, False, False, False, False]
+    previous, distance = [0.6, 0.6, 0.6, 5.0, 5.0, 0.6], [0.3, 0.3, 0.3, 4.8, 4.8, 0.3]
+    paper = _step(FailsafeReward(), visible, collision, previous, distance, distance)
+    assert _cause_names(paper) == ["lost", "collision", "goal_believed", "running", "lost", "lost"]
+    baseline_reward = FailsafeReward(penalise_lost=False, terminate_on_lost=False)
+    baseline = _step(baseline_reward, visible, collision, previous, distance, distance)
+    assert _cause_names(baseline) == ["collision", "collision", "goal_believed", "running", "running", "goal_believed"]
+    penalised_only = _step(FailsafeReward(terminate_on_lost=False), visible, collision, previous, distance, distance)
+    assert _cause_names(penalised_only) == _cause_names(baseline)
+    belief = _belief_step(
+        BeliefReward(max_position_std=0.3),
+        sigma_before=[0.1] * 4,
+        sigma_after=[0.35, 0.1, 0.1, 0.35],
+        distance=[0.3, 0.3, 4.0, 4.0],
+        collision=[True, True, False, False],
+    )
+    assert _cause_names(belief) == ["lost", "collision", "running", "lost"]
+
+
+def test_truncation_is_a_cause_of_its_own():
+    reward = FailsafeReward()
+    b = 2
+    now = TensorDict({"goal_distance": torch.tensor([[5.0], [5.0]])}, [b])
+    nxt = TensorDict(
+        {
+            "landmark_visible": torch.ones(b, 4, dtype=torch.bool),
+            "collision": torch.zeros(b, 1, dtype=torch.bool),
+            "goal_distance": torch.tensor([[4.8], [0.2]]),
+            "pose": torch.zeros(b, 3),
+            "goal": torch.tensor([[4.8, 0.0], [0.2, 0.0]]),
+            "terminated": torch.zeros(b, 1, dtype=torch.bool),
+            "done": torch.ones(b, 1, dtype=torch.bool),  # the StepCounter truncated both
+        },
+        [b],
+    )
+    out = reward._step(now, nxt)
+    assert _cause_names(out) == ["truncated", "goal_believed"]
+
+
+def test_believed_arrival_while_lost_is_a_false_goal_where_lost_is_not_terminal():
+    """The miscount of issue 16: under belief_stop (lost off) an arrival with the lost flag set
+    was counted lost. It is a false goal when truly away, a success when truly there."""
+    from failsafe_nav.evaluation import OUTCOMES, classify
+    from failsafe_nav.transforms import BeliefReward
+
+    belief_stop = BeliefReward(max_position_std=0.3, goal_confidence=0.5, terminate_on_lost=False, penalise_lost=False)
+    # largest std 0.1 m < 0.3 m would not be lost; use a wide belief and a small believed distance
+    out = _belief_step(belief_stop, [0.35, 0.35], [0.35, 0.35], distance=[0.0, 0.0], true_gap=[2.0, 0.1])
+    # 0.5 - 1.177 * 0.35 = 0.088 m: believed at 0.0 m is sure enough, and the belief is "lost" wide
+    assert out["lost"][:, 0].tolist() == [True, True] and out["reached_goal"][:, 0].tolist() == [True, True]
+    assert _cause_names(out) == ["goal_believed", "goal_believed"]
+    assert [OUTCOMES[i] for i in classify(out).tolist()] == ["false_goal", "success"]
+    # the same step under the paper's terminal lost case is lost
+    paper = _belief_step(BeliefReward(max_position_std=0.3, goal_confidence=0.5), [0.35], [0.35], [0.0], true_gap=[2.0])
+    assert [OUTCOMES[i] for i in classify(paper).tolist()] == ["lost"]

@@ -11,6 +11,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
+from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 
 OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout")
 OUTCOME_RATES = tuple(f"{outcome}_rate" for outcome in OUTCOMES)  # the summary keys of their shares
@@ -60,20 +61,33 @@ def nees_statistics(nees: torch.Tensor) -> dict[str, float | None]:
     }
 
 
-def classify(final: TensorDictBase) -> torch.Tensor:
-    """Outcome index into :data:`OUTCOMES` (B,) from the flags of each episode's last step.
+# the outcome of an episode that did not truly reach the goal, by its termination cause
+OUTCOME_OF_CAUSE = {
+    "running": "timeout",
+    "goal_believed": "false_goal",
+    "collision": "collision",
+    "lost": "lost",
+    "truncated": "timeout",
+}
 
-    success: truly at the goal. collision: hit a landmark or left the bounds. lost: ended by too
-    few landmarks in view. false_goal: believed it arrived, truly did not. timeout: ran out of steps.
+
+def outcome_of(success: torch.Tensor, termination: torch.Tensor) -> torch.Tensor:
+    """Outcome index into :data:`OUTCOMES` (same shape) of episodes that ended truly at the goal
+    (``success``, bool) or else for the reason ``termination`` (index into TERMINATION_CAUSES)."""
+    table = torch.tensor(
+        [OUTCOMES.index(OUTCOME_OF_CAUSE[cause]) for cause in TERMINATION_CAUSES], device=termination.device
+    )
+    return torch.where(success, OUTCOMES.index("success"), table[termination])
+
+
+def classify(final: TensorDictBase) -> torch.Tensor:
+    """Outcome index into :data:`OUTCOMES` (B,) of each episode's last step, from ``success`` and
+    the reward's ``termination`` cause.
+
+    success: truly at the goal. collision: hit a landmark or left the bounds. lost: ended by the
+    reward's lost case. false_goal: believed it arrived, truly did not. timeout: ran out of steps.
     """
-    success = final["success"].squeeze(-1)
-    collision = final["collision"].squeeze(-1)
-    lost = (final["lost"] & final["terminated"]).squeeze(-1)
-    believed = final["reached_goal"].squeeze(-1)
-    outcome = torch.full_like(success, OUTCOMES.index("timeout"), dtype=torch.long)
-    for name, flag in reversed(list(zip(OUTCOMES[:4], (success, collision, lost, believed)))):
-        outcome = torch.where(flag, OUTCOMES.index(name), outcome)
-    return outcome
+    return outcome_of(final["success"].squeeze(-1), final["termination"].squeeze(-1))
 
 
 @torch.no_grad()

@@ -10,8 +10,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run, arm_labels  # noqa: E402
+from failsafe_nav.evaluation.episodes import OUTCOMES, outcome_of  # noqa: E402
 from failsafe_nav.evaluation.held_out import TRAJECTORIES, UNDER  # noqa: E402
 from failsafe_nav.evaluation.trace import load_trace_episode  # noqa: E402
 
@@ -70,16 +72,12 @@ def trace_file(run: Run, evaluation: str) -> Path:
 
 
 def episode_outcome(data: dict[str, np.ndarray]) -> str:
-    """How a traced episode ended, in the words of OUTCOMES (lost: the last step had too few
-    landmarks in view; false goal: believed at the goal, truly not)."""
-    for flag, name in (("success", "success"), ("collision", "collision"), ("reached_goal", "false goal")):
-        if flag in data and data[flag][-1]:
-            return name
-    if data["lost"][-1]:
-        if "terminated" not in data:  # traces written before terminated was recorded
-            return "lost or timeout"
-        return "lost" if data["terminated"][-1] else "timeout"
-    return "timeout"
+    """How a traced episode ended, in the words of OUTCOMES, from its last step's ``success`` and
+    ``termination`` cause (the rule :func:`~failsafe_nav.evaluation.episodes.classify` applies)."""
+    if "termination" not in data:  # traces written before the reward recorded why episodes ended
+        return "unknown (trace without termination causes)"
+    index = outcome_of(torch.as_tensor(data["success"][-1]), torch.as_tensor(data["termination"][-1]))
+    return OUTCOMES[int(index)].replace("_", " ")
 
 
 def plot_trajectories(

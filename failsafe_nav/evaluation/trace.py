@@ -12,7 +12,7 @@ from torchrl.envs import TransformedEnv
 from failsafe_nav.evaluation.episodes import position_nees
 from failsafe_nav.localisation.base import Localiser
 
-FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated")
+FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated", "termination")
 OPTIONAL_SCALARS = ("pose_uncertainty", "effective_sample_size")
 
 

@@ -11,6 +11,7 @@ import rerun as rr
 from failsafe_nav.evaluation import OUTCOMES
 from failsafe_nav.evaluation.trace import EpisodeTrace
 from failsafe_nav.recording.blueprint import default_blueprint
+from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 
 TRUE_COLOUR = (40, 110, 230)
 ESTIMATE_COLOUR = (220, 40, 40)
@@ -51,7 +52,7 @@ def events(episode: dict[str, np.ndarray], outcome: str) -> list[tuple[int, str,
     lost = episode["lost"]
     for step in range(1, len(lost)):
         if lost[step] and not lost[step - 1]:
-            out.append((step, "WARN", "lost: fewer landmarks in view than the filter needs"))
+            out.append((step, "WARN", "lost: the reward's lost case holds (too few landmarks, or the belief too wide)"))
         elif lost[step - 1] and not lost[step]:
             out.append((step, "INFO", "landmarks back in view"))
         if episode["collision"][step]:
@@ -60,13 +61,9 @@ def events(episode: dict[str, np.ndarray], outcome: str) -> list[tuple[int, str,
             out.append((step, "INFO", "goal reached (believed)"))
     last = len(lost) - 1
     level = "INFO" if outcome == "success" else "ERROR"
-    out.append(
-        (
-            last,
-            level,
-            f"episode over after {last} steps: {'success' if outcome == 'success' else 'failure (' + outcome + ')'}",
-        )
-    )
+    verdict = "success" if outcome == "success" else f"failure ({outcome})"
+    cause = f", ended by {TERMINATION_CAUSES[int(episode['termination'][-1])]}" if "termination" in episode else ""
+    out.append((last, level, f"episode over after {last} steps: {verdict}{cause}"))
     return out
 
 

@@ -2,7 +2,7 @@
 
 from failsafe_nav.transforms.binning import LandmarkBinning, bin_landmarks
 from failsafe_nav.transforms.relative_goal import RelativeGoal, relative_goal
-from failsafe_nav.transforms.reward import BeliefReward, FailsafeReward, confident_tolerance
+from failsafe_nav.transforms.reward import TERMINATION_CAUSES, BeliefReward, FailsafeReward, confident_tolerance
 
 __all__ = [
     "LandmarkBinning",
@@ -12,4 +12,5 @@ __all__ = [
     "BeliefReward",
     "FailsafeReward",
     "confident_tolerance",
+    "TERMINATION_CAUSES",
 ]

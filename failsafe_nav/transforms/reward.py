@@ -11,6 +11,12 @@ from torchrl.envs.transforms import Transform
 
 from failsafe_nav.localisation.base import position_std
 
+# Why an episode ended, written by the reward as ``termination`` (B, 1) int64, an index into this
+# tuple: "running" while it goes on. Evaluation, plots and recordings read it instead of
+# re-deriving the cause from the last step's flags (a believed arrival with ``lost`` set under a
+# reward whose lost case is off is a false goal, not lost).
+TERMINATION_CAUSES = ("running", "goal_believed", "collision", "lost", "truncated")
+
 
 def confident_tolerance(goal_tolerance: float, goal_confidence: float, spread: torch.Tensor) -> torch.Tensor:
     """The believed goal distance (B, 1) below which P(true distance < ``goal_tolerance``) >=
@@ -37,7 +43,9 @@ class FailsafeReward(Transform):
     Terminates on collision, on believed goal, and on lost when ``terminate_on_lost``. Writes
     ``lost``, ``reached_goal`` (believed) and ``success``: the episode ended with the *true*
     distance to the goal within tolerance, so a robot that only believes it arrived is no success.
-    Place it after the StepCounter so ``success`` also sees truncation.
+    Place it after the StepCounter so ``success`` also sees truncation. ``termination`` (B, 1)
+    says why each episode ended, an index into :data:`TERMINATION_CAUSES` taken in the case
+    order above (lost only where it terminates; ``truncated`` when nothing else ended it).
 
     With ``goal_confidence`` > 0 the believed arrival also asks the belief (``pose_covariance``)
     for P(true distance < goal_tolerance) >= goal_confidence (see :func:`confident_tolerance`).
@@ -60,7 +68,7 @@ class FailsafeReward(Transform):
         super().__init__(
             in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"]
             + (["pose_covariance"] if goal_confidence > 0 else []),
-            out_keys=["reward", "lost", "reached_goal", "success"],
+            out_keys=["reward", "lost", "reached_goal", "success", "termination"],
         )
         self.goal_confidence = float(goal_confidence)
         self.r_lost, self.r_collision, self.r_goal = float(r_lost), float(r_collision), float(r_goal)
@@ -105,6 +113,7 @@ class FailsafeReward(Transform):
             ends = ends | lost
         terminated = next_tensordict.get("terminated") | ends
         done = next_tensordict.get("done") | terminated
+        termination = self.termination(done, reached, collision, lost)
         true_gap = torch.linalg.vector_norm(
             next_tensordict.get("goal") - next_tensordict.get("pose")[:, :2], dim=-1, keepdim=True
         )
@@ -116,15 +125,29 @@ class FailsafeReward(Transform):
                 "lost": lost,
                 "reached_goal": reached,
                 "success": done & (true_gap < self.goal_tolerance),
+                "termination": termination,
             }
         )
         return next_tensordict
+
+    def termination(
+        self, done: torch.Tensor, reached: torch.Tensor, collision: torch.Tensor, lost: torch.Tensor
+    ) -> torch.Tensor:
+        """Why each episode ended (B, 1) int64, an index into :data:`TERMINATION_CAUSES`: the
+        first terminal case that holds in the reward's case order, else ``truncated`` where done."""
+        cause = torch.where(done, TERMINATION_CAUSES.index("truncated"), TERMINATION_CAUSES.index("running"))
+        cause = torch.where(reached, TERMINATION_CAUSES.index("goal_believed"), cause)
+        cause = torch.where(collision, TERMINATION_CAUSES.index("collision"), cause)
+        if self.terminate_on_lost:
+            cause = torch.where(lost, TERMINATION_CAUSES.index("lost"), cause)
+        return cause
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         lost, reached = self._flags(tensordict_reset)
         tensordict_reset.set("lost", lost)
         tensordict_reset.set("reached_goal", reached)
         tensordict_reset.set("success", torch.zeros_like(lost))
+        tensordict_reset.set("termination", torch.zeros_like(lost, dtype=torch.long))
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
@@ -132,6 +155,9 @@ class FailsafeReward(Transform):
             observation_spec[key] = Categorical(
                 2, (*observation_spec.shape, 1), dtype=torch.bool, device=observation_spec.device
             )
+        observation_spec["termination"] = Categorical(
+            len(TERMINATION_CAUSES), (*observation_spec.shape, 1), dtype=torch.long, device=observation_spec.device
+        )
         return observation_spec
 
 
