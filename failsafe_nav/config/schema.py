@@ -113,6 +113,57 @@ class CorridorMapConfig:
 
 
 @dataclass
+class StraitMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.StraitMap"
+    min_open: float = checked(4.0, non_negative())  # m of the straight line that sees no landmark
+    max_open: float = checked(12.0, non_negative())
+    sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
+    min_shore_landmarks: int = checked(3, at_least(2))  # the endpoint rules ask for 2 in view
+    max_shore_landmarks: int = checked(5, at_least(2))
+    shore_radius: float = checked(2.5, positive())  # m behind each endpoint (>= env.start_clearance)
+    detour_probability: float = checked(0.5, probability())  # share of scenes with the landmark chain
+    min_detour_offset: float = checked(6.0, positive())  # m from the line to the chain (> sensor range)
+    max_detour_offset: float = checked(9.0, positive())
+    min_spacing: float = checked(2.0, positive())  # m between chain landmarks
+    max_spacing: float = checked(3.0, positive())
+    margin: float = checked(5.0, non_negative())
+    max_landmarks: int = checked(40, at_least(4))
+
+
+@dataclass
+class InletMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.InletMap"
+    min_open: float = checked(4.0, non_negative())  # m of the mouth line that sees no landmark
+    max_open: float = checked(10.0, non_negative())
+    sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
+    min_depth: float = checked(8.0, positive())  # m from the mouth to the head
+    max_depth: float = checked(12.0, positive())
+    min_spacing: float = checked(2.0, positive())  # m between wall landmarks
+    max_spacing: float = checked(3.0, positive())
+    jitter: float = checked(0.3, non_negative())  # m
+    head_probability: float = checked(0.5, probability())  # share of scenes whose head is walled
+    margin: float = checked(5.0, non_negative())
+    max_landmarks: int = checked(40, at_least(4))
+
+
+@dataclass
+class IslandsMapConfig:
+    _target_: str = "failsafe_nav.sim.maps.IslandsMap"
+    min_open: float = checked(4.0, non_negative())  # m of the straight line that sees no landmark
+    max_open: float = checked(12.0, non_negative())
+    sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
+    min_shore_landmarks: int = checked(3, at_least(2))
+    max_shore_landmarks: int = checked(4, at_least(2))
+    min_hop: float = checked(3.5, positive())  # m between islands
+    max_hop: float = checked(5.0, positive())
+    min_offset: float = checked(6.5, positive())  # m from the line to an island's centre
+    max_offset: float = checked(8.0, positive())
+    gap_probability: float = checked(0.4, probability())  # share of scenes with an island missing
+    margin: float = checked(5.0, non_negative())
+    max_landmarks: int = checked(40, at_least(4))
+
+
+@dataclass
 class MixedMapConfig:
     _target_: str = "failsafe_nav.sim.maps.MixedMap"
     components: dict[str, Any] = field(default_factory=dict)
@@ -301,6 +352,9 @@ SCHEMAS = {
         "clusters": ClustersMapConfig,
         "perimeter": PerimeterMapConfig,
         "corridor": CorridorMapConfig,
+        "strait": StraitMapConfig,
+        "inlet": InletMapConfig,
+        "islands": IslandsMapConfig,
         "mixed": MixedMapConfig,
         "file": FileMapConfig,
     },

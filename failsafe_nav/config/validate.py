@@ -126,6 +126,41 @@ def _check_node(node: DictConfig, path: str) -> None:
             raise ConfigError(f"{key}={child!r} is not allowed: expected a finite number")
 
 
+def _map_nodes(cfg: DictConfig):
+    """(key, node) of every map generator the config builds: the map, a mix's components, eval.maps."""
+    nodes = [("map", cfg.get("map"))]
+    nodes += [(f"eval.maps.{name}", node) for name, node in (cfg.get("eval", {}).get("maps") or {}).items()]
+    for key, node in nodes:
+        if not isinstance(node, DictConfig):
+            continue
+        yield key, node
+        for name, component in (node.get("components") or {}).items():
+            if isinstance(component, DictConfig):
+                yield f"{key}.components.{name}", component
+
+
+def check_routes(cfg: DictConfig) -> None:
+    """Generators that place start and goal themselves (those with ``longest_route``) must build and
+    their longest intended route must fit the episode: ``env.max_steps * env.dt * max(v)`` m."""
+    from hydra.utils import instantiate
+
+    budget = cfg.env.max_steps * cfg.env.dt * max(cfg.env.linear_velocities)
+    for key, node in _map_nodes(cfg):
+        if "_target_" not in node or not hasattr(_import_class(node._target_, key), "longest_route"):
+            continue
+        try:
+            generator = instantiate(node)
+        except Exception as err:  # noqa: BLE001  (Hydra wraps the generator's ValueError)
+            raise ConfigError(f"{key}.{err.__cause__ or err}".splitlines()[0]) from None
+        route = generator.longest_route()
+        if route > budget:
+            raise ConfigError(
+                f"{key}: its longest intended route is {route:.1f} m, more than env.max_steps={cfg.env.max_steps} "
+                f"x env.dt={cfg.env.dt} s x {max(cfg.env.linear_velocities)} m/s = {budget:.1f} m: "
+                f"raise env.max_steps or shorten the scenes ({key}.max_open and the offsets or depths)"
+            )
+
+
 def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
@@ -140,4 +175,5 @@ def validate(cfg: DictConfig) -> DictConfig:
         raise ConfigError(f"agent.eps_end={cfg.agent.eps_end} is greater than agent.eps_init={cfg.agent.eps_init}")
     if cfg.map.get("_target_", "").endswith("FileMap") and not cfg.map.path:
         raise ConfigError("map.path is empty: map=file needs map.path=/path/to/map.yaml")
+    check_routes(cfg)
     return cfg

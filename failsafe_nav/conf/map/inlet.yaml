@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/inlet@_here_
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/islands@_here_
+  - _self_

@@ -1,0 +1,3 @@
+defaults:
+  - /schema/map/strait@_here_
+  - _self_

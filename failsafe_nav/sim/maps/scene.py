@@ -1,0 +1,98 @@
+"""Route-choice scenes: start and goal placed by the generator, the straight line between them
+blind for a while, and in some scenes a route that keeps landmarks in view.
+
+Each family builds its scene in a canonical frame (start at the origin, goal on the +x axis),
+then :func:`place` turns and shifts it to a random pose and bounds it. :class:`Scene` keeps the
+intended route (the polyline a localisation-aware robot could follow) for tests and planners.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from failsafe_nav.sim.maps.base import MapBatch, uniform
+
+SHORE_SPREAD = 0.2  # rad kept clear of the perpendicular, so shore landmarks lie behind the endpoint
+
+
+@dataclass
+class Scene:
+    """``n`` scenes: ``landmarks`` (n, L, 2), ``mask`` (n, L), ``start`` (n, 3), ``goal`` (n, 2),
+    ``route`` (n, R, 2) the intended landmark-keeping route from start to goal (meaningful where
+    ``has_route``), ``has_route`` (n,) bool, ``open_length`` (n,) m of the straight line that is
+    guaranteed to see no landmark within the sensor range, world frame (m)."""
+
+    landmarks: torch.Tensor
+    mask: torch.Tensor
+    start: torch.Tensor
+    goal: torch.Tensor
+    route: torch.Tensor
+    has_route: torch.Tensor
+    open_length: torch.Tensor
+
+    def to_batch(self, margin: float) -> MapBatch:
+        """The scenes as a map batch with fixed endpoints; bounds: the landmarks' and endpoints'
+        bounding box grown by ``margin`` m."""
+        n, device = self.landmarks.shape[0], self.landmarks.device
+        inf = float("inf")
+        points = torch.cat([self.start[:, None, :2], self.goal[:, None]], 1)
+        low = torch.minimum(self.landmarks.masked_fill(~self.mask[..., None], inf).amin(1), points.amin(1))
+        high = torch.maximum(self.landmarks.masked_fill(~self.mask[..., None], -inf).amax(1), points.amax(1))
+        batch = MapBatch.without_endpoints(self.landmarks, self.mask, torch.cat([low - margin, high + margin], -1))
+        batch.start, batch.goal = self.start, self.goal
+        batch.has_start = torch.ones(n, dtype=torch.bool, device=device)
+        batch.has_goal = torch.ones(n, dtype=torch.bool, device=device)
+        return batch
+
+
+def shore(
+    centre_x: torch.Tensor, facing: float, count: torch.Tensor, slots: int, radius: float, generator, device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Up to ``slots`` landmarks (n, slots, 2) and mask on a half ring of ``radius``..``radius + 1``
+    m behind the point (``centre_x``, 0) (n,), opening towards ``facing`` (+1: +x, -1: -x);
+    ``count`` (n,) of them are real. Behind the endpoint, they never see the open stretch."""
+    n = centre_x.shape[0]
+    half = math.pi / 2 - SHORE_SPREAD
+    angle = uniform((n, slots), -half, half, generator, device) + (math.pi if facing > 0 else 0.0)
+    r = uniform((n, slots), radius, radius + 1.0, generator, device)
+    points = torch.stack([centre_x[:, None] + r * angle.cos(), r * angle.sin()], -1)
+    mask = torch.arange(slots, device=device) < count[:, None]
+    return points, mask
+
+
+def place(scene: Scene, generator: torch.Generator) -> Scene:
+    """``scene`` turned by a random angle about its start and shifted by up to 10 m; the start
+    heading drawn uniformly (the robot must turn towards its route)."""
+    n, device = scene.start.shape[0], scene.start.device
+    angle = uniform((n,), -math.pi, math.pi, generator, device)
+    c, s = angle.cos(), angle.sin()
+    rotation = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)  # (n, 2, 2)
+    shift = uniform((n, 1, 2), -10.0, 10.0, generator, device)
+
+    def move(points: torch.Tensor) -> torch.Tensor:
+        return points @ rotation.transpose(1, 2) + shift
+
+    heading = uniform((n, 1), -math.pi, math.pi, generator, device)
+    start = torch.cat([move(scene.start[:, None, :2])[:, 0], heading], -1)
+    return Scene(
+        landmarks=move(scene.landmarks).masked_fill(~scene.mask[..., None], 0.0),
+        mask=scene.mask,
+        start=start,
+        goal=move(scene.goal[:, None])[:, 0],
+        route=move(scene.route),
+        has_route=scene.has_route,
+        open_length=scene.open_length,
+    )
+
+
+def along(vertices: torch.Tensor, spacing: torch.Tensor, slots: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Points every ``spacing`` (n, 1) m along polylines ``vertices`` (n, V, 2), up to ``slots``
+    of them, and the mask of those within the polyline's length."""
+    from failsafe_nav.sim.maps.polyline import points_at, segment_lengths
+
+    arc = torch.arange(slots, device=vertices.device) * spacing
+    points, _ = points_at(vertices, arc)
+    return points, arc <= segment_lengths(vertices).sum(1, keepdim=True)
