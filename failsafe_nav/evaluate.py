@@ -19,6 +19,7 @@ from omegaconf import DictConfig
 from failsafe_nav.cli import hydra_main, written_outputs
 from failsafe_nav.config import validate
 from failsafe_nav.evaluation import format_nees, format_rates
+from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
@@ -66,23 +67,63 @@ def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
     return lines
 
 
+def is_oracle(agent: DictConfig) -> bool:
+    """The agent option is a privileged planner: it needs no checkpoint."""
+    from hydra.utils import get_class
+
+    from failsafe_nav.agents.planner import PrivilegedPolicy
+
+    target = agent.get("_target_")
+    return bool(target) and issubclass(get_class(target), PrivilegedPolicy)
+
+
 def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     import torch
 
-    from failsafe_nav.evaluation.held_out import evaluate_to_dir
-    from failsafe_nav.pipeline import make_env, resolve_device
-    from failsafe_nav.policy import policy_from_checkpoint
-    from failsafe_nav.training.checkpoint import BEST, load_checkpoint
+    from failsafe_nav.pipeline import resolve_device
 
-    if not cfg.checkpoint:
+    if is_oracle(cfg.agent):
+        if cfg.checkpoint:
+            raise CheckpointError(
+                f"agent={cfg.agent.name} is an oracle planner and loads no checkpoint: drop checkpoint="
+            )
+    elif not cfg.checkpoint:
         raise CheckpointError(
-            "checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE"
+            "checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE "
+            "(or agent=coastal_planner / agent=shortest_planner, the oracle planners, without one)"
         )
-    cfg, inherited = evaluation_config(cfg)
+    cfg, inherited = evaluation_config(cfg) if cfg.checkpoint else (cfg, [])
     device = resolve_device(cfg.device)
     if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
         torch.set_num_threads(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
+    policy, extra = load_for_evaluation(cfg, device)
+    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited})
+    if policy_is_oracle := not cfg.checkpoint:
+        # an oracle's evaluation dir is its run: the same extra evaluations a training run ends with
+        evaluate_under(cfg, policy, output_dir, device)
+    rates = format_rates(summary)
+    print(
+        f"{'ORACLE ' if policy_is_oracle else ''}{summary['episodes']} episodes: {rates}\n"
+        f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
+        f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
+        f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
+        f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})"
+    )
+    return summary
+
+
+def load_for_evaluation(cfg: DictConfig, device) -> tuple[object, dict]:
+    """The policy to evaluate and what metrics.json records of where it came from: an oracle
+    planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``."""
+    from hydra.utils import instantiate
+
+    from failsafe_nav.pipeline import make_env
+    from failsafe_nav.policy import policy_from_checkpoint
+    from failsafe_nav.training.checkpoint import BEST, load_checkpoint
+
+    if not cfg.checkpoint:
+        return instantiate(cfg.agent), {"agent": cfg.agent.name, "oracle": True}
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
     except (FileNotFoundError, RuntimeError, EOFError) as err:
@@ -94,18 +135,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
         policy = policy_from_checkpoint(state, env=probe, device=device)
     except ValueError as err:
         raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
-    summary = evaluate_to_dir(
-        cfg, policy, output_dir, device, extra={"checkpoint": str(cfg.checkpoint), "training_overrides": inherited}
-    )
-    rates = format_rates(summary)
-    print(
-        f"{summary['episodes']} episodes: {rates}\n"
-        f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
-        f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
-        f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
-        f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})"
-    )
-    return summary
+    return policy, {"checkpoint": str(cfg.checkpoint)}
 
 
 main = hydra_main("evaluate")(evaluate)

@@ -23,7 +23,11 @@ MAP_CLASSES = {
     "perimeter": "PerimeterMap",
     "corridor": "CorridorMap",
     "mixed": "MixedMap",
+    "route_mix": "MixedMap",
     "file": "FileMap",
+    "strait": "StraitMap",
+    "inlet": "InletMap",
+    "islands": "IslandsMap",
 }
 REWARD_CLASSES = {
     "failsafe": "FailsafeReward",

@@ -106,5 +106,5 @@ def test_generator_defaults_match_their_config_schemas():
         target = get_class(schema._target_)
         params = inspect.signature(target.__init__).parameters
         for f in dataclasses.fields(schema):
-            if f.name != "_target_":
+            if f.name != "_target_" and not str(f.default).startswith("${"):  # interpolations read env
                 assert params[f.name].default == f.default, f"{name}.{f.name}"

@@ -4,7 +4,7 @@ defaults:
   - config
   - _self_
 
-checkpoint: ???
+checkpoint: null  # required, except for the oracle planners (agent=coastal_planner, shortest_planner)
 
 hydra:
   help:

@@ -278,6 +278,23 @@ class DQNConfig:
 
 
 @dataclass
+class CoastalPlannerConfig:
+    """An oracle planner on the true map (agents/planner.py): evaluated, never trained."""
+
+    _target_: str = "failsafe_nav.agents.planner.CoastalPlanner"
+    name: str = "coastal_planner"
+    linear_velocities: Any = "${env.linear_velocities}"  # m/s (interpolated lists are typed Any)
+    angular_velocities: Any = "${env.angular_velocities}"  # rad/s
+    dt: float = "${env.dt}"  # type: ignore[assignment]
+    resolution: float = checked(0.25, positive())  # m per grid cell
+    clearance: float = checked(1.4, non_negative())  # m from landmark centres (their discs are 1 m)
+    visibility_range: float = "${env.sensor_range}"  # type: ignore[assignment]
+    min_landmarks: int = "${reward.min_landmarks}"  # type: ignore[assignment]
+    blind_cost: float = checked(3.0, non_negative())  # extra cost per m of cells that see too few landmarks
+    lookahead_steps: int = checked(4, at_least(1))
+
+
+@dataclass
 class TrainConfig:
     total_frames: int = checked(1_000_000, at_least(1))
     frames_per_batch: int = checked(256, at_least(1))
@@ -336,7 +353,7 @@ class Config:
     map: Any = None
     localiser: Any = None
     reward: Any = None  # typed by its option's schema, or by its class's (validate.apply_class_schemas)
-    agent: DQNConfig = field(default_factory=DQNConfig)
+    agent: Any = None  # typed by its option's schema: dqn, or an oracle planner (evaluate only)
     train: TrainConfig = field(default_factory=TrainConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -365,7 +382,7 @@ SCHEMAS = {
         "ekf_slam": EKFSLAMConfig,
     },
     "reward": {"failsafe": RewardConfig, "belief": BeliefRewardConfig},
-    "agent": {"dqn": DQNConfig},
+    "agent": {"dqn": DQNConfig, "coastal_planner": CoastalPlannerConfig},
     "train": {"default": TrainConfig},
     "logger": {"default": LoggerConfig},
     "eval": {"default": EvalConfig},

@@ -171,7 +171,7 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"train.frames_per_batch={cfg.train.frames_per_batch} is not a multiple of "
             f"env.num_envs={cfg.env.num_envs}: every batch must hold whole env steps"
         )
-    if cfg.agent.eps_end > cfg.agent.eps_init:
+    if "eps_end" in cfg.agent and cfg.agent.eps_end > cfg.agent.eps_init:
         raise ConfigError(f"agent.eps_end={cfg.agent.eps_end} is greater than agent.eps_init={cfg.agent.eps_init}")
     if cfg.map.get("_target_", "").endswith("FileMap") and not cfg.map.path:
         raise ConfigError("map.path is empty: map=file needs map.path=/path/to/map.yaml")

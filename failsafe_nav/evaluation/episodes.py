@@ -13,7 +13,9 @@ from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 
-OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout")
+# no_path: an oracle planner found no free route from start to goal (the episode still runs, as the
+# planner drives on, but is counted apart)
+OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout", "no_path")
 OUTCOME_RATES = tuple(f"{outcome}_rate" for outcome in OUTCOMES)  # the summary keys of their shares
 CHI2_2DOF_95 = 5.991  # 95% point of chi-square with 2 dof: an honest filter's NEES stays below it 95% of the time
 SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
@@ -105,13 +107,15 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     """
     seed_env(env, seed)
     td = env.reset()
+    if hasattr(policy, "bind"):  # a privileged (oracle) policy reads the true map of this env
+        policy.bind(env)
     batch = env.batch_size[0]
     device = td.device
 
     def zeros(dtype=torch.float32):
         return torch.zeros(batch, dtype=dtype, device=device)
 
-    finished = zeros(torch.bool)
+    finished, no_path = zeros(torch.bool), zeros(torch.bool)
     outcome, ret, length, final_gap = zeros(torch.long), zeros(), zeros(), zeros()
     error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
     heading_sq, step_nees = zeros(), []
@@ -121,6 +125,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(max_steps):
             td = env.step(policy(td))
+            if "no_path" in td.keys():
+                no_path |= td["no_path"].squeeze(-1) & ~finished
             now = td["next"]
             active = (~finished).float()
             error = torch.linalg.vector_norm(now["pose_estimate"][:, :2] - now["pose"][:, :2], dim=-1)
@@ -144,6 +150,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             if bool(finished.all()):
                 break
             td = step_mdp(td)
+    outcome = torch.where(no_path, OUTCOMES.index("no_path"), outcome)
     steps = length.clamp_min(1)
     nees = torch.stack(step_nees, 1) if step_nees else torch.full((batch, 0), torch.nan, device=device)
     defined = ~torch.isnan(nees)

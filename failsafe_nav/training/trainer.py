@@ -19,6 +19,7 @@ from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
 from failsafe_nav.agents import make_dqn
+from failsafe_nav.config.checks import ConfigError
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.pipeline import make_env, resolve_device
@@ -114,6 +115,11 @@ class DQNTrainer:
     """
 
     def __init__(self, cfg: DictConfig, output_dir: str | Path, resume: dict | None = None):
+        if "_target_" in cfg.agent:  # only the oracle planners have one; they plan, they do not learn
+            raise ConfigError(
+                f"agent={cfg.agent.name} is an oracle planner and needs no training: "
+                f"python -m failsafe_nav.evaluate agent={cfg.agent.name} ..."
+            )
         check_memory(cfg)
         self.cfg = cfg
         self.output_dir = Path(output_dir)

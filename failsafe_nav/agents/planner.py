@@ -1,0 +1,204 @@
+"""Oracle planners: what a roboticist with the true map would use instead of a learned policy.
+
+PRIVILEGED: besides the simulator, the ground-truth localiser and the metrics, these are the only
+components allowed to read the truth (the map's landmarks and bounds, never the true pose). They
+plan on the true map once per episode and follow the plan from the *believed* pose
+(``pose_estimate``), so they drive under the same localiser and stop under the same reward rule as
+any learned arm. ``agent=coastal_planner`` minimises path length plus a cost for cells that see
+fewer than ``min_landmarks`` landmarks ("coastal navigation", Roy, Burgard, Fox & Thrun 1999);
+``agent=shortest_planner`` is the same with that cost at zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from tensordict import TensorDictBase
+
+from failsafe_nav.sim.kinematics import unicycle_step
+
+NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # half of the 8-neighbourhood: edges are undirected
+
+
+class PrivilegedPolicy:
+    """A policy that reads the true map of the env it drives: ``bind(env)`` before the first step
+    (:func:`~failsafe_nav.evaluation.episodes.run_episodes` does it)."""
+
+    needs_training = False
+
+    def bind(self, env) -> None:
+        raise NotImplementedError
+
+
+def cost_to_go(
+    landmarks: np.ndarray,
+    bounds: np.ndarray,
+    goal: np.ndarray,
+    resolution: float,
+    clearance: float,
+    visibility_range: float,
+    min_landmarks: int,
+    blind_cost: float,
+) -> np.ndarray:
+    """Cost-to-go (H, W) to ``goal`` (2,) over a grid of ``resolution`` m cells covering ``bounds``
+    (xmin, ymin, xmax, ymax); ``landmarks`` (L, 2) real landmarks only. A cell closer than
+    ``clearance`` m to a landmark, or within ``clearance`` of the bounds, is blocked (inf). A
+    cell costs 1 per m, plus ``blind_cost`` per m where it sees fewer than ``min_landmarks``
+    landmarks within ``visibility_range`` m. Dijkstra from the goal over the 8-connected grid."""
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+    width, height = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
+    xs = xmin + (np.arange(width) + 0.5) * resolution
+    ys = ymin + (np.arange(height) + 0.5) * resolution
+    cells = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)  # row-major: index = i * width + j
+    if len(landmarks):
+        distance = np.linalg.norm(cells[:, None, :] - landmarks[None], axis=-1)
+        nearest, seen = distance.min(1), (distance <= visibility_range).sum(1)
+    else:
+        nearest, seen = np.full(len(cells), np.inf), np.zeros(len(cells), dtype=np.int64)
+    inside = (cells[:, 0] > xmin + clearance) & (cells[:, 0] < xmax - clearance)
+    inside &= (cells[:, 1] > ymin + clearance) & (cells[:, 1] < ymax - clearance)
+    free = (nearest >= clearance) & inside
+    cost = 1.0 + blind_cost * (seen < min_landmarks)
+    index = np.arange(height * width).reshape(height, width)
+    rows, cols, weights = [], [], []
+    for di, dj in NEIGHBOURS:
+        a = index[max(0, -di) : height - max(0, di), max(0, -dj) : width - max(0, dj)].ravel()
+        b = a + di * width + dj
+        keep = free[a] & free[b]
+        a, b = a[keep], b[keep]
+        rows.append(a)
+        cols.append(b)
+        weights.append(resolution * np.hypot(di, dj) * 0.5 * (cost[a] + cost[b]))
+    graph = coo_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(len(cells), len(cells))
+    ).tocsr()
+    free_cells = np.flatnonzero(free)
+    if len(free_cells) == 0:
+        return np.full((height, width), np.inf)
+    goal_cell = free_cells[np.argmin(np.linalg.norm(cells[free_cells] - goal, axis=-1))]
+    out = dijkstra(graph, directed=False, indices=int(goal_cell))
+    out[~free] = np.inf
+    return out.reshape(height, width)
+
+
+class CoastalPlanner(PrivilegedPolicy):
+    """Grid planner on the true map, followed from the believed pose.
+
+    Each step it tries every first action followed by every held action for
+    ``lookahead_steps - 1`` steps (5 x 5 rollouts of the unicycle from ``pose_estimate``), drops
+    rollouts that enter a blocked cell, and takes the first action of the one ending at the lowest
+    cost-to-go. Writes ``action`` and ``no_path`` (B, 1): no free route joins start and goal (the
+    episode is then counted as its own outcome, ``no_path``).
+
+    Args:
+        linear_velocities, angular_velocities: the env's action table (m/s, rad/s).
+        dt: s per step. resolution: m per grid cell. clearance: m kept from landmark centres.
+        visibility_range: m within which a landmark counts as seen. min_landmarks: fewer is blind.
+        blind_cost: extra cost per m of blind cells (0: the shortest path).
+        lookahead_steps: steps each rollout looks ahead.
+    """
+
+    def __init__(
+        self,
+        linear_velocities: Sequence[float] = (1.0,),
+        angular_velocities: Sequence[float] = (-2.0, -1.0, 0.0, 1.0, 2.0),
+        dt: float = 0.25,
+        resolution: float = 0.25,
+        clearance: float = 1.4,
+        visibility_range: float = 5.0,
+        min_landmarks: int = 2,
+        blind_cost: float = 3.0,
+        lookahead_steps: int = 4,
+        name: str = "coastal_planner",
+    ):
+        if lookahead_steps < 1:
+            raise ValueError(f"lookahead_steps must be >= 1, got {lookahead_steps}")
+        v = torch.tensor(list(linear_velocities), dtype=torch.float32)
+        w = torch.tensor(list(angular_velocities), dtype=torch.float32)
+        self.action_table = torch.cartesian_prod(v, w)  # (A, 2), the env's index order
+        self.dt, self.resolution, self.clearance = float(dt), float(resolution), float(clearance)
+        self.visibility_range, self.min_landmarks = float(visibility_range), int(min_landmarks)
+        self.blind_cost, self.lookahead_steps, self.name = float(blind_cost), int(lookahead_steps), name
+        self.base = None
+
+    def bind(self, env) -> None:
+        self.base = env.base_env
+        b, device = self.base.num_envs, self.base.device
+        self.action_table = self.action_table.to(device)
+        self.field = torch.full((b, 1, 1), float("inf"), device=device)  # cost-to-go, padded to the largest grid
+        self.origin = torch.zeros(b, 2, device=device)
+        self.planned_goal = torch.full((b, 2), float("nan"), device=device)
+        self.no_path = torch.zeros(b, dtype=torch.bool, device=device)
+
+    def plan(self, rows: torch.Tensor) -> None:
+        """Cost-to-go fields of ``rows`` (1-D long) for their current maps and goals."""
+        base = self.base
+        fields = []
+        for row in rows.tolist():  # once per episode and env, at its first step: not a hot path
+            mask = base.landmark_mask[row].cpu().numpy()
+            field = cost_to_go(
+                base.landmarks[row].cpu().numpy()[mask],
+                base.bounds[row].cpu().numpy(),
+                base.goal[row].cpu().numpy(),
+                self.resolution,
+                self.clearance,
+                self.visibility_range,
+                self.min_landmarks,
+                self.blind_cost,
+            )
+            fields.append(field)
+        height = max(self.field.shape[1], *(f.shape[0] for f in fields))
+        width = max(self.field.shape[2], *(f.shape[1] for f in fields))
+        if (height, width) != tuple(self.field.shape[1:]):
+            grown = torch.full((self.field.shape[0], height, width), float("inf"), device=self.field.device)
+            grown[:, : self.field.shape[1], : self.field.shape[2]] = self.field
+            self.field = grown
+        for row, field in zip(rows.tolist(), fields):
+            padded = np.full((height, width), np.inf, dtype=np.float32)
+            padded[: field.shape[0], : field.shape[1]] = field
+            self.field[row] = torch.from_numpy(padded).to(self.field.device)
+        self.origin[rows] = base.bounds[rows, :2]
+        self.planned_goal[rows] = base.goal[rows]
+        start = self.lookup(base.pose[rows, None, :2], rows)[:, 0]
+        self.no_path[rows] = ~torch.isfinite(start)
+
+    def lookup(self, points: torch.Tensor, rows: torch.Tensor | slice = slice(None)) -> torch.Tensor:
+        """Cost-to-go (B, N) at ``points`` (B, N, 2) of the fields of ``rows``; inf off the grid."""
+        field, origin = self.field[rows], self.origin[rows]
+        cell = ((points - origin[:, None]) / self.resolution).floor().long()
+        height, width = field.shape[1:]
+        on_grid = (cell[..., 0] >= 0) & (cell[..., 0] < width) & (cell[..., 1] >= 0) & (cell[..., 1] < height)
+        flat = cell[..., 1].clamp(0, height - 1) * width + cell[..., 0].clamp(0, width - 1)
+        values = field.reshape(field.shape[0], -1).gather(1, flat)
+        return torch.where(on_grid, values, torch.inf)
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.base is None:
+            raise RuntimeError(f"{self.name} reads the true map: bind(env) before the first step")
+        base = self.base
+        stale = ~(base.goal == self.planned_goal).all(-1)  # a new episode (goals are drawn anew per episode)
+        if stale.any():  # host read: only to notice new episodes, which plan on the host anyway
+            self.plan(stale.nonzero().squeeze(-1))
+        actions = self.action_table.shape[0]
+        pose = tensordict.get("pose_estimate")  # (B, 3): the belief, never the truth
+        b = pose.shape[0]
+        first = torch.arange(actions, device=pose.device).repeat_interleave(actions)  # (C,) C = A * A
+        held = torch.arange(actions, device=pose.device).repeat(actions)
+        poses = pose[:, None, :].expand(b, len(first), 3).reshape(-1, 3)
+        blocked = torch.zeros(b, len(first), dtype=torch.bool, device=pose.device)
+        for step in range(self.lookahead_steps):  # a few fixed steps, batched over envs and rollouts
+            command = self.action_table[first if step == 0 else held].repeat(b, 1)
+            poses = unicycle_step(poses, command[:, 0], command[:, 1], self.dt)
+            value = self.lookup(poses[:, :2].reshape(b, -1, 2))
+            blocked |= ~torch.isfinite(value)
+        score = torch.where(blocked, torch.inf, value)
+        best = score.argmin(-1)
+        # everything blocked (the belief sits against an obstacle): take the first action that moves least badly
+        best = torch.where(torch.isfinite(score.amin(-1)), best, value.nan_to_num(posinf=1e9).argmin(-1))
+        tensordict.set("action", first[best])
+        tensordict.set("no_path", self.no_path[:, None].clone())
+        return tensordict
