@@ -249,3 +249,17 @@ def test_believed_arrival_while_lost_is_a_false_goal_where_lost_is_not_terminal(
     # the same step under the paper's terminal lost case is lost
     paper = _belief_step(BeliefReward(max_position_std=0.3, goal_confidence=0.5), [0.35], [0.35], [0.0], true_gap=[2.0])
     assert [OUTCOMES[i] for i in classify(paper).tolist()] == ["lost"]
+
+
+def test_spread_cost_charges_each_step_of_a_belief_wider_than_the_threshold():
+    from failsafe_nav.transforms import BeliefReward
+
+    reward = BeliefReward(max_position_std=1.0, spread_cost=10.0, spread_threshold=0.25)
+    # largest std after the step: 0.1 (tight), 0.25 (at the threshold), 0.45 (0.2 m above it)
+    out = _belief_step(reward, sigma_before=[0.1, 0.25, 0.45], sigma_after=[0.1, 0.25, 0.45], distance=[4.0] * 3)
+    torch.testing.assert_close(out["reward"][:, 0], torch.tensor([2.5, 2.5, 2.5 - 10.0 * 0.2]))
+    # terminal cases keep their fixed rewards: the cost only shapes the last case
+    goal = _belief_step(reward, [0.45], [0.45], distance=[0.0], true_gap=[0.0])
+    assert goal["reward"].item() == 600.0
+    with pytest.raises(ValueError, match="spread_cost"):
+        BeliefReward(spread_cost=-1.0)

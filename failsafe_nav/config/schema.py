@@ -253,6 +253,10 @@ class BeliefRewardConfig(RewardConfig):
     # above it; docs/failsafe.md): it flags the excursions and leaves ordinary driving alone
     max_position_std: float = checked(0.3, non_negative())
     uncertainty_factor: float = checked(0.0, non_negative())  # reward per m the std shrinks
+    # cost per step and per m of std above spread_threshold m: 0.25 m is the widest belief at which the
+    # 50% goal-confidence stop (goal_confidence 0.5) still accepts a believed distance of 0.2 m
+    spread_cost: float = checked(0.0, non_negative())
+    spread_threshold: float = checked(0.25, non_negative())
 
 
 @dataclass

@@ -165,24 +165,43 @@ class BeliefReward(FailsafeReward):
     """The paper's cases in the paper's order, with *lost* meaning the localiser's own belief is
     too wide: its largest position standard deviation (from ``pose_covariance``) above
     ``max_position_std`` m, rather than a landmark count. The last case adds
-    ``uncertainty_factor * (sigma_{t-1} - sigma_t)``, a reward for tightening the belief.
+    ``uncertainty_factor * (sigma_{t-1} - sigma_t)``, a reward for tightening the belief (a
+    potential difference: over an episode it sums to the change of the spread), and
+    ``- spread_cost * max(0, sigma_t - spread_threshold)``, a cost per step of a belief wider than
+    ``spread_threshold`` m: non-terminal, it makes a route that keeps the belief tight worth its
+    extra steps where one exists, and leaves the open crossing the only choice where none does.
     Under ground truth (zero covariance) lost never fires and the rest is :class:`FailsafeReward`.
     ``min_landmarks`` stays a field: the start and goal rules read it.
     """
 
-    def __init__(self, *args, max_position_std: float = 0.3, uncertainty_factor: float = 0.0, **kwargs):
+    def __init__(
+        self,
+        *args,
+        max_position_std: float = 0.3,
+        uncertainty_factor: float = 0.0,
+        spread_cost: float = 0.0,
+        spread_threshold: float = 0.25,
+        **kwargs,
+    ):
         if max_position_std < 0:
             raise ValueError(f"max_position_std must be >= 0, got {max_position_std}")
+        if spread_cost < 0 or spread_threshold < 0:
+            raise ValueError(f"spread_cost and spread_threshold must be >= 0, got {spread_cost}, {spread_threshold}")
         super().__init__(*args, **kwargs)
         self.in_keys = [*dict.fromkeys([*self.in_keys, "pose_covariance"])]
         self.max_position_std, self.uncertainty_factor = float(max_position_std), float(uncertainty_factor)
+        self.spread_cost, self.spread_threshold = float(spread_cost), float(spread_threshold)
 
     def is_lost(self, td: TensorDictBase) -> torch.Tensor:
         return position_std(td.get("pose_covariance")) > self.max_position_std
 
     def shaping(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
         reward = super().shaping(tensordict, next_tensordict)
-        if self.uncertainty_factor == 0:
+        if self.uncertainty_factor == 0 and self.spread_cost == 0:
             return reward
-        before = position_std(tensordict.get("pose_covariance"))
-        return reward + self.uncertainty_factor * (before - position_std(next_tensordict.get("pose_covariance")))
+        after = position_std(next_tensordict.get("pose_covariance"))
+        if self.uncertainty_factor:
+            reward = reward + self.uncertainty_factor * (position_std(tensordict.get("pose_covariance")) - after)
+        if self.spread_cost:
+            reward = reward - self.spread_cost * (after - self.spread_threshold).clamp_min(0.0)
+        return reward
