@@ -71,7 +71,7 @@ def test_without_a_route_the_chain_and_the_head_are_gone():
         (["map=inlet", "map.min_depth=3", "map.max_depth=4"], "map.min_depth=3.0 must be at least"),
         (["map=islands", "map.min_offset=4"], "map.min_offset=4.0 must be at least"),
         (["map=strait", "map.min_shore_landmarks=0"], "map.min_shore_landmarks=0 is not allowed"),
-        (["map=route_mix", "env.max_steps=100"], "map.components.strait: its longest intended route"),
+        (["map=route_mix", "env.max_steps=80"], "map.components.strait: its longest intended route"),
         (["map=strait", "map.max_landmarks=12"], "map.max_landmarks=12 leaves 2 chain slots"),
     ],
 )

@@ -22,6 +22,7 @@ from tensordict import TensorDictBase
 from failsafe_nav.sim.kinematics import unicycle_step
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # half of the 8-neighbourhood: edges are undirected
+APPROACH_RADIUS = 1.0  # m from the goal within which rollouts are scored by their straight distance to it
 
 
 class PrivilegedPolicy:
@@ -90,8 +91,9 @@ class CoastalPlanner(PrivilegedPolicy):
 
     Each step it tries every first action followed by every held action for
     ``lookahead_steps - 1`` steps (5 x 5 rollouts of the unicycle from ``pose_estimate``), drops
-    rollouts that enter a blocked cell, and takes the first action of the one ending at the lowest
-    cost-to-go. Writes ``action`` and ``no_path`` (B, 1): no free route joins start and goal (the
+    rollouts that enter a blocked cell, and takes the first action of the one that passes the
+    lowest cost-to-go (within 1 m of the goal: the straight distance to it, so that it drives
+    through the believed goal, where a wide belief's stop can fire, rather than beside it). Writes ``action`` and ``no_path`` (B, 1): no free route joins start and goal (the
     episode is then counted as its own outcome, ``no_path``).
 
     Args:
@@ -111,7 +113,7 @@ class CoastalPlanner(PrivilegedPolicy):
         clearance: float = 1.4,
         visibility_range: float = 5.0,
         min_landmarks: int = 2,
-        blind_cost: float = 3.0,
+        blind_cost: float = 1.0,
         lookahead_steps: int = 4,
         name: str = "coastal_planner",
     ):
@@ -189,15 +191,23 @@ class CoastalPlanner(PrivilegedPolicy):
         first = torch.arange(actions, device=pose.device).repeat_interleave(actions)  # (C,) C = A * A
         held = torch.arange(actions, device=pose.device).repeat(actions)
         poses = pose[:, None, :].expand(b, len(first), 3).reshape(-1, 3)
+        goal = base.goal[:, None, :]  # (B, 1, 2): the robot knows its goal; only the map is privileged
         blocked = torch.zeros(b, len(first), dtype=torch.bool, device=pose.device)
+        score = torch.full((b, len(first)), torch.inf, device=pose.device)
         for step in range(self.lookahead_steps):  # a few fixed steps, batched over envs and rollouts
             command = self.action_table[first if step == 0 else held].repeat(b, 1)
             poses = unicycle_step(poses, command[:, 0], command[:, 1], self.dt)
-            value = self.lookup(poses[:, :2].reshape(b, -1, 2))
+            points = poses[:, :2].reshape(b, -1, 2)
+            value = self.lookup(points)
             blocked |= ~torch.isfinite(value)
-        score = torch.where(blocked, torch.inf, value)
+            # the last metre: the straight distance to the goal, so a rollout through it beats one beside it
+            # (the stop needs the believed distance well under goal_tolerance when the belief is wide)
+            gap = torch.linalg.vector_norm(points - goal, dim=-1)
+            value = torch.where(gap < APPROACH_RADIUS, torch.minimum(gap, value), value)
+            score = torch.minimum(score, value)  # the best point a rollout passes, not only where it ends
+        score = torch.where(blocked, torch.inf, score)
         best = score.argmin(-1)
-        # everything blocked (the belief sits against an obstacle): take the first action that moves least badly
+        # everything blocked (the belief sits against an obstacle): take the rollout whose end is least bad
         best = torch.where(torch.isfinite(score.amin(-1)), best, value.nan_to_num(posinf=1e9).argmin(-1))
         tensordict.set("action", first[best])
         tensordict.set("no_path", self.no_path[:, None].clone())

@@ -115,8 +115,10 @@ class CorridorMapConfig:
 @dataclass
 class StraitMapConfig:
     _target_: str = "failsafe_nav.sim.maps.StraitMap"
-    min_open: float = checked(4.0, non_negative())  # m of the straight line that sees no landmark
-    max_open: float = checked(12.0, non_negative())
+    # m of the straight line that sees no landmark; 2-8 m chosen on validation episodes so that the
+    # shortest path under EKF-SLAM succeeds in at most 60% (docs/route_choice.md; 4-12 m left ~20% to any route)
+    min_open: float = checked(2.0, non_negative())
+    max_open: float = checked(8.0, non_negative())
     sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
     min_shore_landmarks: int = checked(3, at_least(2))  # the endpoint rules ask for 2 in view
     max_shore_landmarks: int = checked(5, at_least(2))
@@ -133,8 +135,8 @@ class StraitMapConfig:
 @dataclass
 class InletMapConfig:
     _target_: str = "failsafe_nav.sim.maps.InletMap"
-    min_open: float = checked(4.0, non_negative())  # m of the mouth line that sees no landmark
-    max_open: float = checked(10.0, non_negative())
+    min_open: float = checked(2.0, non_negative())  # m of the mouth line that sees no landmark
+    max_open: float = checked(8.0, non_negative())
     sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
     min_depth: float = checked(8.0, positive())  # m from the mouth to the head
     max_depth: float = checked(12.0, positive())
@@ -149,8 +151,10 @@ class InletMapConfig:
 @dataclass
 class IslandsMapConfig:
     _target_: str = "failsafe_nav.sim.maps.IslandsMap"
-    min_open: float = checked(4.0, non_negative())  # m of the straight line that sees no landmark
-    max_open: float = checked(12.0, non_negative())
+    # m of the straight line that sees no landmark; 2-8 m chosen on validation episodes so that the
+    # shortest path under EKF-SLAM succeeds in at most 60% (docs/route_choice.md; 4-12 m left ~20% to any route)
+    min_open: float = checked(2.0, non_negative())
+    max_open: float = checked(8.0, non_negative())
     sensor_range: float = "${env.sensor_range}"  # type: ignore[assignment]
     min_shore_landmarks: int = checked(3, at_least(2))
     max_shore_landmarks: int = checked(4, at_least(2))
@@ -294,7 +298,9 @@ class CoastalPlannerConfig:
     clearance: float = checked(1.4, non_negative())  # m from landmark centres (their discs are 1 m)
     visibility_range: float = "${env.sensor_range}"  # type: ignore[assignment]
     min_landmarks: int = "${reward.min_landmarks}"  # type: ignore[assignment]
-    blind_cost: float = checked(3.0, non_negative())  # extra cost per m of cells that see too few landmarks
+    # extra cost per m of cells that see too few landmarks; 1 chosen on validation episodes of the new
+    # families (47.7% mean success against 46.0% for 3 and 34.0% for 0, the shortest path; docs/route_choice.md)
+    blind_cost: float = checked(1.0, non_negative())
     lookahead_steps: int = checked(4, at_least(1))
 
 

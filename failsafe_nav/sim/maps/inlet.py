@@ -26,8 +26,8 @@ class InletMap(MapGenerator):
 
     def __init__(
         self,
-        min_open: float = 4.0,
-        max_open: float = 10.0,
+        min_open: float = 2.0,
+        max_open: float = 8.0,
         sensor_range: float = 5.0,
         min_depth: float = 8.0,
         max_depth: float = 12.0,

@@ -28,8 +28,8 @@ class IslandsMap(MapGenerator):
 
     def __init__(
         self,
-        min_open: float = 4.0,
-        max_open: float = 12.0,
+        min_open: float = 2.0,
+        max_open: float = 8.0,
         sensor_range: float = 5.0,
         min_shore_landmarks: int = 3,
         max_shore_landmarks: int = 4,
