@@ -93,8 +93,9 @@ class CoastalPlanner(PrivilegedPolicy):
     ``lookahead_steps - 1`` steps (5 x 5 rollouts of the unicycle from ``pose_estimate``), drops
     rollouts that enter a blocked cell, and takes the first action of the one that passes the
     lowest cost-to-go (within 1 m of the goal: the straight distance to it, so that it drives
-    through the believed goal, where a wide belief's stop can fire, rather than beside it). Writes ``action`` and ``no_path`` (B, 1): no free route joins start and goal (the
-    episode is then counted as its own outcome, ``no_path``).
+    through the believed goal, where a wide belief's stop can fire, rather than beside it).
+    Writes ``action`` and ``no_path`` (B, 1): no free route joins start and goal (the episode is
+    then counted as its own outcome, ``no_path``).
 
     Args:
         linear_velocities, angular_velocities: the env's action table (m/s, rad/s).
