@@ -164,3 +164,22 @@ def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
     assert "| belief | 5 | 85.0 [" in text and "| 1.00 [1.00, 1.00] |" in text
     assert (tmp_path / "report" / "rliable_as_trained_improvement_noise=default.png").is_file()
     assert (tmp_path / "report" / "rliable_as_trained_intervals_noise=x7.png").is_file()
+
+
+def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path):
+    from failsafe_nav.evaluation.aggregate import find_runs
+    from failsafe_nav.evaluation.statistics import compare
+
+    for noise in ("default", "x3"):
+        for arm, values in (("baseline", [0.4, 0.5, 0.45]), ("belief_stop", [0.6, 0.65, 0.7])):
+            for seed, success in enumerate(values):
+                write_run(tmp_path / "learned", [f"noise={noise}", f"arm={arm}", f"seed={seed}"], metrics(success, 0.1))
+        for agent, success in (("coastal_planner", 0.8), ("shortest_planner", 0.3)):
+            overrides = [f"agent={agent}", "arm=belief_stop", f"noise={noise}", "seed=0"]
+            write_run(tmp_path / "oracle_planners", overrides, metrics(success, 0.1))
+    comparisons = compare(find_runs(tmp_path).complete, "as trained")
+    assert [c.context for c in comparisons] == ["noise=default", "noise=x3"]
+    c = comparisons[0]
+    assert c.seeds == {"baseline": 3, "belief_stop": 3, "coastal_planner": 1, "shortest_planner": 1}
+    assert c.improvement["coastal_planner"] == (1.0, 1.0, 1.0)
+    assert c.improvement["shortest_planner"] == (0.0, 0.0, 0.0)

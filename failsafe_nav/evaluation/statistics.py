@@ -18,7 +18,10 @@ import numpy as np
 
 from failsafe_nav.evaluation.aggregate import Run
 
-COMPARED_KEYS = ("arm", "reward")  # the override that names an arm's reward, first found wins
+# the override that names an arm, first found wins: an oracle planner's agent=, else the reward's arm= or reward=
+COMPARED_KEYS = ("agent", "arm", "reward")
+# an agent= arm is compared with the learned arms of the same context: the stop rule it runs under is not context
+CONTEXT_FREE_UNDER_AGENT = ("arm", "reward")
 REFERENCE = "baseline"
 BOOTSTRAP_REPS = (
     2000  # rliable's default is 50,000; 2,000 moves a 95% bound by < 0.01 here and takes a tenth of the time
@@ -32,8 +35,10 @@ def split_arm(run: Run) -> tuple[str, str, str]:
         for override in overrides:
             name, _, value = override.partition("=")
             if name.lstrip("+~") == key:
-                context = ",".join(o for o in overrides if o != override) or "all runs"
-                return key, value, context
+                rest = [o for o in overrides if o != override]
+                if key == "agent":
+                    rest = [o for o in rest if o.partition("=")[0].lstrip("+~") not in CONTEXT_FREE_UNDER_AGENT]
+                return key, value, ",".join(rest) or "all runs"
     return "", ",".join(overrides) or "default", "all runs"
 
 
