@@ -34,6 +34,7 @@ REWARD_CLASSES = {
     "baseline": "FailsafeReward",
     "belief": "BeliefReward",
     "belief_stop": "BeliefReward",
+    "belief_route": "BeliefReward",
 }
 
 
