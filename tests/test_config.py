@@ -277,3 +277,42 @@ def test_renamed_keys_fail_with_the_new_name(old, new):
     with pytest.raises(ConfigError, match=rf"^{old} was renamed {new}: use {new}=\.\.\.$"):
         load_config([f"{old}=5"])
     assert load_config([f"{new}=5"]).train[new.split(".")[1]] == 5
+
+
+@pytest.mark.slow
+def test_the_route_study_composes_every_job_and_its_planner_rows():
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+
+    from failsafe_nav.agents.planner import CoastalPlanner
+    from failsafe_nav.config import config_dir
+    from failsafe_nav.transforms import BeliefReward, FailsafeReward
+
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        params = compose(
+            config_name="config", overrides=["+experiment=route_study"], return_hydra_config=True
+        ).hydra.sweeper.params
+    grid = list(itertools.product(*(str(v).split(",") for v in params.values())))
+    assert len(grid) == 30
+    families = {"default_maps", "strait", "inlet", "islands_heldout", "crossing", "bay"}
+    built = set()
+    for combo in grid:
+        chosen = dict(zip(params.keys(), combo))
+        cfg = load_config(["+experiment=route_study", *(f"{k}={v}" for k, v in chosen.items())])
+        assert cfg.seed == int(chosen["seed"]) and set(cfg.eval.maps) == families
+        assert set(cfg.map.components) == {"scatter", "clusters", "perimeter", "corridor", "strait", "inlet"}
+        assert set(cfg.eval.under) == {"ground_truth"} and cfg.eval.episodes == 200
+        if (chosen["noise"], chosen["arm"]) in built:
+            continue
+        built.add((chosen["noise"], chosen["arm"]))
+        env = make_env(cfg, num_envs=2)
+        reward = env.transform[4]
+        assert type(env.transform[0]).__name__ == "EKFSLAMLocaliser"
+        assert env.base_env.v_std == pytest.approx({"default": 0.05, "x3": 0.15}[chosen["noise"]])
+        assert isinstance(reward, FailsafeReward) and not reward.terminate_on_lost
+        assert isinstance(reward, BeliefReward) == (chosen["arm"] != "baseline")
+        assert getattr(reward, "uncertainty_factor", 0.0) == (300.0 if chosen["arm"] == "belief_route" else 0.0)
+    for agent in ("coastal_planner", "shortest_planner"):
+        cfg = load_config(["+experiment=route_study", f"agent={agent}", "arm=belief_stop"])
+        planner = instantiate(cfg.agent)
+        assert isinstance(planner, CoastalPlanner) and planner.blind_cost == (1.0 if agent == "coastal_planner" else 0)
