@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import torch
 
-from failsafe_nav.sim.maps.base import MapGenerator, uniform
-from failsafe_nav.sim.maps.scene import Scene, along, place
+from failsafe_nav.sim.maps.base import uniform
+from failsafe_nav.sim.maps.scene import Scene, SceneGenerator, along
 
 WALL_SETBACK = 2.5  # m from an endpoint to the side wall beside it (>= the endpoint clearance)
 MOUTH_OVERHANG = 3.0  # m the side walls reach past the mouth line (the goal sees two of them)
 ROUTE_GAP = 2.5  # m between a wall and the intended route beside it
 
 
-class InletMap(MapGenerator):
+class InletMap(SceneGenerator):
     """Start and goal ``open + 2 * (sensor_range - 2.5 + jitter)`` m apart on the mouth of an inlet
     (``open`` in ``min_open``..``max_open`` m: the straight line along the mouth sees nothing over
     its middle ``open`` m),
@@ -83,18 +83,7 @@ class InletMap(MapGenerator):
             [torch.stack([zero, zero], -1), torch.stack([left + ROUTE_GAP, inner_top], -1),
              torch.stack([right - ROUTE_GAP, inner_top], -1), torch.stack([width, zero], -1)], 1,
         )  # fmt: skip
-        return Scene(
-            landmarks=landmarks,
-            mask=mask,
-            start=torch.stack([zero, zero, zero], -1),
-            goal=torch.stack([width, zero], -1),
-            route=route,
-            has_route=has_route,
-            open_length=open_length,
-        )
-
-    def generate(self, n, generator, device):
-        return place(self.scenes(n, generator, device), generator).to_batch(self.margin)
+        return Scene.canonical(landmarks, mask, width, route, has_route, open_length, slots=self.max_landmarks)
 
     def longest_route(self) -> float:
         """m: the longest intended route (up one wall, across the head, down the other)."""

@@ -7,8 +7,8 @@ import math
 
 import torch
 
-from failsafe_nav.sim.maps.base import MapGenerator, random_counts, uniform
-from failsafe_nav.sim.maps.scene import Scene, place, shore
+from failsafe_nav.sim.maps.base import random_counts, uniform
+from failsafe_nav.sim.maps.scene import Scene, SceneGenerator, shore
 
 ISLAND_SIZE = 3  # landmarks per island
 ISLAND_RADIUS = 1.2  # m from an island's centre to its landmarks
@@ -16,7 +16,7 @@ ROUTE_GAP = 3.0  # m from an island's centre to the intended route beside it
 EDGE = 2.5  # m along the line before the first and after the last island
 
 
-class IslandsMap(MapGenerator):
+class IslandsMap(SceneGenerator):
     """Start and goal ``open + 2 * sensor_range`` m apart (the straight line blind over its middle
     ``open`` m, ``min_open``..``max_open``), shores of ``min_shore_landmarks``..
     ``max_shore_landmarks`` behind each endpoint, and islands of three landmarks one every
@@ -100,21 +100,7 @@ class IslandsMap(MapGenerator):
         )  # fmt: skip
         landmarks = torch.cat([start_shore, goal_shore, rocks], 1)
         mask = torch.cat([start_mask, goal_mask, rock_mask], 1)
-        pad = self.max_landmarks - landmarks.shape[1]
-        landmarks = torch.cat([landmarks, landmarks.new_zeros(n, pad, 2)], 1)
-        mask = torch.cat([mask, mask.new_zeros(n, pad)], 1)
-        return Scene(
-            landmarks=landmarks,
-            mask=mask,
-            start=torch.stack([zero, zero, zero], -1),
-            goal=torch.stack([distance, zero], -1),
-            route=route,
-            has_route=has_route,
-            open_length=open_length,
-        )
-
-    def generate(self, n, generator, device):
-        return place(self.scenes(n, generator, device), generator).to_batch(self.margin)
+        return Scene.canonical(landmarks, mask, distance, route, has_route, open_length, slots=self.max_landmarks)
 
     def longest_route(self) -> float:
         """m: the longest intended route: out to the first island, along the islands, back to the goal."""

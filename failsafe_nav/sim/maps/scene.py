@@ -8,12 +8,13 @@ intended route (the polyline a localisation-aware robot could follow) for tests 
 
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass
 
 import torch
 
-from failsafe_nav.sim.maps.base import MapBatch, uniform
+from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, uniform
 
 SHORE_SPREAD = 0.2  # rad kept clear of the perpendicular, so shore landmarks lie behind the endpoint
 
@@ -32,6 +33,31 @@ class Scene:
     route: torch.Tensor
     has_route: torch.Tensor
     open_length: torch.Tensor
+
+    @classmethod
+    def canonical(
+        cls,
+        landmarks: torch.Tensor,
+        mask: torch.Tensor,
+        goal_x: torch.Tensor,
+        route: torch.Tensor,
+        has_route: torch.Tensor,
+        open_length: torch.Tensor,
+        slots: int,
+    ) -> Scene:
+        """A scene in the canonical frame: start at the origin facing +x, goal at (``goal_x``, 0);
+        landmark slots padded to ``slots``."""
+        n, zero = landmarks.shape[0], torch.zeros_like(goal_x)
+        pad = slots - landmarks.shape[1]
+        return cls(
+            landmarks=torch.cat([landmarks, landmarks.new_zeros(n, pad, 2)], 1),
+            mask=torch.cat([mask, mask.new_zeros(n, pad)], 1),
+            start=torch.stack([zero, zero, zero], -1),
+            goal=torch.stack([goal_x, zero], -1),
+            route=route,
+            has_route=has_route,
+            open_length=open_length,
+        )
 
     def to_batch(self, margin: float) -> MapBatch:
         """The scenes as a map batch with fixed endpoints; bounds: the landmarks' and endpoints'
@@ -96,3 +122,21 @@ def along(vertices: torch.Tensor, spacing: torch.Tensor, slots: int) -> tuple[to
     arc = torch.arange(slots, device=vertices.device) * spacing
     points, _ = points_at(vertices, arc)
     return points, arc <= segment_lengths(vertices).sum(1, keepdim=True)
+
+
+class SceneGenerator(MapGenerator):
+    """A map generator that builds route-choice scenes: :meth:`scenes` in the canonical frame,
+    turned and shifted at random by :meth:`generate`, bounded ``margin`` m beyond the scene."""
+
+    margin: float
+
+    @abc.abstractmethod
+    def scenes(self, n: int, generator: torch.Generator, device) -> Scene:
+        """``n`` scenes in the canonical frame (start at the origin, goal on the +x axis)."""
+
+    @abc.abstractmethod
+    def longest_route(self) -> float:
+        """m: the longest intended route this generator can draw (checked against ``env.max_steps``)."""
+
+    def generate(self, n, generator, device):
+        return place(self.scenes(n, generator, device), generator).to_batch(self.margin)

@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import torch
 
-from failsafe_nav.sim.maps.base import MapGenerator, random_counts, uniform
-from failsafe_nav.sim.maps.scene import Scene, along, place, shore
+from failsafe_nav.sim.maps.base import random_counts, uniform
+from failsafe_nav.sim.maps.scene import Scene, SceneGenerator, along, shore
 
 RAMP = 3.0  # m along the line over which the chain leaves its shore (keeps the open stretch blind)
 CHAIN_END_OFFSET = 3.0  # m beside the endpoint where the chain meets its shore
 ROUTE_GAP = 2.5  # m between the chain and the intended route beside it
 
 
-class StraitMap(MapGenerator):
+class StraitMap(SceneGenerator):
     """Start and goal ``open + 2 * sensor_range`` m apart (``open`` in ``min_open``..``max_open``
     m): the straight line sees no landmark over its middle ``open`` m. Each endpoint has a shore
     of ``min_shore_landmarks``..``max_shore_landmarks`` landmarks ``shore_radius``..+1 m behind
@@ -90,18 +90,15 @@ class StraitMap(MapGenerator):
         chain, chain_mask = along(bow(CHAIN_END_OFFSET, offset), spacing, self.chain_slots)
         has_route = torch.rand(n, generator=generator, device=device) < self.detour_probability
         chain_mask &= has_route[:, None]
-        return Scene(
-            landmarks=torch.cat([start_shore, goal_shore, chain], 1),
-            mask=torch.cat([start_mask, goal_mask, chain_mask], 1),
-            start=torch.stack([zero, zero, zero], -1),
-            goal=torch.stack([distance, zero], -1),
+        return Scene.canonical(
+            torch.cat([start_shore, goal_shore, chain], 1),
+            torch.cat([start_mask, goal_mask, chain_mask], 1),
+            distance,
             route=bow(0.0, offset - ROUTE_GAP, RAMP + ROUTE_GAP),  # a gentler ramp: clear of the chain's
             has_route=has_route,
             open_length=open_length,
+            slots=self.max_landmarks,
         )
-
-    def generate(self, n, generator, device):
-        return place(self.scenes(n, generator, device), generator).to_batch(self.margin)
 
     def longest_route(self) -> float:
         """m: the longest intended route (the detour beside the chain) this generator can draw."""
