@@ -46,6 +46,9 @@ def make_base_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None
         linear_velocities=list(e.linear_velocities),
         angular_velocities=list(e.angular_velocities),
         endpoint_rules=rules,
+        integration=e.world.integration,
+        speed_bias_std=e.world.speed_bias_std,
+        outlier_rate=e.world.outlier_rate,
         device=device if device is not None else resolve_device(cfg.device),
         seed=cfg.seed if seed is None else seed,
     )

@@ -11,6 +11,7 @@ defaults:
   - eval: default
   - recorder: rerun
   - noise: default
+  - world: default
   - optional arm: null
   - _self_
 

@@ -39,6 +39,15 @@ class SensorNoiseConfig:
 
 
 @dataclass
+class WorldConfig:
+    """How the simulated world departs from the filters' model (config group ``world``)."""
+
+    integration: str = checked("exact", one_of("exact", "euler"))  # exact: the arc the filters assume
+    speed_bias_std: float = checked(0.0, non_negative())  # relative bias of executed v and w, drawn per episode
+    outlier_rate: float = checked(0.0, probability())  # share of visible readings replaced by false returns
+
+
+@dataclass
 class EnvConfig:
     num_envs: int = checked(32, at_least(1))
     dt: float = checked(0.25, positive())  # s
@@ -48,6 +57,7 @@ class EnvConfig:
     robot_radius: float = checked(0.0, non_negative())  # m
     motion_noise: MotionNoiseConfig = field(default_factory=MotionNoiseConfig)
     sensor_noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
     linear_velocities: list[float] = checked([1.0], non_empty())  # m/s
     angular_velocities: list[float] = checked([-2.0, -1.0, 0.0, 1.0, 2.0], non_empty())  # rad/s
     n_bins: int = checked(36, at_least(1))

@@ -9,9 +9,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from failsafe_nav.sim.kinematics import unicycle_step
+from failsafe_nav.sim.kinematics import INTEGRATORS
 from failsafe_nav.sim.maps.base import MapGenerator
-from failsafe_nav.sim.sensor import observe_landmarks
+from failsafe_nav.sim.sensor import add_outliers, observe_landmarks
 from failsafe_nav.sim.start_goal import EndpointRules, sample_endpoints
 
 
@@ -25,6 +25,12 @@ class LandmarkNavEnv(EnvBase):
     bearing (rad, robot frame) to every landmark within ``sensor_range`` m with Gaussian noise.
     A ``collision`` (terminal) is the true centre closer than ``landmark_radius + robot_radius``
     m to a landmark, or outside the map bounds. Reward is 0 here: reward shaping is a transform.
+
+    The world need not be the filters' model (``world`` config group): ``integration`` "exact"
+    (the arc the filters assume) or "euler"; ``speed_bias_std``, the standard deviation of a
+    relative bias of the executed v and w drawn per episode (clipped to +-0.5: a wheel that is
+    off by a few percent all episode); ``outlier_rate``, the probability that a visible reading
+    is a uniform false return. Defaults are the filters' model, and then nothing extra is drawn.
 
     Each reset row gets a fresh map from ``map_generator`` and a start/goal pair obeying
     ``endpoint_rules``. Truth for metrics and recorders: ``landmarks``, ``landmark_mask``,
@@ -42,6 +48,7 @@ class LandmarkNavEnv(EnvBase):
         "pool_cursor",
         "last_observation",
         "rng",
+        "speed_bias",
     )
 
     def __init__(
@@ -61,12 +68,24 @@ class LandmarkNavEnv(EnvBase):
         endpoint_rules: EndpointRules | None = None,
         max_map_attempts: int = 50,
         episode_pool_size: int = 2048,
+        integration: str = "exact",
+        speed_bias_std: float = 0.0,
+        outlier_rate: float = 0.0,
         device: torch.device | str = "cpu",
         seed: int | None = None,
     ):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         if not linear_velocities or not angular_velocities:
             raise ValueError("linear_velocities and angular_velocities must be non-empty")
+        if integration not in INTEGRATORS:
+            raise ValueError(f"integration must be one of {sorted(INTEGRATORS)}, got {integration!r}")
+        if speed_bias_std < 0 or not 0 <= outlier_rate <= 1:
+            raise ValueError(
+                f"speed_bias_std must be >= 0 and outlier_rate in [0, 1], got {speed_bias_std}, {outlier_rate}"
+            )
+        self.integration = integration
+        self.speed_bias_std, self.outlier_rate = float(speed_bias_std), float(outlier_rate)
+        self._integrate = INTEGRATORS[integration]
         self.map_generator = map_generator
         self.num_envs = num_envs
         self.dt, self.sensor_range = float(dt), float(sensor_range)
@@ -90,6 +109,7 @@ class LandmarkNavEnv(EnvBase):
         self.landmarks = torch.zeros(b, slots, 2, **zeros)
         self.landmark_mask = torch.zeros(b, slots, dtype=torch.bool, **zeros)
         self.bounds = torch.zeros(b, 4, **zeros)
+        self.speed_bias = torch.zeros(b, 2, **zeros)  # relative bias of executed (v, w), per episode
         self.last_observation = None
         self.rng = torch.Generator(device=self.device)
         self._make_specs()
@@ -129,6 +149,8 @@ class LandmarkNavEnv(EnvBase):
         """Observation of ``rows`` after a move; ``collision`` from the same (true) ranges."""
         pose, landmarks, mask = self.pose[rows], self.landmarks[rows], self.landmark_mask[rows]
         scan = observe_landmarks(pose, landmarks, mask, self.sensor_range, self.range_std, self.bearing_std, self.rng)
+        if self.outlier_rate > 0:
+            scan = add_outliers(scan, self.outlier_rate, self.sensor_range, self.rng)
         gap = scan.true_range.masked_fill(~mask, float("inf"))
         hit = (gap < self.landmark_radius + self.robot_radius).any(-1)
         bounds = self.bounds[rows]
@@ -155,15 +177,17 @@ class LandmarkNavEnv(EnvBase):
                     f"expected max_landmarks={self.num_landmark_slots}"
                 )
             start, goal, ok = sample_endpoints(maps, self.endpoint_rules, self.rng)
-            parts.append(
-                {
-                    "landmarks": maps.landmarks[ok],
-                    "landmark_mask": maps.mask[ok],
-                    "bounds": maps.bounds[ok],
-                    "pose": start[ok],
-                    "goal": goal[ok],
-                }
-            )
+            part = {
+                "landmarks": maps.landmarks[ok],
+                "landmark_mask": maps.mask[ok],
+                "bounds": maps.bounds[ok],
+                "pose": start[ok],
+                "goal": goal[ok],
+            }
+            if self.speed_bias_std > 0:  # drawn only when asked for, so the default world's draws stay as they were
+                bias = self.speed_bias_std * torch.randn(len(goal), 2, generator=self.rng, device=self.device)
+                part["speed_bias"] = bias.clamp(-0.5, 0.5)[ok]
+            parts.append(part)
             missing -= int(ok.sum())
             if missing == 0:
                 return {key: torch.cat([p[key] for p in parts]) for key in parts[0]}
@@ -216,8 +240,9 @@ class LandmarkNavEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         command = self.action_table[tensordict.get("action").reshape(self.num_envs)]  # (B, 2)
         noise = torch.randn(self.num_envs, 2, generator=self.rng, device=self.device)
-        executed = command + noise * torch.tensor([self.v_std, self.w_std], device=self.device)
-        self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], self.dt)
+        noise_std = torch.tensor([self.v_std, self.w_std], device=self.device)
+        executed = command * (1 + self.speed_bias) + noise * noise_std
+        self.pose = self._integrate(self.pose, executed[:, 0], executed[:, 1], self.dt)
         self.last_observation = TensorDict(
             self._observation(slice(None), command), batch_size=[self.num_envs], device=self.device
         )

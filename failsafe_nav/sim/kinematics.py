@@ -30,6 +30,19 @@ def unicycle_step(pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: floa
     return torch.stack((x, y, heading), dim=-1)
 
 
+def euler_step(pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: float) -> torch.Tensor:
+    """One forward-Euler step of the unicycle: straight ``v dt`` along the current heading, then
+    turn by ``w dt``. Not the filters' model (they assume the exact arc of :func:`unicycle_step`):
+    the world of ``world=euler`` and ``world=mismatch``. Shapes as :func:`unicycle_step`."""
+    x = pose[..., 0] + v * dt * torch.cos(pose[..., 2])
+    y = pose[..., 1] + v * dt * torch.sin(pose[..., 2])
+    heading = wrap_angle(pose[..., 2] + w * dt)
+    return torch.stack((x, y, heading), dim=-1)
+
+
+INTEGRATORS = {"exact": unicycle_step, "euler": euler_step}
+
+
 def _sinc_and_slope(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """sin(u) / u and its derivative (u cos u - sin u) / u^2, with the series near u = 0."""
     small = u.abs() < 1e-3

@@ -59,3 +59,21 @@ def observe_landmarks(
         visible=visible,
         true_range=true_range,
     )
+
+
+def add_outliers(
+    scan: LandmarkMeasurement, rate: float, sensor_range: float, generator: torch.Generator | None = None
+) -> LandmarkMeasurement:
+    """Replace each visible reading, with probability ``rate``, by an outlier: range uniform in
+    [0, ``sensor_range``] m and bearing uniform in [-pi, pi) rad (a false return a filter must
+    survive). ``true_range`` is left alone: collisions stay real."""
+    shape, device = scan.range.shape, scan.range.device
+    hit = scan.visible & (torch.rand(shape, generator=generator, device=device) < rate)
+    fake_range = sensor_range * torch.rand(shape, generator=generator, device=device)
+    fake_bearing = (2 * torch.rand(shape, generator=generator, device=device) - 1) * torch.pi
+    return LandmarkMeasurement(
+        range=torch.where(hit, fake_range, scan.range),
+        bearing=torch.where(hit, fake_bearing, scan.bearing),
+        visible=scan.visible,
+        true_range=scan.true_range,
+    )
