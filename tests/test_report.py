@@ -177,7 +177,7 @@ def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path
         for agent, success in (("coastal_planner", 0.8), ("shortest_planner", 0.3)):
             overrides = [f"agent={agent}", "arm=belief_stop", f"noise={noise}", "seed=0"]
             write_run(tmp_path / "oracle_planners", overrides, metrics(success, 0.1))
-    comparisons = compare(find_runs(tmp_path).complete, "as trained")
+    comparisons = compare(find_runs(tmp_path).complete, "as trained", reps=200)  # few resamples: the fast tier
     assert [c.context for c in comparisons] == ["noise=default", "noise=x3"]
     c = comparisons[0]
     assert c.seeds == {"baseline": 3, "belief_stop": 3, "coastal_planner": 1, "shortest_planner": 1}
