@@ -125,11 +125,17 @@ class Localiser(Transform, abc.ABC):
             rows = reset.reshape(batch).nonzero().squeeze(-1)
         check_finite(tensordict_reset, ("pose",), f"{type(self).__name__} reset")
         self.initialise(rows, tensordict_reset.get("pose")[rows], tensordict_reset)
+        self._initialised_batch = batch
         return self._write(tensordict_reset)
 
     def _initialised(self, batch: int) -> bool:
-        """Whether state exists for a batch of ``batch`` rows (else the first reset sets up all rows)."""
-        return False
+        """Whether state exists for a batch of ``batch`` rows (else the first reset sets up all rows).
+
+        The base remembers the batch it last initialised, so a localiser that does not override
+        this is re-initialised only in the rows that reset: answering False here would put every
+        env back at its true pose whenever any env resets, a silent ground-truth leak. Built-in
+        localisers answer from their own state, which a checkpoint restores."""
+        return getattr(self, "_initialised_batch", None) == batch
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         check_finite(next_tensordict, NUMERIC_INPUTS, type(self).__name__)
