@@ -12,7 +12,7 @@ import csv
 import sys
 from pathlib import Path
 
-from failsafe_nav.evaluation import OUTCOME_RATES
+from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
 
 EXIT_INCOMPLETE = 1
@@ -21,6 +21,7 @@ PERCENT = {
     "lost_step_fraction",
     "spl",
     "nees_within_95_fraction",
+    "truly_at_goal_fraction",
 }
 
 
@@ -38,11 +39,7 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
     headers = [
         "arm",
         "seeds",
-        "success %",
-        "collision %",
-        "lost %",
-        "false goal %",
-        "timeout %",
+        *(f"{outcome.replace('_', ' ')} %" for outcome in OUTCOMES),
         "lost steps %",
         "RMSE m",
         "max err m",
@@ -53,7 +50,10 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
         "NEES mean",
         "NEES median",
         "NEES <= 5.99 %",
+        "truly at goal %",
+        "spread at goal m",
     ]
+    assert len(headers) == 2 + len(REPORTED), "one header per reported metric"
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for row in chosen:
         lines.append("| " + " | ".join([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)]) + " |")

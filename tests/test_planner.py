@@ -101,3 +101,23 @@ def test_planner_acts_on_the_belief_not_the_truth():
     shifted = td.clone()
     shifted["pose_estimate"] = td["pose_estimate"] + torch.tensor([0.0, 0.0, 2.5])  # a belief facing elsewhere
     assert (planner(shifted)["action"] != first).any()
+
+
+def test_spread_at_goal_records_how_wide_the_belief_was_where_the_robot_truly_arrived():
+    from hydra.utils import instantiate
+
+    from failsafe_nav.evaluation.episodes import summarise
+
+    spreads = {}
+    for localiser in ("ground_truth", "dead_reckoning"):
+        cfg = load_config(["agent=coastal_planner", "map=scatter", "arm=belief_stop", f"localiser={localiser}"])
+        env = make_env(cfg, num_envs=16, seed=3, device="cpu")
+        records = run_episodes(env, instantiate(cfg.agent), seed=3, max_steps=cfg.env.max_steps)
+        success = records["outcome"] == OUTCOMES.index("success")
+        assert not torch.isnan(records["spread_at_goal"][success]).any()  # a success was truly at the goal
+        spreads[localiser] = summarise(records)
+    assert spreads["ground_truth"]["spread_at_goal_median"] == 0.0  # the truth has no spread
+    assert spreads["dead_reckoning"]["spread_at_goal_median"] > 0.05
+    assert 0 < spreads["dead_reckoning"]["truly_at_goal_fraction"] <= 1
+    never = run_episodes(env, instantiate(cfg.agent), seed=3, max_steps=2)  # two steps: nobody gets there
+    assert torch.isnan(never["spread_at_goal"]).all() and summarise(never)["spread_at_goal_median"] is None

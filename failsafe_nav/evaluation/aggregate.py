@@ -27,6 +27,8 @@ REPORTED = (
     "position_nees_mean",
     "position_nees_median",
     "nees_within_95_fraction",
+    "truly_at_goal_fraction",
+    "spread_at_goal_median",
 )
 IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
 

@@ -9,9 +9,10 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from failsafe_nav.localisation.base import position_std
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
-from failsafe_nav.transforms.reward import TERMINATION_CAUSES
+from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
 
 # no_path: an oracle planner found no free route from start to goal (the episode still runs, as the
 # planner drives on, but is counted apart)
@@ -102,7 +103,10 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     straight_distance (m, start to goal), final_goal_distance (m, true, when it ended),
     position_error_mean / _rmse / _max (m, estimate vs truth over the episode's steps),
     heading_error_rmse (rad), position_nees_mean / _median, nees_within_95_fraction (over the
-    episode's steps; NaN where the localiser reports no uncertainty), lost_steps; and
+    episode's steps; NaN where the localiser reports no uncertainty), lost_steps,
+    spread_at_goal (m: the belief's smallest largest-position-std on the steps the robot was truly
+    within the reward's goal tolerance; NaN if it never was: what a confidence stop had to work
+    with); and
     ``position_nees`` (B, T), every step's NEES (NaN after the episode ended).
     """
     seed_env(env, seed)
@@ -120,6 +124,9 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
     heading_sq, step_nees = zeros(), []
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
+    reward = next((t for t in env.transform if isinstance(t, FailsafeReward)), None)
+    tolerance = reward.goal_tolerance if reward is not None else 0.5
+    spread_at_goal = torch.full((batch,), torch.inf, device=device)
     if trace is not None:
         trace.start(env, td)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -144,6 +151,10 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             ret = torch.where(done, now["episode_reward"].squeeze(-1), ret)
             gap = torch.linalg.vector_norm(now["goal"] - now["pose"][:, :2], dim=-1)
             final_gap = torch.where(done, gap, final_gap)
+            spread = position_std(now["pose_covariance"])[:, 0]
+            spread_at_goal = torch.where(
+                (gap < tolerance) & ~finished, torch.minimum(spread_at_goal, spread), spread_at_goal
+            )
             finished |= done
             if trace is not None:
                 trace.step(now, active.bool())
@@ -176,6 +187,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             counted > 0, (defined & (nees <= CHI2_2DOF_95)).sum(1) / counted.clamp_min(1), undefined
         ),
         "lost_steps": lost_steps,
+        "spread_at_goal": torch.where(torch.isinf(spread_at_goal), torch.nan, spread_at_goal),
         "position_nees": nees,
     }
     return {key: value.cpu() for key, value in records.items()}
@@ -215,6 +227,9 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
             # over every step of every episode: NEES mean and median, share inside the 95% bound
             **nees_statistics(records["position_nees"]),
             "lost_step_fraction": float(records["lost_steps"].sum() / total_steps),
+            # what bounds a confidence stop: how often the robot was truly at the goal, and how wide
+            # its belief was there (median over those episodes, m)
+            **(spread_statistics(records["spread_at_goal"]) if "spread_at_goal" in records else {}),
             # how far from the goal the robot truly was when it believed it had arrived (m)
             "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean())
             if false_goal.any()
@@ -222,6 +237,15 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
         }
     )
     return summary
+
+
+def spread_statistics(spread_at_goal: torch.Tensor) -> dict[str, float | None]:
+    """Share of episodes truly at the goal at some step, and the median belief spread (m) there."""
+    reached = ~torch.isnan(spread_at_goal)
+    return {
+        "truly_at_goal_fraction": float(reached.double().mean()) if len(reached) else 0.0,
+        "spread_at_goal_median": float(spread_at_goal[reached].median()) if reached.any() else None,
+    }
 
 
 def wilson_interval(rate: float, n: int, z: float = 1.96) -> tuple[float, float]:
