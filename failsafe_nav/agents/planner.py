@@ -19,6 +19,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from tensordict import TensorDictBase
 
+from failsafe_nav.localisation.base import position_std
 from failsafe_nav.sim.kinematics import unicycle_step
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # half of the 8-neighbourhood: edges are undirected
@@ -103,6 +104,9 @@ class CoastalPlanner(PrivilegedPolicy):
         visibility_range: m within which a landmark counts as seen. min_landmarks: fewer is blind.
         blind_cost: extra cost per m of blind cells (0: the shortest path).
         lookahead_steps: steps each rollout looks ahead.
+        belief_margin: while following, a rollout point closer than ``clearance + belief_margin *
+            sigma`` to a landmark is blocked, sigma the belief's largest position std (m): the
+            obstacles grown by how far off the robot may be.
     """
 
     def __init__(
@@ -116,6 +120,7 @@ class CoastalPlanner(PrivilegedPolicy):
         min_landmarks: int = 2,
         blind_cost: float = 1.0,
         lookahead_steps: int = 4,
+        belief_margin: float = 2.0,
         name: str = "coastal_planner",
     ):
         if lookahead_steps < 1:
@@ -126,6 +131,7 @@ class CoastalPlanner(PrivilegedPolicy):
         self.dt, self.resolution, self.clearance = float(dt), float(resolution), float(clearance)
         self.visibility_range, self.min_landmarks = float(visibility_range), int(min_landmarks)
         self.blind_cost, self.lookahead_steps, self.name = float(blind_cost), int(lookahead_steps), name
+        self.belief_margin = float(belief_margin)
         self.base = None
 
     def bind(self, env) -> None:
@@ -193,6 +199,8 @@ class CoastalPlanner(PrivilegedPolicy):
         held = torch.arange(actions, device=pose.device).repeat(actions)
         poses = pose[:, None, :].expand(b, len(first), 3).reshape(-1, 3)
         goal = base.goal[:, None, :]  # (B, 1, 2): the robot knows its goal; only the map is privileged
+        if self.belief_margin > 0:
+            margin = self.belief_margin * position_std(tensordict.get("pose_covariance"))  # (B, 1) m
         blocked = torch.zeros(b, len(first), dtype=torch.bool, device=pose.device)
         score = torch.full((b, len(first)), torch.inf, device=pose.device)
         for step in range(self.lookahead_steps):  # a few fixed steps, batched over envs and rollouts
@@ -201,6 +209,9 @@ class CoastalPlanner(PrivilegedPolicy):
             points = poses[:, :2].reshape(b, -1, 2)
             value = self.lookup(points)
             blocked |= ~torch.isfinite(value)
+            if self.belief_margin > 0:  # the obstacles grown by the belief's spread: the robot may be that far off
+                nearest = torch.cdist(points, base.landmarks).masked_fill(~base.landmark_mask[:, None], torch.inf)
+                blocked |= nearest.amin(-1) < self.clearance + margin
             # the last metre: the straight distance to the goal, so a rollout through it beats one beside it
             # (the stop needs the believed distance well under goal_tolerance when the belief is wide)
             gap = torch.linalg.vector_norm(points - goal, dim=-1)

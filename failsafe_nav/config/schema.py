@@ -312,6 +312,9 @@ class CoastalPlannerConfig:
     # families (47.7% mean success against 46.0% for 3 and 34.0% for 0, the shortest path; docs/route_choice.md)
     blind_cost: float = checked(1.0, non_negative())
     lookahead_steps: int = checked(4, at_least(1))
+    # obstacles grown by this many belief stds while following; 2 chosen on the validation episodes of
+    # the families (52.7% mean success against 48.7% for 1 and 47.7% for 0; docs/route_choice.md)
+    belief_margin: float = checked(2.0, non_negative())
 
 
 @dataclass
