@@ -98,6 +98,7 @@ def test_the_default_world_draws_what_it_always_drew():
     [
         ("env.world.integration=rk4", "env.world.integration='rk4' is not allowed"),
         ("env.world.outlier_rate=1.5", "env.world.outlier_rate=1.5 is not allowed"),
+        ("env.world.outlier_rate=1.0", r"env.world.outlier_rate=1.0 is not allowed: expected a number in \[0, 1\)"),
         ("env.world.speed_bias_std=-0.1", "env.world.speed_bias_std=-0.1 is not allowed"),
     ],
 )

@@ -44,7 +44,7 @@ class WorldConfig:
 
     integration: str = checked("exact", one_of("exact", "euler"))  # exact: the arc the filters assume
     speed_bias_std: float = checked(0.0, non_negative())  # relative bias of executed v and w, drawn per episode
-    outlier_rate: float = checked(0.0, probability())  # share of visible readings replaced by false returns
+    outlier_rate: float = checked(0.0, unit_interval_open())  # share of visible readings replaced by false returns
 
 
 @dataclass

@@ -79,9 +79,9 @@ class LandmarkNavEnv(EnvBase):
             raise ValueError("linear_velocities and angular_velocities must be non-empty")
         if integration not in INTEGRATORS:
             raise ValueError(f"integration must be one of {sorted(INTEGRATORS)}, got {integration!r}")
-        if speed_bias_std < 0 or not 0 <= outlier_rate <= 1:
+        if speed_bias_std < 0 or not 0 <= outlier_rate < 1:
             raise ValueError(
-                f"speed_bias_std must be >= 0 and outlier_rate in [0, 1], got {speed_bias_std}, {outlier_rate}"
+                f"speed_bias_std must be >= 0 and outlier_rate in [0, 1), got {speed_bias_std}, {outlier_rate}"
             )
         self.integration = integration
         self.speed_bias_std, self.outlier_rate = float(speed_bias_std), float(outlier_rate)
