@@ -73,7 +73,7 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: 
     evaluations = list(dict.fromkeys(row["evaluation"] for row in rows))
     written = [out_dir / "report.csv"]
     lines = [
-        f"# Report: {sweep_dir}",
+        f"# Report: {sweep_dir.name}",  # the sweep's name, not this machine's path
         "",
         f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
         "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m). "

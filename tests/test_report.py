@@ -161,6 +161,7 @@ def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
 
     assert report([str(tmp_path)]) == 0
     text = (tmp_path / "report" / "report.md").read_text()
+    assert text.startswith(f"# Report: {tmp_path.name}\n") and str(tmp_path.parent) not in text  # no machine paths
     assert "| belief | 5 | 85.0 [" in text and "| 1.00 [1.00, 1.00] |" in text
     assert (tmp_path / "report" / "rliable_as_trained_improvement_noise=default.png").is_file()
     assert (tmp_path / "report" / "rliable_as_trained_intervals_noise=x7.png").is_file()

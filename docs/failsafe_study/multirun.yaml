@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
-    dir: /work/sweeps/failsafe_study
+    dir: multirun/failsafe_study
     subdir: ${sweep_subdir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
@@ -129,7 +129,7 @@ hydra:
   overrides:
     hydra:
     - hydra/launcher=joblib
-    - hydra.sweep.dir=/work/sweeps/failsafe_study
+    - hydra.sweep.dir=multirun/failsafe_study
     - hydra.mode=MULTIRUN
     task:
     - +experiment=failsafe_study
@@ -151,12 +151,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/study_wt
+    cwd: <checkout>
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/study_wt/conf
+    - path: <checkout>/conf
       schema: file
       provider: main
     - path: ''

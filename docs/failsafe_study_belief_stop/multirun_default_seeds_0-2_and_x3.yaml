@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
-    dir: /work/sweeps/belief_no_lost
+    dir: multirun/belief_no_lost
     subdir: ${sweep_subdir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
@@ -127,7 +127,7 @@ hydra:
     hydra:
     - hydra/launcher=joblib
     - hydra.launcher.n_jobs=2
-    - hydra.sweep.dir=/work/sweeps/belief_no_lost
+    - hydra.sweep.dir=multirun/belief_no_lost
     - hydra.mode=MULTIRUN
     task:
     - +experiment=failsafe_study
@@ -154,12 +154,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt_probe
+    cwd: <checkout>
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/wt_probe/failsafe_nav/conf
+    - path: <checkout>/failsafe_nav/conf
       schema: file
       provider: main
     - path: ''

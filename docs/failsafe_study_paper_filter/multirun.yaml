@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
-    dir: /work/sweeps/failsafe_study_paper_filter
+    dir: multirun/failsafe_study_paper_filter
     subdir: ${sweep_subdir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
@@ -130,7 +130,7 @@ hydra:
     hydra:
     - hydra/launcher=joblib
     - hydra.launcher.n_jobs=2
-    - hydra.sweep.dir=/work/sweeps/failsafe_study_paper_filter
+    - hydra.sweep.dir=multirun/failsafe_study_paper_filter
     - hydra.mode=MULTIRUN
     task:
     - +experiment=failsafe_study_paper_filter
@@ -152,12 +152,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt_paper
+    cwd: <checkout>
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/wt_paper/conf
+    - path: <checkout>/conf
       schema: file
       provider: main
     - path: ''
