@@ -311,7 +311,7 @@ def test_the_route_study_composes_every_job_and_its_planner_rows():
         assert env.base_env.v_std == pytest.approx({"default": 0.05, "x3": 0.15}[chosen["noise"]])
         assert isinstance(reward, FailsafeReward) and not reward.terminate_on_lost
         assert isinstance(reward, BeliefReward) == (chosen["arm"] != "baseline")
-        assert getattr(reward, "uncertainty_factor", 0.0) == (300.0 if chosen["arm"] == "belief_route" else 0.0)
+        assert reward.uncertainty_factor == (300.0 if chosen["arm"] == "belief_route" else 0.0)
     for agent in ("coastal_planner", "shortest_planner"):
         cfg = load_config(["+experiment=route_study", f"agent={agent}", "arm=belief_stop"])
         planner = instantiate(cfg.agent)

@@ -257,6 +257,12 @@ class RewardConfig:
     # believed arrival also needs P(true distance < goal_tolerance) >= goal_confidence under the
     # Gaussian belief (a conservative bound); 0 = the paper's test
     goal_confidence: float = checked(0.0, unit_interval_open())
+    # belief shaping of the last case (any reward; it reads pose_covariance): reward per m the belief's
+    # largest std shrinks, and a cost per step and per m of std above spread_threshold m (0.25 m: the
+    # widest belief at which the 50% goal-confidence stop still accepts a believed distance of 0.2 m)
+    uncertainty_factor: float = checked(0.0, non_negative())
+    spread_cost: float = checked(0.0, non_negative())
+    spread_threshold: float = checked(0.25, non_negative())
 
 
 @dataclass
@@ -266,11 +272,6 @@ class BeliefRewardConfig(RewardConfig):
     # EKF-SLAM's std along the default policy's paths on the validation episodes (0.5% of steps
     # above it; docs/failsafe.md): it flags the excursions and leaves ordinary driving alone
     max_position_std: float = checked(0.3, non_negative())
-    uncertainty_factor: float = checked(0.0, non_negative())  # reward per m the std shrinks
-    # cost per step and per m of std above spread_threshold m: 0.25 m is the widest belief at which the
-    # 50% goal-confidence stop (goal_confidence 0.5) still accepts a believed distance of 0.2 m
-    spread_cost: float = checked(0.0, non_negative())
-    spread_threshold: float = checked(0.25, non_negative())
 
 
 @dataclass

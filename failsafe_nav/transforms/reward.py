@@ -62,14 +62,25 @@ class FailsafeReward(Transform):
         terminate_on_lost: bool = True,
         penalise_lost: bool = True,
         goal_confidence: float = 0.0,
+        uncertainty_factor: float = 0.0,
+        spread_cost: float = 0.0,
+        spread_threshold: float = 0.25,
     ):
         if not 0.0 <= goal_confidence < 1.0:
             raise ValueError(f"goal_confidence must be in [0, 1), got {goal_confidence}")
+        if uncertainty_factor < 0 or spread_cost < 0 or spread_threshold < 0:
+            raise ValueError(
+                "uncertainty_factor, spread_cost and spread_threshold must be >= 0, "
+                f"got {uncertainty_factor}, {spread_cost}, {spread_threshold}"
+            )
+        reads_belief = goal_confidence > 0 or uncertainty_factor > 0 or spread_cost > 0
         super().__init__(
             in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"]
-            + (["pose_covariance"] if goal_confidence > 0 else []),
+            + (["pose_covariance"] if reads_belief else []),
             out_keys=["reward", "lost", "reached_goal", "success", "termination"],
         )
+        self.uncertainty_factor, self.spread_cost = float(uncertainty_factor), float(spread_cost)
+        self.spread_threshold = float(spread_threshold)
         self.goal_confidence = float(goal_confidence)
         self.r_lost, self.r_collision, self.r_goal = float(r_lost), float(r_collision), float(r_goal)
         self.distance_factor, self.goal_tolerance = float(distance_factor), float(goal_tolerance)
@@ -93,11 +104,24 @@ class FailsafeReward(Transform):
         return self.is_lost(td), self.has_arrived(td)
 
     def shaping(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
-        """The last case's reward (B, 1): progress towards the goal as the robot believes it."""
+        """The last case's reward (B, 1): progress towards the goal as the robot believes it, plus
+        the belief terms where they are on: ``uncertainty_factor * (sigma_{t-1} - sigma_t)``, a
+        reward for tightening the belief (a potential difference: over an episode it sums to the
+        change of the spread), and ``- spread_cost * max(0, sigma_t - spread_threshold)``, a cost
+        per step of a belief wider than ``spread_threshold`` m; sigma is the belief's largest
+        position std (m) from ``pose_covariance``."""
         previous = tensordict.get("goal_distance", None)
         if previous is None:
             raise KeyError(f"{type(self).__name__} needs 'goal_distance' of the previous step in the input tensordict")
-        return self.distance_factor * (previous - next_tensordict.get("goal_distance"))
+        reward = self.distance_factor * (previous - next_tensordict.get("goal_distance"))
+        if self.uncertainty_factor == 0 and self.spread_cost == 0:
+            return reward
+        after = position_std(next_tensordict.get("pose_covariance"))
+        if self.uncertainty_factor:
+            reward = reward + self.uncertainty_factor * (position_std(tensordict.get("pose_covariance")) - after)
+        if self.spread_cost:
+            reward = reward - self.spread_cost * (after - self.spread_threshold).clamp_min(0.0)
+        return reward
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         lost, reached = self._flags(next_tensordict)
@@ -164,44 +188,20 @@ class FailsafeReward(Transform):
 class BeliefReward(FailsafeReward):
     """The paper's cases in the paper's order, with *lost* meaning the localiser's own belief is
     too wide: its largest position standard deviation (from ``pose_covariance``) above
-    ``max_position_std`` m, rather than a landmark count. The last case adds
-    ``uncertainty_factor * (sigma_{t-1} - sigma_t)``, a reward for tightening the belief (a
-    potential difference: over an episode it sums to the change of the spread), and
-    ``- spread_cost * max(0, sigma_t - spread_threshold)``, a cost per step of a belief wider than
-    ``spread_threshold`` m: non-terminal, it makes a route that keeps the belief tight worth its
-    extra steps where one exists, and leaves the open crossing the only choice where none does.
+    ``max_position_std`` m, rather than a landmark count. The belief terms of the last case
+    (``uncertainty_factor``, ``spread_cost``; see :meth:`FailsafeReward.shaping`) are
+    non-terminal: they make a route that keeps the belief tight worth its extra steps where one
+    exists, and leave the open crossing the only choice where none does.
     Under ground truth (zero covariance) lost never fires and the rest is :class:`FailsafeReward`.
     ``min_landmarks`` stays a field: the start and goal rules read it.
     """
 
-    def __init__(
-        self,
-        *args,
-        max_position_std: float = 0.3,
-        uncertainty_factor: float = 0.0,
-        spread_cost: float = 0.0,
-        spread_threshold: float = 0.25,
-        **kwargs,
-    ):
+    def __init__(self, *args, max_position_std: float = 0.3, **kwargs):
         if max_position_std < 0:
             raise ValueError(f"max_position_std must be >= 0, got {max_position_std}")
-        if spread_cost < 0 or spread_threshold < 0:
-            raise ValueError(f"spread_cost and spread_threshold must be >= 0, got {spread_cost}, {spread_threshold}")
         super().__init__(*args, **kwargs)
         self.in_keys = [*dict.fromkeys([*self.in_keys, "pose_covariance"])]
-        self.max_position_std, self.uncertainty_factor = float(max_position_std), float(uncertainty_factor)
-        self.spread_cost, self.spread_threshold = float(spread_cost), float(spread_threshold)
+        self.max_position_std = float(max_position_std)
 
     def is_lost(self, td: TensorDictBase) -> torch.Tensor:
         return position_std(td.get("pose_covariance")) > self.max_position_std
-
-    def shaping(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> torch.Tensor:
-        reward = super().shaping(tensordict, next_tensordict)
-        if self.uncertainty_factor == 0 and self.spread_cost == 0:
-            return reward
-        after = position_std(next_tensordict.get("pose_covariance"))
-        if self.uncertainty_factor:
-            reward = reward + self.uncertainty_factor * (position_std(tensordict.get("pose_covariance")) - after)
-        if self.spread_cost:
-            reward = reward - self.spread_cost * (after - self.spread_threshold).clamp_min(0.0)
-        return reward
