@@ -103,6 +103,7 @@ def test_planner_acts_on_the_belief_not_the_truth():
     assert (planner(shifted)["action"] != first).any()
 
 
+@pytest.mark.slow
 def test_spread_at_goal_records_how_wide_the_belief_was_where_the_robot_truly_arrived():
     from hydra.utils import instantiate
 

@@ -167,6 +167,7 @@ def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
     assert (tmp_path / "report" / "rliable_as_trained_intervals_noise=x7.png").is_file()
 
 
+@pytest.mark.slow
 def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path):
     from failsafe_nav.evaluation.aggregate import find_runs
     from failsafe_nav.evaluation.statistics import compare
