@@ -82,7 +82,8 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
 
     from failsafe_nav.pipeline import resolve_device
 
-    if is_oracle(cfg.agent):
+    oracle = is_oracle(cfg.agent)
+    if oracle:
         if cfg.checkpoint:
             raise CheckpointError(
                 f"agent={cfg.agent.name} is an oracle planner and loads no checkpoint: drop checkpoint="
@@ -92,19 +93,19 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
             "checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE "
             "(or agent=coastal_planner / agent=shortest_planner, the oracle planners, without one)"
         )
-    cfg, inherited = evaluation_config(cfg) if cfg.checkpoint else (cfg, [])
+    cfg, inherited = (cfg, []) if oracle else evaluation_config(cfg)
     device = resolve_device(cfg.device)
     if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
         torch.set_num_threads(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
-    policy, extra = load_for_evaluation(cfg, device)
+    policy, extra = load_for_evaluation(cfg, device, oracle)
     summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited})
-    if policy_is_oracle := not cfg.checkpoint:
+    if oracle:
         # an oracle's evaluation dir is its run: the same extra evaluations a training run ends with
         evaluate_under(cfg, policy, output_dir, device)
     rates = format_rates(summary)
     print(
-        f"{'ORACLE ' if policy_is_oracle else ''}{summary['episodes']} episodes: {rates}\n"
+        f"{'ORACLE ' if oracle else ''}{summary['episodes']} episodes: {rates}\n"
         f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
         f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
         f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
@@ -113,7 +114,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     return summary
 
 
-def load_for_evaluation(cfg: DictConfig, device) -> tuple[object, dict]:
+def load_for_evaluation(cfg: DictConfig, device, oracle: bool) -> tuple[object, dict]:
     """The policy to evaluate and what metrics.json records of where it came from: an oracle
     planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``."""
     from hydra.utils import instantiate
@@ -122,7 +123,7 @@ def load_for_evaluation(cfg: DictConfig, device) -> tuple[object, dict]:
     from failsafe_nav.policy import policy_from_checkpoint
     from failsafe_nav.training.checkpoint import BEST, load_checkpoint
 
-    if not cfg.checkpoint:
+    if oracle:
         return instantiate(cfg.agent), {"agent": cfg.agent.name, "oracle": True}
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)

@@ -74,12 +74,14 @@ OUTCOME_OF_CAUSE = {
 }
 
 
+# OUTCOMES index of each TERMINATION_CAUSES index, built once (classify runs every evaluation step)
+OUTCOME_INDEX_OF_CAUSE = torch.tensor([OUTCOMES.index(OUTCOME_OF_CAUSE[cause]) for cause in TERMINATION_CAUSES])
+
+
 def outcome_of(success: torch.Tensor, termination: torch.Tensor) -> torch.Tensor:
     """Outcome index into :data:`OUTCOMES` (same shape) of episodes that ended truly at the goal
     (``success``, bool) or else for the reason ``termination`` (index into TERMINATION_CAUSES)."""
-    table = torch.tensor(
-        [OUTCOMES.index(OUTCOME_OF_CAUSE[cause]) for cause in TERMINATION_CAUSES], device=termination.device
-    )
+    table = OUTCOME_INDEX_OF_CAUSE.to(termination.device)
     return torch.where(success, OUTCOMES.index("success"), table[termination])
 
 

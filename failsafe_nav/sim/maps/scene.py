@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import torch
 
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, uniform
+from failsafe_nav.sim.maps.polyline import points_at, segment_lengths
 
 SHORE_SPREAD = 0.2  # rad kept clear of the perpendicular, so shore landmarks lie behind the endpoint
 
@@ -117,8 +118,6 @@ def place(scene: Scene, generator: torch.Generator) -> Scene:
 def along(vertices: torch.Tensor, spacing: torch.Tensor, slots: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Points every ``spacing`` (n, 1) m along polylines ``vertices`` (n, V, 2), up to ``slots``
     of them, and the mask of those within the polyline's length."""
-    from failsafe_nav.sim.maps.polyline import points_at, segment_lengths
-
     arc = torch.arange(slots, device=vertices.device) * spacing
     points, _ = points_at(vertices, arc)
     return points, arc <= segment_lengths(vertices).sum(1, keepdim=True)
