@@ -7,7 +7,7 @@ from tensordict import TensorDict
 
 from failsafe_nav.localisation import EKFSLAMLocaliser
 from failsafe_nav.localisation.reference import ReferenceEKFSLAM
-from failsafe_nav.localisation.scripted_loop import LoopScene, loop_accuracy, loop_landmarks, ring
+from failsafe_nav.localisation.scripted_loop import LongLoopScene, LoopScene, loop_accuracy, loop_landmarks, ring
 
 DT = 0.25
 MEASURED = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
@@ -19,12 +19,13 @@ def make_ekf(batch, slots, start, **kwargs):
     return ekf
 
 
+@pytest.mark.parametrize("jacobians", ["standard", "first_estimates", "observability_constrained"])
 @pytest.mark.parametrize("association", ["known", "nearest"])
-def test_matches_the_dense_reference_step_by_step(association):
+def test_matches_the_dense_reference_step_by_step(association, jacobians):
     landmarks = torch.cat([ring(6, 8.5), ring(3, 3.0, phase=0.4)])
     batch = 3
     scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
-    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, association=association)
+    kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, association=association, jacobians=jacobians)
     ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs)
     refs = [
         ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs)
@@ -50,6 +51,34 @@ def test_matches_the_dense_reference_step_by_step(association):
             assert bool((ekf.covariance[b, n:] == 0).all()) and bool((ekf.mean[b, n:] == 0).all())
         corrected += int(measured["landmark_visible"].any())
     assert corrected > 100 and int(ekf.slots_used.min()) == len(landmarks)
+
+
+@pytest.mark.parametrize("jacobians", ["standard", "observability_constrained"])
+def test_nearest_gate_pair_and_one_to_one_match_the_reference_where_they_act(jacobians):
+    # pairs of landmarks 0.9 m apart and a filter told a quarter of the motion noise: ambiguous
+    # observations (dropped) and contested landmarks happen, and both implementations agree on them
+    centres = ring(5, 6.0)
+    landmarks = torch.cat([centres, centres + torch.tensor([0.9, 0.0])])
+    batch = 3
+    scene = LongLoopScene(batch, landmarks, radius=5.0, v_std=0.2, w_std=0.2, seed=7)
+    kwargs = dict(v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, association="nearest", jacobians=jacobians)
+    ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs)
+    refs = [
+        ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs)
+        for b in range(batch)
+    ]
+    for t in range(120):
+        measured = scene.step()
+        ekf.update(measured)
+        for b, ref in enumerate(refs):
+            ref.step(
+                *(measured[k][b].numpy().astype(np.float64 if k != "landmark_visible" else bool) for k in MEASURED)
+            )
+            n = len(ref.mean)
+            assert int(ekf.slots_used[b]) == ref.landmarks and int(ekf.dropped[b]) == ref.dropped, f"step {t}"
+            np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
+            np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"step {t}")
+    assert int(ekf.dropped.sum()) > 0
 
 
 def test_nearest_association_maps_every_landmark_seen_and_nothing_else():

@@ -82,8 +82,9 @@ def test_outliers_replace_the_configured_share_of_visible_readings():
 
 def test_the_default_world_draws_what_it_always_drew():
     """world=default adds no random draw and no arithmetic: a fixed rollout gives, to the last bit,
-    the figures the simulator gave before the world group existed (measured on that commit)."""
-    env = make_env(load_config(["localiser=ekf_slam"]), num_envs=8)
+    the figures the simulator gave before the world group existed (measured on that commit, with
+    the EKF-SLAM of that commit: standard Jacobians)."""
+    env = make_env(load_config(["localiser=ekf_slam", "localiser.jacobians=standard"]), num_envs=8)
     td = env.reset()
     for t in range(15):
         td["action"] = torch.full((8,), t % 5)

@@ -241,6 +241,11 @@ class EKFSLAMConfig:
     max_landmarks: int = checked(0, at_least(0))  # map slots per env; 0 = the env's landmark slots
     motion_noise_scale: float = checked(1.0, non_negative())  # assumed odometry noise relative to v_std, w_std
     dtype: str = checked("float64", one_of("float32", "float64"))  # of the filter's state
+    # "standard", "first_estimates" (FEJ-EKF) or "observability_constrained" (OC-EKF): see EKFSLAMLocaliser
+    jacobians: str = checked(
+        "observability_constrained", one_of("standard", "first_estimates", "observability_constrained")
+    )
+    reanchor_distance: float = checked(1.0, non_negative())  # m; FEJ/OC first estimates moved past it (0 = never)
 
 
 @dataclass

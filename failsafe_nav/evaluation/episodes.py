@@ -9,7 +9,8 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-from failsafe_nav.localisation.base import position_std
+from failsafe_nav.evaluation.map_quality import map_quality, summarise_map_quality
+from failsafe_nav.localisation.base import Localiser, position_std
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
@@ -129,6 +130,9 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     reward = next((t for t in env.transform if isinstance(t, FailsafeReward)), None)
     tolerance = reward.goal_tolerance if reward is not None else 0.5
     spread_at_goal = torch.full((batch,), torch.inf, device=device)
+    localiser = next((t for t in env.transform if isinstance(t, Localiser)), None)
+    own_map = localiser.estimated_landmarks() if localiser is not None else None
+    observed = torch.zeros(td["landmark_visible"].shape, dtype=torch.long, device=device)
     if trace is not None:
         trace.start(env, td)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -157,6 +161,11 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             spread_at_goal = torch.where(
                 (gap < tolerance) & ~finished, torch.minimum(spread_at_goal, spread), spread_at_goal
             )
+            observed += now["landmark_visible"].long() * active.long()[:, None]
+            if own_map is not None:  # the map as it was when the episode ended
+                means, used = localiser.estimated_landmarks()
+                keep = finished[:, None]
+                own_map = (torch.where(keep[..., None], own_map[0], means), torch.where(keep, own_map[1], used))
             finished |= done
             if trace is not None:
                 trace.step(now, active.bool())
@@ -192,6 +201,9 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         "spread_at_goal": torch.where(torch.isinf(spread_at_goal), torch.nan, spread_at_goal),
         "position_nees": nees,
     }
+    if own_map is not None:
+        sim = env.base_env
+        records.update(map_quality(*own_map, sim.landmarks, sim.landmark_mask, observed))
     return {key: value.cpu() for key, value in records.items()}
 
 
@@ -232,6 +244,8 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
             # what bounds a confidence stop: how often the robot was truly at the goal, and how wide
             # its belief was there (median over those episodes, m)
             **(spread_statistics(records["spread_at_goal"]) if "spread_at_goal" in records else {}),
+            # the localiser's own map when each episode ended, where it keeps one
+            **(summarise_map_quality(records) if "map_slots" in records else {}),
             # how far from the goal the robot truly was when it believed it had arrived (m)
             "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean())
             if false_goal.any()

@@ -43,8 +43,26 @@ ARMS = {
         "localiser.motion_noise_scale=1",
         "localiser.num_particles=1000",
     ],
-    "ekf_slam_known": ["localiser=ekf_slam", "localiser.association=known", "localiser.motion_noise_scale=1"],
-    "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest", "localiser.motion_noise_scale=1"],
+    **{
+        f"ekf_slam_{association}": [
+            "localiser=ekf_slam",
+            f"localiser.association={association}",
+            "localiser.motion_noise_scale=1",
+            "localiser.jacobians=standard",
+        ]
+        for association in ("known", "nearest")
+    },
+    **{
+        f"ekf_slam_oc_{association}_noise{scale}x": [
+            "localiser=ekf_slam",
+            f"localiser.association={association}",
+            f"localiser.motion_noise_scale={scale}",
+            "localiser.jacobians=observability_constrained",
+            "localiser.reanchor_distance=1.0",
+        ]
+        for association in ("known", "nearest")
+        for scale in (1, 1.25, 1.5)
+    },
 }
 COLUMNS = (
     "success_rate",

@@ -7,6 +7,23 @@ Joseph form), then adds the landmarks seen for the first time with their cross-c
 (Thrun, Burgard and Fox, *Probabilistic Robotics*, ch. 10; Sola, *Simultaneous localization and
 mapping with the extended Kalman filter*, 2014). Map slots are allocated on first sight so the
 used slots form a prefix; the heavy algebra runs on the prefix any env of the batch uses.
+
+``jacobians="first_estimates"`` is the first-estimates Jacobian EKF (FEJ-EKF) of Huang, Mourikis
+and Roumeliotis (*Analysis and improvement of the consistency of extended Kalman filter based
+SLAM*, ICRA 2008; IJRR 29(5), 2010): the standard EKF linearises the motion at the corrected
+pose and each observation at the landmark's current estimate, which gives the linearised system
+an observable direction (global heading) that the true system lacks, so the filter gains spurious
+information about its heading and grows overconfident on long runs. FEJ evaluates the motion
+Jacobian between the predicted poses of consecutive steps and every observation Jacobian at the
+landmark's first estimate, restoring the true system's unobservable subspace; the innovations
+still use the current estimates. FEJ diverges where a first estimate was poor (large odometry
+noise): the Jacobian then points from the robot to where the landmark was first thought to be.
+``jacobians="observability_constrained"`` is the OC-EKF of the same authors (*Observability-based
+rules for designing consistent EKF SLAM estimators*, IJRR 29(5), 2010): the same motion Jacobian,
+and each observation Jacobian the one closest (Frobenius) to the standard one that annihilates
+the unobservable subspace ``N`` (two translations and the rotation about the origin, with the
+predicted pose and the landmark's first estimate): ``H* = H (I - N (N^T N)^-1 N^T)`` on the
+pose and landmark columns.
 """
 
 from __future__ import annotations
@@ -20,9 +37,11 @@ from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.base import Localiser
 from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_angle
 
-CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
+CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association: a re-observation
+CHI2_2DOF_9999 = 18.42  # beyond it from every mapped landmark, a new one; between the two, ignored
 POSE = 3  # state entries of the pose
 VARIANCE_FLOOR = 1e-10  # m^2, rad^2: a noise-free sensor model would make the innovation covariance singular
+JACOBIANS = ("standard", "first_estimates", "observability_constrained")
 
 
 def landmark_columns(slots: torch.Tensor) -> torch.Tensor:
@@ -38,6 +57,56 @@ def observation_model(pose: torch.Tensor, landmark: torch.Tensor):
     h11, h12, h21, h22 = H
     H_landmark = torch.stack([torch.stack([h11, h12], -1), torch.stack([h21, h22], -1)], -2)
     return torch.stack([r_hat, b_hat], -1), fs.pose_jacobian(H), H_landmark
+
+
+def unobservable_directions(pose: torch.Tensor, landmark: torch.Tensor) -> torch.Tensor:
+    """The directions (..., 5, 3) of (x, y, heading, landmark x, landmark y) along which no
+    range-bearing measurement changes: a translation in x, in y, and a rotation about the origin,
+    for a robot at ``pose`` (..., 3) and a landmark at ``landmark`` (..., 2)."""
+    one, zero = torch.ones_like(pose[..., 0]), torch.zeros_like(pose[..., 0])
+    rows = [
+        [one, zero, -pose[..., 1]],
+        [zero, one, pose[..., 0]],
+        [zero, zero, one],
+        [one, zero, -landmark[..., 1]],
+        [zero, one, landmark[..., 0]],
+    ]
+    return torch.stack([torch.stack(row, -1) for row in rows], -2)
+
+
+def observability_constrained(H_pose, H_landmark, pose, first):
+    """OC-EKF observation Jacobians: ``[H_pose H_landmark]`` (..., 2, 3), (..., 2, 2) projected onto
+    the complement of :func:`unobservable_directions` at ``pose`` (..., 3) and the landmark's
+    ``first`` estimate (..., 2), the closest Jacobians that see nothing along them."""
+    H = torch.cat([H_pose, H_landmark], -1)  # (..., 2, 5)
+    N = unobservable_directions(pose, first)
+    seen = H @ N  # (..., 2, 3): what H sees along the unobservable directions, to be removed
+    H = H - seen @ torch.linalg.solve(N.transpose(-1, -2) @ N, N.transpose(-1, -2))
+    return H[..., :POSE], H[..., POSE:]
+
+
+def one_to_one(distance: torch.Tensor, gate: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Greedy one-to-one assignment of observations to landmarks by ascending ``distance``
+    (B, K, U): repeatedly the closest free pair under ``gate``, so no two observations of one scan
+    take the same landmark (the mutual exclusion of joint compatibility, without its search).
+    Returns the landmark index (B, K) and whether each observation got one (B, K). K rounds of
+    batched tensor work: no host reads."""
+    batch, k, live = distance.shape
+    match = torch.zeros(batch, k, dtype=torch.long, device=distance.device)
+    matched = torch.zeros(batch, k, dtype=torch.bool, device=distance.device)
+    if live == 0:
+        return match, matched
+    free = distance.clone()
+    rows = torch.arange(batch, device=distance.device)
+    for _ in range(k):
+        best, flat = free.view(batch, -1).min(-1)
+        take = best < gate
+        observation, landmark = flat // live, flat % live
+        match[rows, observation] = torch.where(take, landmark, match[rows, observation])
+        matched[rows, observation] |= take
+        free[rows, observation] = torch.where(take[:, None], math.inf, free[rows, observation])
+        free[rows, :, landmark] = torch.where(take[:, None], math.inf, free[rows, :, landmark])
+    return match, matched
 
 
 def times_h_transpose(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
@@ -80,8 +149,13 @@ def joseph_update(mean, covariance, innovation, H_pose, H_landmark, columns, noi
     cross = times_h_transpose(covariance, H_pose, H_landmark, columns)  # C = Sigma H^T (B, n, 2K)
     S = h_times(cross, H_pose, H_landmark, columns) + torch.diag_embed(noise)
     S = 0.5 * (S + S.transpose(-1, -2))
-    cholesky = torch.linalg.cholesky(S)
+    # an env whose S is not numerically positive definite (a diverged estimate) skips this
+    # correction instead of stopping the batch; no host read decides it
+    cholesky, info = torch.linalg.cholesky_ex(S)
+    failed = (info != 0)[:, None, None]
+    cholesky = torch.where(failed, torch.eye(S.shape[-1], dtype=S.dtype, device=S.device), cholesky)
     gain = torch.cholesky_solve(cross.transpose(-1, -2), cholesky).transpose(-1, -2)  # (B, n, 2K)
+    gain = torch.where(failed, 0.0, gain)
     mean = mean + (gain @ innovation[..., None]).squeeze(-1)
     residual = (
         cross - gain @ S
@@ -110,19 +184,28 @@ class EKFSLAMLocaliser(Localiser):
     Motion with the filter's assumed odometry noise ``v_std`` (m/s), ``w_std`` (rad/s), both
     times ``motion_noise_scale``; range-bearing measurements with ``range_std`` (m),
     ``bearing_std`` (rad). Association by landmark slot (``"known"``) or by maximum likelihood
-    with a chi-square 99% gate on each pair's joint innovation covariance (``"nearest"``; a new
-    landmark when none passes, so the true matches the gate turns away become duplicates).
+    with a gate pair on each pair's joint innovation covariance (``"nearest"``): one to one
+    within a scan under the chi-square 99% gate, a new landmark only beyond the 99.99% gate from
+    every mapped one, and the ambiguous observations in between dropped, so that the true
+    matches an overconfident filter turns away do not become duplicates.
     ``max_landmarks`` map slots per env (0 = the env's slot count);
-    landmarks beyond it are ignored. The state is kept in ``dtype`` (float64 by default: a
+    landmarks beyond it are ignored. ``jacobians``: ``"observability_constrained"`` (OC-EKF, the
+    default, see the module docstring), ``"first_estimates"`` (FEJ-EKF) or ``"standard"``
+    (linearised at the current estimates, the default before OC-EKF); under the first two a
+    landmark's first estimate moves to its current one once they are ``reanchor_distance`` m
+    apart (0 = never). The state is kept in ``dtype`` (float64 by default: a
     100-entry covariance in float32 loses definiteness over long runs); outputs are float32.
 
     Writes ``pose_estimate`` and ``pose_covariance`` (the pose block of the state covariance).
     State (buffers, batch first): ``mean`` (B, n), ``covariance`` (B, n, n) with
     n = 3 + 2 (M + 1) (one spare slot absorbs writes that must go nowhere), ``slot_of``
-    (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,).
+    (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,); for FEJ also
+    ``prior_pose`` (B, 3), the pose predicted at the last step, and ``first_map`` (B, n), each
+    landmark's first estimate in the state's layout; ``dropped`` (B,), the observations nearest
+    association found ambiguous this episode.
     """
 
-    RUNTIME_STATE = ("mean", "covariance", "slot_of", "slots_used")
+    RUNTIME_STATE = ("mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped")
 
     def __init__(
         self,
@@ -135,10 +218,14 @@ class EKFSLAMLocaliser(Localiser):
         max_landmarks: int = 0,
         motion_noise_scale: float = 1.0,
         dtype: str = "float64",
+        jacobians: str = "observability_constrained",
+        reanchor_distance: float = 1.0,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
             raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
+        if jacobians not in JACOBIANS:
+            raise ValueError(f"jacobians must be one of {', '.join(JACOBIANS)}, got {jacobians!r}")
         if motion_noise_scale < 0:
             raise ValueError(f"motion_noise_scale must be >= 0, got {motion_noise_scale}")
         if dtype not in ("float32", "float64"):
@@ -148,11 +235,19 @@ class EKFSLAMLocaliser(Localiser):
         self.range_var = max(float(range_std) ** 2, VARIANCE_FLOOR)
         self.bearing_var = max(float(bearing_std) ** 2, VARIANCE_FLOOR)
         self.association, self.max_landmarks = association, int(max_landmarks)
+        self.jacobians = jacobians
+        self.first_estimates = jacobians != "standard"  # both variants keep first estimates
+        if reanchor_distance < 0:
+            raise ValueError(f"reanchor_distance must be >= 0 (0: never), got {reanchor_distance}")
+        self.reanchor_distance = float(reanchor_distance)
         self.state_dtype = getattr(torch, dtype)
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
         self.register_buffer("slots_used", torch.zeros(0, dtype=torch.long), persistent=False)
+        self.register_buffer("prior_pose", torch.zeros(0, POSE, dtype=self.state_dtype), persistent=False)
+        self.register_buffer("first_map", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
+        self.register_buffer("dropped", torch.zeros(0, dtype=torch.long), persistent=False)
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -173,8 +268,14 @@ class EKFSLAMLocaliser(Localiser):
             self.covariance = torch.zeros(batch, n, n, dtype=self.state_dtype, device=device)
             self.slot_of = torch.full((batch, observed), -1, dtype=torch.long, device=device)
             self.slots_used = torch.zeros(batch, dtype=torch.long, device=device)
+            self.prior_pose = torch.zeros(batch, POSE, dtype=self.state_dtype, device=device)
+            self.first_map = torch.zeros(batch, n, dtype=self.state_dtype, device=device)
+            self.dropped = torch.zeros(batch, dtype=torch.long, device=device)
         self.mean[rows] = 0.0
         self.mean[rows, :POSE] = start_pose.to(self.state_dtype)
+        self.prior_pose[rows] = start_pose.to(self.state_dtype)
+        self.first_map[rows] = 0.0
+        self.dropped[rows] = 0
         self.covariance[rows] = 0.0
         self.slot_of[rows] = -1
         self.slots_used[rows] = 0
@@ -195,6 +296,8 @@ class EKFSLAMLocaliser(Localiser):
         if scan is None:
             return
         z, valid, env_slot = scan
+        if self.first_estimates and self.reanchor_distance > 0:
+            self._reanchor()
         target, known, new = self._associate(z, valid, env_slot)
         self.correct(z, target, known)
         self.add_landmarks(z, target, new)
@@ -206,7 +309,13 @@ class EKFSLAMLocaliser(Localiser):
         pose = self.mean[:, :POSE]
         G, V = unicycle_jacobians(pose, odometry[:, 0], odometry[:, 1], self.dt)
         noise = torch.tensor([self.v_std**2, self.w_std**2], dtype=self.state_dtype, device=pose.device)
-        self.mean[:, :POSE] = unicycle_step(pose, odometry[:, 0], odometry[:, 1], self.dt)
+        predicted = unicycle_step(pose, odometry[:, 0], odometry[:, 1], self.dt)
+        if self.first_estimates:  # d position / d heading from the last predicted pose, not the corrected one
+            moved = predicted[:, :2] - self.prior_pose[:, :2]
+            G = G.clone()
+            G[:, 0, 2], G[:, 1, 2] = -moved[:, 1], moved[:, 0]
+            self.prior_pose = predicted.clone()
+        self.mean[:, :POSE] = predicted
         pose_block = self.covariance[:, :POSE, :POSE]
         self.covariance[:, :POSE, :POSE] = G @ pose_block @ G.transpose(-1, -2) + (V * noise) @ V.transpose(-1, -2)
         if n > POSE:
@@ -252,15 +361,36 @@ class EKFSLAMLocaliser(Localiser):
             target = torch.where(known, mapped, torch.where(fits, fresh, scratch))
             return target, known, fits
         distance = self._association_distances(z)  # (B, K, U)
-        live = distance.shape[-1]
-        if live:
-            best, match = distance.min(-1)
-        else:
-            best, match = torch.full(valid.shape, math.inf, device=z.device), torch.zeros_like(env_slot)
-        known = valid & (best < CHI2_2DOF_99)
-        fresh, fits = self._allocate(valid & ~known)
+        match, matched = one_to_one(distance.masked_fill(~valid[..., None], math.inf), CHI2_2DOF_99)
+        known = valid & matched
+        nearest = distance.min(-1).values if distance.shape[-1] else torch.full(valid.shape, math.inf, device=z.device)
+        # a gate pair: an observation neither close enough to re-observe a landmark nor far enough
+        # from every one to open a new one is ambiguous, and dropped rather than made a duplicate
+        opening = valid & ~known & (nearest > CHI2_2DOF_9999)
+        self.dropped += (valid & ~known & ~opening).sum(-1)
+        fresh, fits = self._allocate(opening)
         target = torch.where(known, match, torch.where(fits, fresh, scratch))
         return target, known, fits
+
+    def _reanchor(self) -> None:
+        """Move the first estimate of every landmark whose estimate has since moved more than
+        ``reanchor_distance`` m to where it is now: a linearisation point that far off breaks the
+        Jacobian more than the spurious information its update costs."""
+        n = self.live_size()
+        batch = len(self.mean)
+        current, first = self.mean[:, POSE:n].view(batch, -1, 2), self.first_map[:, POSE:n].view(batch, -1, 2)
+        far = (current - first).norm(dim=-1, keepdim=True) > self.reanchor_distance
+        self.first_map[:, POSE:n] = torch.where(far, current, first).view(batch, -1)
+
+    def _linearised_observation(self, pose, landmark, first):
+        """Predicted measurement of ``landmark`` (B, U, 2) from ``pose`` (B, 1, 3) and its Jacobians,
+        taken at the landmark's ``first`` estimate (B, U, 2) under FEJ, at ``landmark`` otherwise."""
+        z_hat, H_pose, H_landmark = observation_model(pose, landmark)
+        if self.jacobians == "first_estimates":
+            _, H_pose, H_landmark = observation_model(pose, first)
+        elif self.jacobians == "observability_constrained":
+            H_pose, H_landmark = observability_constrained(H_pose, H_landmark, pose.expand(*first.shape[:-1], 3), first)
+        return z_hat, H_pose, H_landmark
 
     def _association_distances(self, z) -> torch.Tensor:
         """Squared Mahalanobis distance (B, K, U) of every observation to every used map slot of
@@ -271,7 +401,9 @@ class EKFSLAMLocaliser(Localiser):
             return torch.zeros(batch, k, 0, dtype=z.dtype, device=z.device)
         pose = self.mean[:, None, :POSE]
         landmarks = self.mean[:, POSE : POSE + 2 * live].view(batch, live, 2)
-        z_hat, H_pose, H_landmark = observation_model(pose, landmarks)  # (B, U, 2), (B, U, 2, 3), (B, U, 2, 2)
+        first = self.first_map[:, POSE : POSE + 2 * live].view(batch, live, 2)
+        # (B, U, 2), (B, U, 2, 3), (B, U, 2, 2)
+        z_hat, H_pose, H_landmark = self._linearised_observation(pose, landmarks, first)
         cov = self.covariance
         pose_block = cov[:, :POSE, :POSE]
         cross = cov[:, :POSE, POSE : POSE + 2 * live].reshape(batch, POSE, live, 2).permute(0, 2, 1, 3)  # (B, U, 3, 2)
@@ -303,7 +435,8 @@ class EKFSLAMLocaliser(Localiser):
         columns = landmark_columns(slots)  # (B, K, 2)
         pose = self.mean[:, None, :POSE]
         landmark = self.mean.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
-        z_hat, H_pose, H_landmark = observation_model(pose, landmark)
+        first = self.first_map.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
+        z_hat, H_pose, H_landmark = self._linearised_observation(pose, landmark, first)
         mask = known[..., None, None].to(self.state_dtype)
         H_pose, H_landmark = H_pose * mask, H_landmark * mask
         innovation = torch.stack([z[..., 0] - z_hat[..., 0], wrap_angle(z[..., 1] - z_hat[..., 1])], -1)
@@ -349,6 +482,8 @@ class EKFSLAMLocaliser(Localiser):
         live.scatter_(2, rows_of[:, None, :].expand(batch, width, 2 * k), rows.transpose(1, 2))
         self.mean.scatter_(1, rows_of, torch.where(new[..., None], position, 0.0).view(batch, 2 * k))
         self.mean[:, n_old:width] = 0.0
+        self.first_map.scatter_(1, rows_of, torch.where(new[..., None], position, 0.0).view(batch, 2 * k))
+        self.first_map[:, n_old:width] = 0.0
         live[:, n_old:width] = 0.0
         live[:, :, n_old:width] = 0.0
 

@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-GATE = 9.21
+GATE = 9.21  # chi-square 2 dof 99%: a re-observation
+NEW_GATE = 18.42  # 99.99%: EKF-SLAM opens a new landmark only beyond it from every mapped one
 
 
 def _wrap(angle: float) -> float:
@@ -254,10 +255,31 @@ def _pose_jacobian(pose, v, w, dt, step=1e-6):
 class ReferenceEKFSLAM:
     """EKF-SLAM for one env with dense matrices: predict, associate, one stacked correction in
     Joseph form, then new landmarks appended one at a time. Map slots are allocated on first
-    sight (known association: in env-slot order of the scan)."""
+    sight (known association: in env-slot order of the scan). ``jacobians="first_estimates"``:
+    FEJ-EKF (Huang, Mourikis and Roumeliotis 2008), the motion Jacobian's heading column from the
+    last predicted pose, every observation Jacobian at the landmark's first estimate;
+    ``"observability_constrained"``: OC-EKF (Huang et al. 2010), the same motion Jacobian and each
+    observation Jacobian with its part along the unobservable directions removed. Nearest
+    association: one to one under GATE by ascending distance, a new landmark only beyond
+    NEW_GATE from every mapped one."""
 
-    def __init__(self, start_pose, dt, v_std, w_std, range_std, bearing_std, association="known", max_landmarks=64):
+    def __init__(
+        self,
+        start_pose,
+        dt,
+        v_std,
+        w_std,
+        range_std,
+        bearing_std,
+        association="known",
+        max_landmarks=64,
+        jacobians="standard",
+    ):
         self.mean = np.array(start_pose, dtype=np.float64)
+        self.jacobians = jacobians
+        self.prior_pose = self.mean.copy()
+        self.first: list[np.ndarray] = []  # each map slot's landmark as first estimated
+        self.dropped = 0  # ambiguous observations (nearest association)
         self.cov = np.zeros((3, 3))
         self.dt, self.M = dt, np.diag([v_std**2, w_std**2])
         self.R = np.diag([range_std**2, bearing_std**2])
@@ -275,6 +297,10 @@ class ReferenceEKFSLAM:
         V = np.zeros((len(self.mean), 2))
         V[:3] = _control_jacobian(self.mean[:3], v, w, self.dt)
         self.mean[:3] = _move(self.mean[:3], v, w, self.dt)
+        if self.jacobians != "standard":
+            G[0, 2] = -(self.mean[1] - self.prior_pose[1])
+            G[1, 2] = self.mean[0] - self.prior_pose[0]
+            self.prior_pose = self.mean[:3].copy()
         self.cov = G @ self.cov @ G.T + V @ self.M @ V.T
         observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
         known, new = self._associate(observations)
@@ -286,10 +312,18 @@ class ReferenceEKFSLAM:
         """Predicted (range, bearing) of map ``slot`` and the dense Jacobian (2, n)."""
         mean = self.mean[3 + 2 * slot : 5 + 2 * slot]
         z_hat, H_landmark = _predict(self.mean[:3], mean)
+        if self.jacobians == "first_estimates":
+            _, H_landmark = _predict(self.mean[:3], self.first[slot])
         H = np.zeros((2, len(self.mean)))
         H[:, :2] = -H_landmark
         H[1, 2] = -1.0
         H[:, 3 + 2 * slot : 5 + 2 * slot] = H_landmark
+        if self.jacobians == "observability_constrained":
+            columns = [0, 1, 2, 3 + 2 * slot, 4 + 2 * slot]
+            (x, y), (lx, ly) = self.mean[:2], self.first[slot]
+            N = np.array([[1, 0, -y], [0, 1, x], [0, 0, 1], [1, 0, -ly], [0, 1, lx]], dtype=np.float64)
+            block = H[:, columns]
+            H[:, columns] = block - block @ N @ np.linalg.inv(N.T @ N) @ N.T
         return z_hat, H
 
     def _associate(self, observations):
@@ -303,17 +337,26 @@ class ReferenceEKFSLAM:
                     self.slot_of[env_slot] = used
                     used += 1
                     new.append((z_r, z_b))
-                continue
-            best, best_slot = math.inf, None
+        if self.association == "known":
+            return known, new
+        distance = np.full((len(observations), max(self.landmarks, 1)), math.inf)
+        for i, (_, z_r, z_b) in enumerate(observations):
             for slot in range(self.landmarks):
                 z_hat, H = self._observation(slot)
                 S = H @ self.cov @ H.T + self.R
                 nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
-                d = float(nu @ np.linalg.solve(S, nu))
-                if d < best:
-                    best, best_slot = d, slot
-            if best < GATE:
-                known.append((best_slot, z_r, z_b))
+                distance[i, slot] = float(nu @ np.linalg.solve(S, nu))
+        nearest = distance.min(1) if len(observations) else distance
+        free, taken = distance.copy(), {}
+        while free.size and free.min() < GATE:
+            i, slot = np.unravel_index(int(free.argmin()), free.shape)
+            taken[int(i)] = int(slot)
+            free[i, :], free[:, slot] = math.inf, math.inf
+        for i, (_, z_r, z_b) in enumerate(observations):
+            if i in taken:
+                known.append((taken[i], z_r, z_b))
+            elif nearest[i] <= NEW_GATE:
+                self.dropped += 1
             elif used < self.max_landmarks:
                 used += 1
                 new.append((z_r, z_b))
@@ -353,3 +396,4 @@ class ReferenceEKFSLAM:
         cov[n:, n:] = block
         self.cov = cov
         self.mean = np.concatenate([self.mean, [x + z_r * c, y + z_r * s]])
+        self.first.append(self.mean[-2:].copy())

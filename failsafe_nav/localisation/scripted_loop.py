@@ -100,3 +100,96 @@ def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, s
         float(stacked["ekf_slam"].mean()),
         float(stacked["fastslam2"].mean()),
     )
+
+
+def cluster_landmarks(radius: float = 8.0) -> torch.Tensor:
+    """4 landmarks in a 3 m square 2.5 m outside a loop of ``radius`` m, at its east side: all four
+    in view near there, none for about three quarters of every lap."""
+    centre = torch.tensor([radius + 2.5, 0.0])
+    return centre + torch.tensor([[-1.5, -1.5], [-1.5, 1.5], [1.5, -1.5], [1.5, 1.5]])
+
+
+def sparse_ring_landmarks(radius: float = 8.0) -> torch.Tensor:
+    """6 landmarks on a ring 3 m outside a loop of ``radius`` m: one to three in view at a time."""
+    return ring(6, radius + 3.0, phase=math.pi / 6)
+
+
+class LongLoopScene:
+    """``batch`` robots following a circle of ``radius`` m round the origin at 1 m/s for as long as
+    asked, in a world that need not be the filters' model: ``integration`` "exact" or "euler",
+    a per-robot relative wheel-speed bias ~ N(0, ``speed_bias_std``^2) on (v, w) (clipped to
+    +-0.5), and outliers at ``outlier_rate``, with the simulator's own functions
+    (:data:`INTEGRATORS`, :func:`add_outliers`). The driver steers by the true pose (a path
+    follower, not a localiser), so every estimator sees the same kind of trajectory and keeps
+    returning to the landmarks however large the odometry noise; the odometry reports the command.
+    """
+
+    def __init__(
+        self,
+        batch,
+        landmarks,
+        radius=8.0,
+        v_std=0.05,
+        w_std=0.05,
+        range_std=0.05,
+        bearing_std=0.02,
+        integration="exact",
+        speed_bias_std=0.0,
+        outlier_rate=0.0,
+        sensor_range=5.0,
+        seed=0,
+        dt=0.25,
+    ):
+        from failsafe_nav.sim.kinematics import INTEGRATORS
+
+        self.gen = torch.Generator().manual_seed(seed)
+        self.radius, self.dt, self.sensor_range = float(radius), float(dt), float(sensor_range)
+        self.integrate = INTEGRATORS[integration]
+        self.pose = torch.tensor([[radius, 0.0, math.pi / 2]]).repeat(batch, 1)
+        self.landmarks = landmarks.expand(batch, -1, -1)
+        self.mask = torch.ones(self.landmarks.shape[:2], dtype=torch.bool)
+        self.noise = (v_std, w_std, range_std, bearing_std)
+        self.outlier_rate = float(outlier_rate)
+        bias = torch.zeros(batch, 2)
+        if speed_bias_std > 0:
+            bias = speed_bias_std * torch.randn(batch, 2, generator=self.gen)
+        self.speed_bias = bias.clamp(-0.5, 0.5)
+        self.times_observed = torch.zeros(self.mask.shape, dtype=torch.long)
+
+    def command(self) -> torch.Tensor:
+        """(v, w) (B, 2) that steers the true pose back onto the circle, anticlockwise."""
+        from failsafe_nav.sim.kinematics import wrap_angle
+
+        x, y, heading = self.pose.unbind(-1)
+        radial_error = torch.sqrt(x * x + y * y) - self.radius
+        tangent = torch.atan2(y, x) + math.pi / 2
+        heading_error = wrap_angle(tangent - heading)
+        w = 1.0 / self.radius + 1.5 * heading_error + 0.5 * radial_error
+        return torch.stack([torch.ones_like(w), w.clamp(-1.5, 1.5)], -1)
+
+    def step(self) -> TensorDict:
+        """Move one step; the measurements the localiser sees (odometry and the scan)."""
+        from failsafe_nav.sim.sensor import add_outliers
+
+        command = self.command()
+        batch = self.pose.shape[0]
+        v_std, w_std, range_std, bearing_std = self.noise
+        executed = command * (1 + self.speed_bias) + torch.randn(batch, 2, generator=self.gen) * torch.tensor(
+            [v_std, w_std]
+        )
+        self.pose = self.integrate(self.pose, executed[:, 0], executed[:, 1], self.dt)
+        scan = observe_landmarks(
+            self.pose, self.landmarks, self.mask, self.sensor_range, range_std, bearing_std, self.gen
+        )
+        if self.outlier_rate > 0:
+            scan = add_outliers(scan, self.outlier_rate, self.sensor_range, self.gen)
+        self.times_observed += scan.visible.long()
+        return TensorDict(
+            {
+                "odometry": command,
+                "landmark_range": scan.range,
+                "landmark_bearing": scan.bearing,
+                "landmark_visible": scan.visible,
+            },
+            [batch],
+        )
