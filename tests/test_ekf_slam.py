@@ -221,3 +221,33 @@ def test_zero_noise_estimate_equals_truth():
         ekf.update(measured)
         torch.testing.assert_close(ekf.outputs(None)["pose_estimate"], scene.pose, atol=1e-4, rtol=0)
     assert bool(torch.isfinite(ekf.covariance).all())
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("localiser.jacobians=exact", "localiser.jacobians='exact' is not allowed"),
+        ("localiser.reanchor_distance=-1", "localiser.reanchor_distance=-1.0 is not allowed"),
+        ("localiser.max_landmarks=10", "localiser.max_landmarks=10 is below the 50 landmarks the map can show"),
+    ],
+)
+def test_bad_ekf_slam_options_fail_naming_the_key(override, match):
+    from failsafe_nav import load_config
+    from failsafe_nav.config import ConfigError
+
+    with pytest.raises(ConfigError, match=match):
+        load_config(["localiser=ekf_slam", override])
+    assert load_config(["localiser=ekf_slam", "localiser.max_landmarks=50"]).localiser.max_landmarks == 50
+
+
+def test_an_evaluation_reports_the_map_of_a_nearest_association_ekf():
+    from failsafe_nav import load_config, make_env
+    from failsafe_nav.agents.scripted import GoalSeekingPolicy
+    from failsafe_nav.evaluation.episodes import evaluate_policy
+
+    cfg = load_config(["localiser=ekf_slam", "localiser.association=nearest"])
+    env = make_env(cfg, num_envs=12, seed=3)
+    summary, records = evaluate_policy(env, GoalSeekingPolicy([-1, -0.5, 0, 0.5, 1], cfg.env.dt), 3, cfg.env.max_steps)
+    assert records["map_slots"].shape == (12,) and float(records["map_slots"].sum()) > 20
+    assert summary["landmarks_mapped_mean"] >= summary["landmarks_seen_enough_mean"] - 0.1
+    assert summary["duplicate_fraction"] <= 0.02 and 0 < summary["landmark_error_mean"] < 0.3

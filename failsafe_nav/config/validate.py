@@ -161,6 +161,21 @@ def check_routes(cfg: DictConfig) -> None:
             )
 
 
+def check_map_capacity(cfg: DictConfig) -> None:
+    """A localiser's own map (``localiser.max_landmarks`` > 0) must hold every landmark the
+    training map can show: fewer slots leave true landmarks unmapped however good the filter."""
+    capacity = cfg.get("localiser", {}).get("max_landmarks", 0) if isinstance(cfg.get("localiser"), DictConfig) else 0
+    if not capacity:
+        return
+    shown = [node.get("max_landmarks") for key, node in _map_nodes(cfg) if key.startswith("map")]
+    shown = [n for n in shown if isinstance(n, int)]
+    if shown and capacity < max(shown):
+        raise ConfigError(
+            f"localiser.max_landmarks={capacity} is below the {max(shown)} landmarks the map can show "
+            f"(map.max_landmarks): raise it, or 0 for one map slot per landmark slot"
+        )
+
+
 def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
@@ -176,4 +191,5 @@ def validate(cfg: DictConfig) -> DictConfig:
     if cfg.map.get("_target_", "").endswith("FileMap") and not cfg.map.path:
         raise ConfigError("map.path is empty: map=file needs map.path=/path/to/map.yaml")
     check_routes(cfg)
+    check_map_capacity(cfg)
     return cfg
