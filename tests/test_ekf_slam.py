@@ -53,18 +53,25 @@ def test_matches_the_dense_reference_step_by_step(association, jacobians):
     assert corrected > 100 and int(ekf.slots_used.min()) == len(landmarks)
 
 
-@pytest.mark.parametrize("jacobians", ["standard", "observability_constrained"])
-def test_nearest_gate_pair_and_one_to_one_match_the_reference_where_they_act(jacobians):
-    # pairs of landmarks 0.9 m apart and a filter told a quarter of the motion noise: ambiguous
-    # observations (dropped) and contested landmarks happen, and both implementations agree on them
+@pytest.mark.parametrize(
+    "association, jacobians",
+    [("nearest", "standard"), ("nearest", "observability_constrained"), ("known", "observability_constrained")],
+)
+def test_gates_match_the_reference_where_they_act(association, jacobians):
+    # nearest: pairs of landmarks 0.9 m apart and a filter told a quarter of the motion noise, so
+    # ambiguous readings (dropped) and contested landmarks happen; known: 10% false returns, which
+    # the outlier gate drops; both implementations agree on every one
     centres = ring(5, 6.0)
     landmarks = torch.cat([centres, centres + torch.tensor([0.9, 0.0])])
     batch = 3
-    scene = LongLoopScene(batch, landmarks, radius=5.0, v_std=0.2, w_std=0.2, seed=7)
-    kwargs = dict(v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, association="nearest", jacobians=jacobians)
-    ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs)
+    world = dict(v_std=0.2, w_std=0.2) if association == "nearest" else dict(outlier_rate=0.1)
+    scene = LongLoopScene(batch, landmarks, radius=5.0, seed=7, **world)
+    kwargs = dict(
+        v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, association=association, jacobians=jacobians
+    )
+    ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), outlier_gate=18.42, **kwargs)
     refs = [
-        ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs)
+        ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), outlier_gate=18.42, **kwargs)
         for b in range(batch)
     ]
     for t in range(120):

@@ -245,7 +245,9 @@ class EKFSLAMConfig:
     jacobians: str = checked(
         "observability_constrained", one_of("standard", "first_estimates", "observability_constrained")
     )
-    reanchor_distance: float = checked(1.0, non_negative())  # m; FEJ/OC first estimates moved past it (0 = never)
+    reanchor_distance: float = checked(1.0, non_negative())
+    # chi-square (2 dof) beyond which known association drops a reading as a false return; 0 = never
+    outlier_gate: float = checked(18.42, non_negative())  # m; FEJ/OC first estimates moved past it (0 = never)
 
 
 @dataclass

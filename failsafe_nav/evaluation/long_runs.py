@@ -54,7 +54,13 @@ ESTIMATORS = {
     **{
         f"ekf_{jacobians}_{association}": (
             EKFSLAMLocaliser,
-            {"association": association, "jacobians": name, "reanchor_distance": 1.0 if name != "standard" else 0.0},
+            # the standard EKF as it was before OC-EKF: no outlier gate
+            {
+                "association": association,
+                "jacobians": name,
+                "reanchor_distance": 0.0 if name == "standard" else 1.0,
+                "outlier_gate": 0.0 if name == "standard" else 18.42,
+            },
         )
         for jacobians, name in (("standard", "standard"), ("oc", "observability_constrained"))
         for association in ("known", "nearest")

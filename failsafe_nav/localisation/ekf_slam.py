@@ -193,7 +193,9 @@ class EKFSLAMLocaliser(Localiser):
     default, see the module docstring), ``"first_estimates"`` (FEJ-EKF) or ``"standard"``
     (linearised at the current estimates, the default before OC-EKF); under the first two a
     landmark's first estimate moves to its current one once they are ``reanchor_distance`` m
-    apart (0 = never). The state is kept in ``dtype`` (float64 by default: a
+    apart (0 = never). Known association drops a reading whose squared Mahalanobis distance to
+    its landmark exceeds ``outlier_gate`` (chi-square, 2 dof; 18.42 = 99.99%, 0 = never), a false
+    return with the right id. The state is kept in ``dtype`` (float64 by default: a
     100-entry covariance in float32 loses definiteness over long runs); outputs are float32.
 
     Writes ``pose_estimate`` and ``pose_covariance`` (the pose block of the state covariance).
@@ -201,8 +203,8 @@ class EKFSLAMLocaliser(Localiser):
     n = 3 + 2 (M + 1) (one spare slot absorbs writes that must go nowhere), ``slot_of``
     (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,); for FEJ also
     ``prior_pose`` (B, 3), the pose predicted at the last step, and ``first_map`` (B, n), each
-    landmark's first estimate in the state's layout; ``dropped`` (B,), the observations nearest
-    association found ambiguous this episode.
+    landmark's first estimate in the state's layout; ``dropped`` (B,), the observations dropped
+    this episode (ambiguous under nearest association, outliers under known).
     """
 
     RUNTIME_STATE = ("mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped")
@@ -220,6 +222,7 @@ class EKFSLAMLocaliser(Localiser):
         dtype: str = "float64",
         jacobians: str = "observability_constrained",
         reanchor_distance: float = 1.0,
+        outlier_gate: float = CHI2_2DOF_9999,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
@@ -240,6 +243,9 @@ class EKFSLAMLocaliser(Localiser):
         if reanchor_distance < 0:
             raise ValueError(f"reanchor_distance must be >= 0 (0: never), got {reanchor_distance}")
         self.reanchor_distance = float(reanchor_distance)
+        if outlier_gate < 0:
+            raise ValueError(f"outlier_gate must be >= 0 (0: believe every identified reading), got {outlier_gate}")
+        self.outlier_gate = float(outlier_gate)
         self.state_dtype = getattr(torch, dtype)
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 0, 0, dtype=self.state_dtype), persistent=False)
@@ -358,6 +364,13 @@ class EKFSLAMLocaliser(Localiser):
             rows = torch.arange(len(z), device=z.device)[:, None].expand_as(env_slot)
             self.slot_of[rows[fits], env_slot[fits]] = fresh[fits]
             known = valid & (mapped >= 0)
+            if self.outlier_gate > 0:  # an identified reading far outside its innovation covariance is a false return
+                distance = self._association_distances(z)
+                if distance.shape[-1]:
+                    own = distance.gather(2, mapped.clamp_min(0)[..., None]).squeeze(-1)
+                    rejected = known & (own > self.outlier_gate)
+                    self.dropped += rejected.sum(-1)
+                    known = known & ~rejected
             target = torch.where(known, mapped, torch.where(fits, fresh, scratch))
             return target, known, fits
         distance = self._association_distances(z)  # (B, K, U)

@@ -274,8 +274,10 @@ class ReferenceEKFSLAM:
         association="known",
         max_landmarks=64,
         jacobians="standard",
+        outlier_gate=0.0,
     ):
         self.mean = np.array(start_pose, dtype=np.float64)
+        self.outlier_gate = outlier_gate
         self.jacobians = jacobians
         self.prior_pose = self.mean.copy()
         self.first: list[np.ndarray] = []  # each map slot's landmark as first estimated
@@ -332,7 +334,11 @@ class ReferenceEKFSLAM:
         for env_slot, z_r, z_b in observations:
             if self.association == "known":
                 if env_slot in self.slot_of:
-                    known.append((self.slot_of[env_slot], z_r, z_b))
+                    slot = self.slot_of[env_slot]
+                    if self.outlier_gate > 0 and self._distance(slot, z_r, z_b) > self.outlier_gate:
+                        self.dropped += 1
+                    else:
+                        known.append((slot, z_r, z_b))
                 elif used < self.max_landmarks:
                     self.slot_of[env_slot] = used
                     used += 1
@@ -342,10 +348,7 @@ class ReferenceEKFSLAM:
         distance = np.full((len(observations), max(self.landmarks, 1)), math.inf)
         for i, (_, z_r, z_b) in enumerate(observations):
             for slot in range(self.landmarks):
-                z_hat, H = self._observation(slot)
-                S = H @ self.cov @ H.T + self.R
-                nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
-                distance[i, slot] = float(nu @ np.linalg.solve(S, nu))
+                distance[i, slot] = self._distance(slot, z_r, z_b)
         nearest = distance.min(1) if len(observations) else distance
         free, taken = distance.copy(), {}
         while free.size and free.min() < GATE:
@@ -361,6 +364,13 @@ class ReferenceEKFSLAM:
                 used += 1
                 new.append((z_r, z_b))
         return known, new
+
+    def _distance(self, slot, z_r, z_b):
+        """Squared Mahalanobis distance of (z_r, z_b) to map ``slot``."""
+        z_hat, H = self._observation(slot)
+        S = H @ self.cov @ H.T + self.R
+        nu = np.array([z_r - z_hat[0], _wrap(z_b - z_hat[1])])
+        return float(nu @ np.linalg.solve(S, nu))
 
     def _correct(self, known):
         if not known:
