@@ -26,6 +26,7 @@ def test_matches_the_dense_reference_step_by_step(association, jacobians):
     batch = 3
     scene = LoopScene(batch, landmarks, seed=5, turn_every=6)
     kwargs = dict(v_std=0.08, w_std=0.08, range_std=0.1, bearing_std=0.03, association=association, jacobians=jacobians)
+    kwargs["position_noise_std"] = 0.01  # the default, which the reference has to be told
     ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs)
     refs = [
         ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs)
@@ -53,6 +54,36 @@ def test_matches_the_dense_reference_step_by_step(association, jacobians):
     assert corrected > 100 and int(ekf.slots_used.min()) == len(landmarks)
 
 
+def test_bias_state_and_position_noise_match_the_reference_and_learn_the_bias():
+    # a 10% speed bias per robot, told to the filter as a prior of 0.1: the reference matches step
+    # by step, and the estimated bias approaches the true one
+    landmarks = ring(4, 6.5, phase=0.8)
+    batch = 3
+    scene = LongLoopScene(batch, landmarks, radius=5.0, seed=11, speed_bias_std=0.1)
+    kwargs = dict(v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, jacobians="observability_constrained")
+    extra = dict(odometry_bias_std=0.1, position_noise_std=0.01)
+    ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), **kwargs, **extra)
+    refs = [
+        ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), **kwargs, **extra)
+        for b in range(batch)
+    ]
+    for t in range(200):
+        measured = scene.step()
+        ekf.update(measured)
+        for b, ref in enumerate(refs):
+            ref.step(
+                *(measured[k][b].numpy().astype(np.float64 if k != "landmark_visible" else bool) for k in MEASURED)
+            )
+            n = len(ref.mean)
+            np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
+            np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"step {t}")
+    speed_bias = ekf.mean[:, 3].float()
+    assert float((speed_bias - scene.speed_bias[:, 0]).abs().max()) < 0.02 < float(scene.speed_bias[:, 0].abs().max())
+    means, used = ekf.estimated_landmarks()
+    gap = (means[:, :4, None, :] - landmarks[None, None]).norm(dim=-1).min(-1).values  # to the nearest true one
+    assert bool(used[:, :4].all()) and float(gap.max()) < 0.5
+
+
 @pytest.mark.parametrize(
     "association, jacobians",
     [("nearest", "standard"), ("nearest", "observability_constrained"), ("known", "observability_constrained")],
@@ -69,6 +100,7 @@ def test_gates_match_the_reference_where_they_act(association, jacobians):
     kwargs = dict(
         v_std=0.05, w_std=0.05, range_std=0.05, bearing_std=0.02, association=association, jacobians=jacobians
     )
+    kwargs["position_noise_std"] = 0.0
     ekf = make_ekf(batch, len(landmarks), scene.pose.clone(), outlier_gate=18.42, **kwargs)
     refs = [
         ReferenceEKFSLAM(scene.pose[b].double().numpy(), DT, max_landmarks=len(landmarks), outlier_gate=18.42, **kwargs)

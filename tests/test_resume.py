@@ -131,7 +131,7 @@ def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_pa
         first.train()
     state = load_checkpoint(interrupted_dir)
     localiser_state = state["resume"]["env"]["transforms"][0]
-    assert set(localiser_state) == {"mean", "covariance", "slot_of", "slots_used"}
+    assert set(localiser_state) == {"mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped"}
     assert int(localiser_state["slots_used"].sum()) > 0  # the filter's map was saved mid-episode
     resumed = DQNTrainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
     summary = resumed.train()

@@ -84,7 +84,8 @@ def test_the_default_world_draws_what_it_always_drew():
     """world=default adds no random draw and no arithmetic: a fixed rollout gives, to the last bit,
     the figures the simulator gave before the world group existed (measured on that commit, with
     the EKF-SLAM of that commit: standard Jacobians)."""
-    env = make_env(load_config(["localiser=ekf_slam", "localiser.jacobians=standard"]), num_envs=8)
+    before = ["localiser=ekf_slam", "localiser.jacobians=standard", "localiser.position_noise_std=0"]
+    env = make_env(load_config(before), num_envs=8)
     td = env.reset()
     for t in range(15):
         td["action"] = torch.full((8,), t % 5)

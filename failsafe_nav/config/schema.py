@@ -245,9 +245,14 @@ class EKFSLAMConfig:
     jacobians: str = checked(
         "observability_constrained", one_of("standard", "first_estimates", "observability_constrained")
     )
-    reanchor_distance: float = checked(1.0, non_negative())
+    reanchor_distance: float = checked(1.0, non_negative())  # m; FEJ/OC first estimates moved past it (0 = never)
     # chi-square (2 dof) beyond which known association drops a reading as a false return; 0 = never
-    outlier_gate: float = checked(18.42, non_negative())  # m; FEJ/OC first estimates moved past it (0 = never)
+    outlier_gate: float = checked(18.42, non_negative())
+    # prior std of the relative wheel-speed bias the filter estimates (0 = no bias state): told the
+    # world's, as it is told the noise
+    odometry_bias_std: float = "${env.world.speed_bias_std}"  # type: ignore[assignment]
+    # m/sqrt(s), isotropic: motion the unicycle model cannot explain (chosen on validation episodes)
+    position_noise_std: float = checked(0.01, non_negative())
 
 
 @dataclass

@@ -43,15 +43,20 @@ ARMS = {
         "localiser.motion_noise_scale=1",
         "localiser.num_particles=1000",
     ],
+    # EKF-SLAM as it was before the long-run work (standard Jacobians, nothing added)
     **{
         f"ekf_slam_{association}": [
             "localiser=ekf_slam",
             f"localiser.association={association}",
             "localiser.motion_noise_scale=1",
             "localiser.jacobians=standard",
+            "localiser.reanchor_distance=0",
+            "localiser.outlier_gate=0",
+            "localiser.position_noise_std=0",
         ]
         for association in ("known", "nearest")
     },
+    # the OC-EKF alone, at the motion-noise scales tried on the validation episodes
     **{
         f"ekf_slam_oc_{association}_noise{scale}x": [
             "localiser=ekf_slam",
@@ -59,9 +64,24 @@ ARMS = {
             f"localiser.motion_noise_scale={scale}",
             "localiser.jacobians=observability_constrained",
             "localiser.reanchor_distance=1.0",
+            "localiser.outlier_gate=0",
+            "localiser.position_noise_std=0",
         ]
         for association in ("known", "nearest")
         for scale in (1, 1.25, 1.5)
+    },
+    # `localiser=ekf_slam` as it now is
+    **{
+        f"ekf_slam_recommended_{association}": [
+            "localiser=ekf_slam",
+            f"localiser.association={association}",
+            "localiser.motion_noise_scale=1",
+            "localiser.jacobians=observability_constrained",
+            "localiser.reanchor_distance=1.0",
+            "localiser.outlier_gate=18.42",
+            "localiser.position_noise_std=0.01",
+        ]
+        for association in ("known", "nearest")
     },
 }
 COLUMNS = (

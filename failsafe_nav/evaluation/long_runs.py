@@ -49,22 +49,38 @@ WORLDS = {
     "bias3": {"speed_bias_std": 0.03},
     "outliers": {"outlier_rate": 0.05},
 }
+WORLD_BIAS = "world"  # stands for the world's own speed_bias_std, as the config's interpolation tells the filter
 # every setting spelt out, so that the table does not move when a default does
 ESTIMATORS = {
     **{
         f"ekf_{jacobians}_{association}": (
             EKFSLAMLocaliser,
-            # the standard EKF as it was before OC-EKF: no outlier gate
+            # the standard EKF as it was before OC-EKF: no outlier gate, bias state or position noise;
+            # the OC-EKF as `localiser=ekf_slam` now is: told the world's bias std (WORLD_BIAS)
             {
                 "association": association,
                 "jacobians": name,
                 "reanchor_distance": 0.0 if name == "standard" else 1.0,
                 "outlier_gate": 0.0 if name == "standard" else 18.42,
+                "odometry_bias_std": 0.0 if name == "standard" else WORLD_BIAS,
+                "position_noise_std": 0.0 if name == "standard" else 0.01,
             },
         )
         for jacobians, name in (("standard", "standard"), ("oc", "observability_constrained"))
         for association in ("known", "nearest")
     },
+    # the OC-EKF with a bias state in every world, bias or not: robust to a bias nobody announced
+    "ekf_oc_bias_prior_known": (
+        EKFSLAMLocaliser,
+        {
+            "association": "known",
+            "jacobians": "observability_constrained",
+            "reanchor_distance": 1.0,
+            "outlier_gate": 18.42,
+            "odometry_bias_std": 0.03,
+            "position_noise_std": 0.01,
+        },
+    ),
     **{
         f"{proposal}_P100_{association}": (
             ParticleFilterLocaliser,
@@ -90,6 +106,8 @@ def long_run(layout: str, noise: str, world: str, estimator: str, batch: int, st
         batch, landmarks, radius=LOOP_RADIUS, v_std=odometry_std, w_std=odometry_std, seed=seed, **WORLDS[world]
     )
     cls, kwargs = ESTIMATORS[estimator]
+    if kwargs.get("odometry_bias_std") == WORLD_BIAS:
+        kwargs = {**kwargs, "odometry_bias_std": WORLDS[world].get("speed_bias_std", 0.0)}
     localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, **kwargs)
     if cls is ParticleFilterLocaliser:
         localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, seed=seed, **kwargs)

@@ -40,13 +40,14 @@ from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_
 CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association: a re-observation
 CHI2_2DOF_9999 = 18.42  # beyond it from every mapped landmark, a new one; between the two, ignored
 POSE = 3  # state entries of the pose
+BIAS = 2  # state entries of the relative odometry bias (v, w), where the filter estimates it
 VARIANCE_FLOOR = 1e-10  # m^2, rad^2: a noise-free sensor model would make the innovation covariance singular
 JACOBIANS = ("standard", "first_estimates", "observability_constrained")
 
 
-def landmark_columns(slots: torch.Tensor) -> torch.Tensor:
-    """State indices (..., 2) of the x and y of map ``slots`` (...)."""
-    first = POSE + 2 * slots
+def landmark_columns(slots: torch.Tensor, map_start: int = POSE) -> torch.Tensor:
+    """State indices (..., 2) of the x and y of map ``slots`` (...), the map starting at ``map_start``."""
+    first = map_start + 2 * slots
     return torch.stack([first, first + 1], -1)
 
 
@@ -195,12 +196,18 @@ class EKFSLAMLocaliser(Localiser):
     landmark's first estimate moves to its current one once they are ``reanchor_distance`` m
     apart (0 = never). Known association drops a reading whose squared Mahalanobis distance to
     its landmark exceeds ``outlier_gate`` (chi-square, 2 dof; 18.42 = 99.99%, 0 = never), a false
-    return with the right id. The state is kept in ``dtype`` (float64 by default: a
+    return with the right id. ``odometry_bias_std`` > 0 adds the relative bias ``b`` of the
+    executed (v, w) over the commanded one (executed = commanded (1 + b), constant over an episode,
+    prior N(0, ``odometry_bias_std``^2) for each) to the state, estimated with the map: the
+    odometry-calibration remedy for a wheel-speed bias, which process noise covers only by making
+    the filter underconfident everywhere else. ``position_noise_std`` (m/sqrt(s)) adds isotropic
+    position noise each step for motion the unicycle model cannot explain (an integrator that is
+    not the exact arc). The state is kept in ``dtype`` (float64 by default: a
     100-entry covariance in float32 loses definiteness over long runs); outputs are float32.
 
     Writes ``pose_estimate`` and ``pose_covariance`` (the pose block of the state covariance).
     State (buffers, batch first): ``mean`` (B, n), ``covariance`` (B, n, n) with
-    n = 3 + 2 (M + 1) (one spare slot absorbs writes that must go nowhere), ``slot_of``
+    n = 3 (+ 2 for the bias) + 2 (M + 1) (one spare slot absorbs writes that must go nowhere), ``slot_of``
     (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,); for FEJ also
     ``prior_pose`` (B, 3), the pose predicted at the last step, and ``first_map`` (B, n), each
     landmark's first estimate in the state's layout; ``dropped`` (B,), the observations dropped
@@ -223,6 +230,8 @@ class EKFSLAMLocaliser(Localiser):
         jacobians: str = "observability_constrained",
         reanchor_distance: float = 1.0,
         outlier_gate: float = CHI2_2DOF_9999,
+        odometry_bias_std: float = 0.0,
+        position_noise_std: float = 0.01,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
@@ -246,6 +255,13 @@ class EKFSLAMLocaliser(Localiser):
         if outlier_gate < 0:
             raise ValueError(f"outlier_gate must be >= 0 (0: believe every identified reading), got {outlier_gate}")
         self.outlier_gate = float(outlier_gate)
+        if odometry_bias_std < 0:
+            raise ValueError(f"odometry_bias_std must be >= 0 (0: no bias state), got {odometry_bias_std}")
+        self.odometry_bias_std = float(odometry_bias_std)
+        self.map_start = POSE + (BIAS if odometry_bias_std > 0 else 0)
+        if position_noise_std < 0:
+            raise ValueError(f"position_noise_std must be >= 0, got {position_noise_std}")
+        self.position_variance = float(position_noise_std) ** 2 * self.dt  # m^2 per step
         self.state_dtype = getattr(torch, dtype)
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 0, 0, dtype=self.state_dtype), persistent=False)
@@ -258,7 +274,7 @@ class EKFSLAMLocaliser(Localiser):
     # -- state -----------------------------------------------------------------------------
     @property
     def num_slots(self) -> int:
-        return (self.mean.shape[-1] - POSE) // 2 - 1
+        return (self.mean.shape[-1] - self.map_start) // 2 - 1
 
     def _initialised(self, batch: int) -> bool:
         return self.mean.shape[0] == batch
@@ -268,7 +284,7 @@ class EKFSLAMLocaliser(Localiser):
         if not self._initialised(batch):
             observed = tensordict.get("landmark_range").shape[-1]
             slots = self.max_landmarks or observed
-            n = POSE + 2 * (slots + 1)
+            n = self.map_start + 2 * (slots + 1)
             device = start_pose.device
             self.mean = torch.zeros(batch, n, dtype=self.state_dtype, device=device)
             self.covariance = torch.zeros(batch, n, n, dtype=self.state_dtype, device=device)
@@ -283,12 +299,15 @@ class EKFSLAMLocaliser(Localiser):
         self.first_map[rows] = 0.0
         self.dropped[rows] = 0
         self.covariance[rows] = 0.0
+        if self.odometry_bias_std > 0:  # the bias (v, w): mean 0, its prior variance on the diagonal
+            bias = torch.arange(POSE, POSE + BIAS, device=self.mean.device)
+            self.covariance[rows[:, None], bias, bias] = self.odometry_bias_std**2
         self.slot_of[rows] = -1
         self.slots_used[rows] = 0
 
     def live_size(self) -> int:
         """State entries any env uses: the pose and the used prefix of map slots."""
-        return POSE + 2 * (int(self.slots_used.max()) if len(self.slots_used) else 0)
+        return self.map_start + 2 * (int(self.slots_used.max()) if len(self.slots_used) else 0)
 
     # -- one filter step ---------------------------------------------------------------------
     def update(self, tensordict: TensorDictBase) -> None:
@@ -309,25 +328,39 @@ class EKFSLAMLocaliser(Localiser):
         self.add_landmarks(z, target, new)
 
     def predict(self, odometry: torch.Tensor) -> None:
-        """Move the pose by the commanded ``odometry`` (B, 2); propagate the pose block and the
-        pose-map cross-covariances through the unicycle Jacobians."""
+        """Move the pose by the commanded ``odometry`` (B, 2), times (1 + the estimated bias) where
+        the filter keeps one; propagate the covariance rows and columns of the pose through the
+        unicycle Jacobians ``T = [G | V diag(v, w)]`` (pose, then bias) and add the odometry noise."""
         n = self.live_size()
         pose = self.mean[:, :POSE]
-        G, V = unicycle_jacobians(pose, odometry[:, 0], odometry[:, 1], self.dt)
+        executed = odometry
+        if self.odometry_bias_std > 0:
+            executed = odometry * (1 + self.mean[:, POSE : POSE + BIAS])
+        G, V = unicycle_jacobians(pose, executed[:, 0], executed[:, 1], self.dt)
         noise = torch.tensor([self.v_std**2, self.w_std**2], dtype=self.state_dtype, device=pose.device)
-        predicted = unicycle_step(pose, odometry[:, 0], odometry[:, 1], self.dt)
+        predicted = unicycle_step(pose, executed[:, 0], executed[:, 1], self.dt)
         if self.first_estimates:  # d position / d heading from the last predicted pose, not the corrected one
             moved = predicted[:, :2] - self.prior_pose[:, :2]
             G = G.clone()
             G[:, 0, 2], G[:, 1, 2] = -moved[:, 1], moved[:, 0]
             self.prior_pose = predicted.clone()
         self.mean[:, :POSE] = predicted
-        pose_block = self.covariance[:, :POSE, :POSE]
-        self.covariance[:, :POSE, :POSE] = G @ pose_block @ G.transpose(-1, -2) + (V * noise) @ V.transpose(-1, -2)
-        if n > POSE:
-            cross = G @ self.covariance[:, :POSE, POSE:n]
-            self.covariance[:, :POSE, POSE:n] = cross
-            self.covariance[:, POSE:n, :POSE] = cross.transpose(-1, -2)
+        covariance = self.covariance
+        if self.odometry_bias_std == 0:
+            pose_block = covariance[:, :POSE, :POSE]
+            covariance[:, :POSE, :POSE] = G @ pose_block @ G.transpose(-1, -2) + (V * noise) @ V.transpose(-1, -2)
+            if n > POSE:
+                cross = G @ covariance[:, :POSE, POSE:n]
+                covariance[:, :POSE, POSE:n] = cross
+                covariance[:, POSE:n, :POSE] = cross.transpose(-1, -2)
+        else:
+            T = torch.cat([G, V * odometry[:, None, :]], -1)  # (B, 3, 5): d pose' / d (pose, bias)
+            covariance[:, :POSE, :n] = T @ covariance[:, : POSE + BIAS, :n]
+            covariance[:, :n, :POSE] = covariance[:, :n, : POSE + BIAS] @ T.transpose(-1, -2)
+            covariance[:, :POSE, :POSE] += (V * noise) @ V.transpose(-1, -2)
+        if self.position_variance > 0:  # motion the unicycle model does not explain, isotropic in x, y
+            covariance[:, 0, 0] += self.position_variance
+            covariance[:, 1, 1] += self.position_variance
 
     def _padded_scan(self, rng, bearing, visible):
         """This scan as (B, K) arrays, K the most landmarks any env sees: measurements z (B, K, 2),
@@ -391,9 +424,10 @@ class EKFSLAMLocaliser(Localiser):
         Jacobian more than the spurious information its update costs."""
         n = self.live_size()
         batch = len(self.mean)
-        current, first = self.mean[:, POSE:n].view(batch, -1, 2), self.first_map[:, POSE:n].view(batch, -1, 2)
+        m = self.map_start
+        current, first = self.mean[:, m:n].view(batch, -1, 2), self.first_map[:, m:n].view(batch, -1, 2)
         far = (current - first).norm(dim=-1, keepdim=True) > self.reanchor_distance
-        self.first_map[:, POSE:n] = torch.where(far, current, first).view(batch, -1)
+        self.first_map[:, m:n] = torch.where(far, current, first).view(batch, -1)
 
     def _linearised_observation(self, pose, landmark, first):
         """Predicted measurement of ``landmark`` (B, U, 2) from ``pose`` (B, 1, 3) and its Jacobians,
@@ -408,20 +442,20 @@ class EKFSLAMLocaliser(Localiser):
     def _association_distances(self, z) -> torch.Tensor:
         """Squared Mahalanobis distance (B, K, U) of every observation to every used map slot of
         its env (inf for slots it does not use), with the joint pose-landmark covariance."""
-        live = (self.live_size() - POSE) // 2
+        live, m = (self.live_size() - self.map_start) // 2, self.map_start
         batch, k = z.shape[:2]
         if live == 0:
             return torch.zeros(batch, k, 0, dtype=z.dtype, device=z.device)
         pose = self.mean[:, None, :POSE]
-        landmarks = self.mean[:, POSE : POSE + 2 * live].view(batch, live, 2)
-        first = self.first_map[:, POSE : POSE + 2 * live].view(batch, live, 2)
+        landmarks = self.mean[:, m : m + 2 * live].view(batch, live, 2)
+        first = self.first_map[:, m : m + 2 * live].view(batch, live, 2)
         # (B, U, 2), (B, U, 2, 3), (B, U, 2, 2)
         z_hat, H_pose, H_landmark = self._linearised_observation(pose, landmarks, first)
         cov = self.covariance
         pose_block = cov[:, :POSE, :POSE]
-        cross = cov[:, :POSE, POSE : POSE + 2 * live].reshape(batch, POSE, live, 2).permute(0, 2, 1, 3)  # (B, U, 3, 2)
+        cross = cov[:, :POSE, m : m + 2 * live].reshape(batch, POSE, live, 2).permute(0, 2, 1, 3)  # (B, U, 3, 2)
         diagonal = torch.diagonal(
-            cov[:, POSE : POSE + 2 * live, POSE : POSE + 2 * live].reshape(batch, live, 2, live, 2), dim1=1, dim2=3
+            cov[:, m : m + 2 * live, m : m + 2 * live].reshape(batch, live, 2, live, 2), dim1=1, dim2=3
         )
         landmark_block = diagonal.permute(0, 3, 1, 2)  # (B, U, 2, 2)
         HxP = H_pose @ pose_block[:, None]
@@ -445,7 +479,7 @@ class EKFSLAMLocaliser(Localiser):
         n = self.live_size()
         batch, k = known.shape
         slots = torch.where(known, target, 0)
-        columns = landmark_columns(slots)  # (B, K, 2)
+        columns = landmark_columns(slots, self.map_start)  # (B, K, 2)
         pose = self.mean[:, None, :POSE]
         landmark = self.mean.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
         first = self.first_map.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
@@ -472,12 +506,12 @@ class EKFSLAMLocaliser(Localiser):
         batch, k = new.shape
         n_old = self.live_size()  # already counts the new slots; their rows and columns are still zero
         # writes that must go nowhere go to the first slot no env uses (the spare slot M when all are used)
-        spare = (n_old - POSE) // 2
+        spare = (n_old - self.map_start) // 2
         width = n_old + 2  # the used state and the spare slot
         position, G_pose, G_z = inverse_observation(self.mean[:, None, :POSE], z[..., 0], z[..., 1])
         mask = new[..., None, None].to(self.state_dtype)
         G_pose = G_pose * mask
-        rows_of = landmark_columns(torch.where(new, target, spare)).view(batch, 2 * k)
+        rows_of = landmark_columns(torch.where(new, target, spare), self.map_start).view(batch, 2 * k)
         R = torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device))
         G_flat = G_pose.reshape(batch, 2 * k, POSE)
         cross = torch.bmm(G_flat, self.covariance[:, :POSE, :n_old])  # (B, 2K, n): G_pose Sigma_pose,:
@@ -510,6 +544,6 @@ class EKFSLAMLocaliser(Localiser):
     def estimated_landmarks(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Each env's map: means (B, M, 2) in map-slot order and the mask of used slots (B, M)."""
         slots = self.num_slots
-        means = self.mean[:, POSE : POSE + 2 * slots].reshape(-1, slots, 2).float()
+        means = self.mean[:, self.map_start : self.map_start + 2 * slots].reshape(-1, slots, 2).float()
         used = torch.arange(slots, device=means.device)[None, :] < self.slots_used[:, None]
         return means, used

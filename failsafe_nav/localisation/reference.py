@@ -261,7 +261,8 @@ class ReferenceEKFSLAM:
     ``"observability_constrained"``: OC-EKF (Huang et al. 2010), the same motion Jacobian and each
     observation Jacobian with its part along the unobservable directions removed. Nearest
     association: one to one under GATE by ascending distance, a new landmark only beyond
-    NEW_GATE from every mapped one."""
+    NEW_GATE from every mapped one. ``odometry_bias_std`` > 0: the relative (v, w) bias in the
+    state after the pose; ``position_noise_std``: isotropic position noise (m/sqrt(s))."""
 
     def __init__(
         self,
@@ -275,14 +276,19 @@ class ReferenceEKFSLAM:
         max_landmarks=64,
         jacobians="standard",
         outlier_gate=0.0,
+        odometry_bias_std=0.0,
+        position_noise_std=0.0,
     ):
-        self.mean = np.array(start_pose, dtype=np.float64)
+        self.bias = odometry_bias_std > 0
+        self.map_start = 5 if self.bias else 3
+        self.position_variance = position_noise_std**2 * dt
+        self.mean = np.concatenate([np.array(start_pose, dtype=np.float64), np.zeros(self.map_start - 3)])
         self.outlier_gate = outlier_gate
         self.jacobians = jacobians
         self.prior_pose = self.mean.copy()
         self.first: list[np.ndarray] = []  # each map slot's landmark as first estimated
         self.dropped = 0  # ambiguous observations (nearest association)
-        self.cov = np.zeros((3, 3))
+        self.cov = np.diag([0.0, 0.0, 0.0] + [odometry_bias_std**2] * (self.map_start - 3))
         self.dt, self.M = dt, np.diag([v_std**2, w_std**2])
         self.R = np.diag([range_std**2, bearing_std**2])
         self.association, self.max_landmarks = association, max_landmarks
@@ -290,20 +296,27 @@ class ReferenceEKFSLAM:
 
     @property
     def landmarks(self) -> int:
-        return (len(self.mean) - 3) // 2
+        return (len(self.mean) - self.map_start) // 2
 
     def step(self, odometry, ranges, bearings, visible):
-        v, w = odometry
+        v_command, w_command = odometry
+        v, w = v_command, w_command
+        if self.bias:
+            v, w = v_command * (1 + self.mean[3]), w_command * (1 + self.mean[4])
         G = np.eye(len(self.mean))
         G[:3, :3] = _pose_jacobian(self.mean[:3], v, w, self.dt)
         V = np.zeros((len(self.mean), 2))
         V[:3] = _control_jacobian(self.mean[:3], v, w, self.dt)
+        if self.bias:
+            G[:3, 3:5] = V[:3] * np.array([v_command, w_command])
         self.mean[:3] = _move(self.mean[:3], v, w, self.dt)
         if self.jacobians != "standard":
             G[0, 2] = -(self.mean[1] - self.prior_pose[1])
             G[1, 2] = self.mean[0] - self.prior_pose[0]
             self.prior_pose = self.mean[:3].copy()
         self.cov = G @ self.cov @ G.T + V @ self.M @ V.T
+        self.cov[0, 0] += self.position_variance
+        self.cov[1, 1] += self.position_variance
         observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
         known, new = self._associate(observations)
         self._correct(known)
@@ -312,16 +325,17 @@ class ReferenceEKFSLAM:
 
     def _observation(self, slot):
         """Predicted (range, bearing) of map ``slot`` and the dense Jacobian (2, n)."""
-        mean = self.mean[3 + 2 * slot : 5 + 2 * slot]
+        first = self.map_start + 2 * slot
+        mean = self.mean[first : first + 2]
         z_hat, H_landmark = _predict(self.mean[:3], mean)
         if self.jacobians == "first_estimates":
             _, H_landmark = _predict(self.mean[:3], self.first[slot])
         H = np.zeros((2, len(self.mean)))
         H[:, :2] = -H_landmark
         H[1, 2] = -1.0
-        H[:, 3 + 2 * slot : 5 + 2 * slot] = H_landmark
+        H[:, first : first + 2] = H_landmark
         if self.jacobians == "observability_constrained":
-            columns = [0, 1, 2, 3 + 2 * slot, 4 + 2 * slot]
+            columns = [0, 1, 2, first, first + 1]
             (x, y), (lx, ly) = self.mean[:2], self.first[slot]
             N = np.array([[1, 0, -y], [0, 1, x], [0, 0, 1], [1, 0, -ly], [0, 1, lx]], dtype=np.float64)
             block = H[:, columns]
