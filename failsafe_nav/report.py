@@ -22,6 +22,7 @@ PERCENT = {
     "spl",
     "nees_within_95_fraction",
     "truly_at_goal_fraction",
+    "duplicate_fraction",
 }
 
 
@@ -52,6 +53,9 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
         "NEES <= 5.99 %",
         "truly at goal %",
         "spread at goal m",
+        "landmarks mapped",
+        "duplicates %",
+        "landmark error m",
     ]
     assert len(headers) == 2 + len(REPORTED), "one header per reported metric"
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]

@@ -20,7 +20,7 @@ def read_column(path, entity: str, component: str) -> tuple[np.ndarray, list]:
         batch = chunk.to_record_batch()
         steps += batch.column("step").to_pylist()
         values += batch.column(component).to_pylist()
-    order = np.argsort(steps)
+    order = np.argsort(steps, kind="stable")  # entries of one step keep their logged order
     return np.asarray(steps)[order], [values[i] for i in order]
 
 
@@ -107,3 +107,9 @@ def test_recording_draws_the_95_percent_ellipse_and_the_nees_series(tmp_path):
     np.testing.assert_allclose(np.array(nees)[1:, 0], episode["position_nees"][1:], rtol=1e-6)
     _, bound = read_column(path, "/metrics/consistency/bound_95", "Scalars:scalars")
     assert {round(b[0], 3) for b in bound} == {5.991}
+    # the map's quality, step by step and at the end, agrees with the evaluation's record
+    _, mapped = read_column(path, "/metrics/map/landmarks_mapped", "Scalars:scalars")
+    assert mapped[0][0] == 0 and mapped[-1][0] == records["landmarks_mapped"][0] > 0
+    _, texts = read_column(path, "/events", "TextLog:text")
+    final = f"map: {records['landmarks_mapped'][0]:.0f} landmarks mapped of {records['landmarks_seen_enough'][0]:.0f}"
+    assert texts[-2][0].startswith(final) and texts[-1][0].startswith("episode over")

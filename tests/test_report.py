@@ -22,6 +22,9 @@ def metrics(success: float, rmse: float) -> dict:
         "spl": success / 2,
         "mean_return": 100 * success,
         "episodes": 50,
+        "landmarks_mapped_mean": 6.0,
+        "duplicate_fraction": 0.01,
+        "landmark_error_mean": 0.08,
     }
 
 
@@ -99,6 +102,8 @@ def test_report_aggregates_arms_over_seeds(sweep):
     assert float(by_arm["reward=baseline", "as trained"]["position_error_rmse_mean"]) == pytest.approx(0.5)
     text = (sweep / "report" / "report.md").read_text()
     assert "| reward=failsafe | 2 | 70.0 ± 14.1 |" in text
+    assert "| landmarks mapped | duplicates % | landmark error m |" in text
+    assert "| 6.00 ± 0.00 | 1.0 ± 0.0 | 0.08 ± 0.00 |" in text  # the map's figures, last in every row
     for name in ("learning_curves.png", "trajectories_as_trained.png", "trajectories_particle_filter.png"):
         assert (sweep / "report" / name).stat().st_size > 10_000
 

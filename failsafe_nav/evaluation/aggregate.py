@@ -29,6 +29,10 @@ REPORTED = (
     "nees_within_95_fraction",
     "truly_at_goal_fraction",
     "spread_at_goal_median",
+    # the localiser's own map when the episodes ended (n/a where it keeps none)
+    "landmarks_mapped_mean",
+    "duplicate_fraction",
+    "landmark_error_mean",
 )
 IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
 

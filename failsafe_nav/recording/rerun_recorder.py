@@ -46,6 +46,32 @@ def crosses(points: np.ndarray, half: float = CROSS_HALF) -> list[np.ndarray]:
     return strips
 
 
+def map_quality_series(episode: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per step, the localiser's map against the true landmarks (see :func:`map_quality`): landmarks
+    seen three times, mapped, duplicates and mean landmark error (m, NaN while the map is empty)."""
+    import torch
+
+    from failsafe_nav.evaluation.map_quality import map_quality
+
+    steps = len(episode["pose"])
+    quality = map_quality(
+        torch.as_tensor(episode["estimated_landmarks"]),
+        torch.as_tensor(episode["estimated_known"]),
+        torch.as_tensor(episode["landmarks"])[None].expand(steps, -1, -1),
+        torch.as_tensor(episode["landmark_mask"])[None].expand(steps, -1),
+        torch.as_tensor(np.cumsum(episode["visible"], 0)),
+    )
+    slots = quality["map_slots"].numpy()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        error = np.where(slots > 0, quality["landmark_error_sum"].numpy() / slots, np.nan)
+    return {
+        "map/landmarks_seen_3x": quality["landmarks_seen_enough"].numpy(),
+        "map/landmarks_mapped": quality["landmarks_mapped"].numpy(),
+        "map/duplicates": quality["duplicates"].numpy(),
+        "map/landmark_error_mean": error,
+    }
+
+
 def events(episode: dict[str, np.ndarray], outcome: str) -> list[tuple[int, str, str]]:
     """(step, level, text) log entries: lost starts and ends, collision, believed arrival, the end."""
     out: list[tuple[int, str, str]] = []
@@ -63,6 +89,17 @@ def events(episode: dict[str, np.ndarray], outcome: str) -> list[tuple[int, str,
     level = "INFO" if outcome == "success" else "ERROR"
     verdict = "success" if outcome == "success" else f"failure ({outcome})"
     cause = f", ended by {TERMINATION_CAUSES[int(episode['termination'][-1])]}" if "termination" in episode else ""
+    if "estimated_landmarks" in episode:
+        final = {name: values[-1] for name, values in map_quality_series(episode).items()}
+        out.append(
+            (
+                last,
+                "INFO",
+                f"map: {final['map/landmarks_mapped']:.0f} landmarks mapped of "
+                f"{final['map/landmarks_seen_3x']:.0f} seen three times, {final['map/duplicates']:.0f} duplicates, "
+                f"mean landmark error {final['map/landmark_error_mean']:.2f} m",
+            )
+        )
     out.append((last, level, f"episode over after {last} steps: {verdict}{cause}"))
     return out
 
@@ -74,7 +111,9 @@ class RerunRecorder:
     Timeline ``step``: true (blue) and estimated (red) pose and path so far, particles, the
     estimated landmarks (red crosses), rays to visible landmarks, events as text log entries and
     the believed position's 95% ellipse, the time series position error (m), pose_uncertainty
-    (m), position NEES with its 5.99 bound (95% of chi-square, 2 dof), effective sample size and reward.
+    (m), position NEES with its 5.99 bound (95% of chi-square, 2 dof), effective sample size and reward,
+    and where the localiser keeps a map its quality (landmarks seen three times, mapped, duplicates,
+    mean landmark error; the final figures also as the last event).
     Everything per step is sent in columns (one call per entity), so recording costs little
     next to the episodes themselves.
     """
@@ -213,6 +252,8 @@ class RerunRecorder:
         for key, group in (("pose_uncertainty", "localisation"), ("effective_sample_size", "filter")):
             if key in episode:
                 series[f"{group}/{key}"] = episode[key]
+        if "estimated_landmarks" in episode:
+            series.update(map_quality_series(episode))
         if "position_nees" in episode and np.isfinite(episode["position_nees"]).any():
             series["consistency/position_nees"] = episode["position_nees"]
             series["consistency/bound_95"] = np.full(steps, CHI2_2DOF_95)
