@@ -180,6 +180,14 @@ LOCALISER_CHAINS = {
     "particle_filter_fastslam1_P100": ["localiser=particle_filter", "localiser.proposal=fastslam1"],
     "particle_filter_fastslam2_P100": ["localiser=particle_filter", "localiser.proposal=fastslam2"],
     "ekf_slam_known": ["localiser=ekf_slam"],
+    # EKF-SLAM as it was before OC-EKF, its gates, bias state and position noise: the speed reference
+    "ekf_slam_standard_known": [
+        "localiser=ekf_slam",
+        "localiser.jacobians=standard",
+        "localiser.reanchor_distance=0",
+        "localiser.outlier_gate=0",
+        "localiser.position_noise_std=0",
+    ],
     "ekf_slam_nearest": ["localiser=ekf_slam", "localiser.association=nearest"],
 }
 

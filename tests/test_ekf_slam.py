@@ -290,3 +290,25 @@ def test_an_evaluation_reports_the_map_of_a_nearest_association_ekf():
     assert records["map_slots"].shape == (12,) and float(records["map_slots"].sum()) > 20
     assert summary["landmarks_mapped_mean"] >= summary["landmarks_seen_enough_mean"] - 0.1
     assert summary["duplicate_fraction"] <= 0.02 and 0 < summary["landmark_error_mean"] < 0.3
+
+
+def test_oc_jacobians_see_nothing_along_the_unobservable_directions_and_change_least():
+    from failsafe_nav.localisation.ekf_slam import observability_constrained, observation_model, unobservable_directions
+
+    gen = torch.Generator().manual_seed(0)
+    pose = torch.randn(64, 3, generator=gen, dtype=torch.float64) * 3
+    current = pose[:, :2] + torch.randn(64, 2, generator=gen, dtype=torch.float64) * 4
+    first = current + torch.randn(64, 2, generator=gen, dtype=torch.float64) * 0.5  # where it was first put
+    _, H_pose, H_landmark = observation_model(pose, current)
+    oc_pose, oc_landmark = observability_constrained(H_pose, H_landmark, pose, first)
+    N = unobservable_directions(pose, first)
+    H, oc = torch.cat([H_pose, H_landmark], -1), torch.cat([oc_pose, oc_landmark], -1)
+    torch.testing.assert_close(oc @ N, torch.zeros(64, 2, 3, dtype=torch.float64), atol=1e-12, rtol=0)
+    # the closest such Jacobian: the general projection H (I - N (N^T N)^-1 N^T)
+    projection = torch.eye(5, dtype=torch.float64) - N @ torch.linalg.solve(
+        N.transpose(-1, -2) @ N, N.transpose(-1, -2)
+    )
+    torch.testing.assert_close(oc, H @ projection)
+    assert float((oc - H).abs().max()) > 1e-3  # with first != current it does change the Jacobian
+    same_pose, same_landmark = observability_constrained(H_pose, H_landmark, pose, current)
+    torch.testing.assert_close(torch.cat([same_pose, same_landmark], -1), H)  # at the current estimate: standard

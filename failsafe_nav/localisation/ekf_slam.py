@@ -79,11 +79,23 @@ def observability_constrained(H_pose, H_landmark, pose, first):
     """OC-EKF observation Jacobians: ``[H_pose H_landmark]`` (..., 2, 3), (..., 2, 2) projected onto
     the complement of :func:`unobservable_directions` at ``pose`` (..., 3) and the landmark's
     ``first`` estimate (..., 2), the closest Jacobians that see nothing along them."""
-    H = torch.cat([H_pose, H_landmark], -1)  # (..., 2, 5)
-    N = unobservable_directions(pose, first)
-    seen = H @ N  # (..., 2, 3): what H sees along the unobservable directions, to be removed
-    H = H - seen @ torch.linalg.solve(N.transpose(-1, -2) @ N, N.transpose(-1, -2))
-    return H[..., :POSE], H[..., POSE:]
+    # Written out, as a rank-one update: H's pose columns are minus its landmark ones, so it sees
+    # nothing along the two translations and ``H N = [0, 0, c]`` with c = H n_rot; the third row of
+    # (N^T N)^-1 N^T is m = [(ly - y)/2, (x - lx)/2, 1, (y - ly)/2, (lx - x)/2] / (1 + |p - l|^2 / 2),
+    # so H* = H - c m^T. A batched 3x3 solve per pair cost a quarter of the chain's step.
+    x, y, lx, ly = pose[..., 0], pose[..., 1], first[..., 0], first[..., 1]
+    c = (  # (..., 2): what H sees along the rotation about the origin
+        -y[..., None] * H_pose[..., 0]
+        + x[..., None] * H_pose[..., 1]
+        + H_pose[..., 2]
+        - ly[..., None] * H_landmark[..., 0]
+        + lx[..., None] * H_landmark[..., 1]
+    )
+    dx, dy = x - lx, y - ly
+    scale = 1.0 / (1.0 + 0.5 * (dx * dx + dy * dy))
+    m_pose = torch.stack([-0.5 * dy * scale, 0.5 * dx * scale, scale], -1)  # (..., 3)
+    m_landmark = torch.stack([0.5 * dy * scale, -0.5 * dx * scale], -1)  # (..., 2)
+    return H_pose - c[..., :, None] * m_pose[..., None, :], H_landmark - c[..., :, None] * m_landmark[..., None, :]
 
 
 def one_to_one(distance: torch.Tensor, gate: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -396,14 +408,7 @@ class EKFSLAMLocaliser(Localiser):
             fresh, fits = self._allocate(opening)
             rows = torch.arange(len(z), device=z.device)[:, None].expand_as(env_slot)
             self.slot_of[rows[fits], env_slot[fits]] = fresh[fits]
-            known = valid & (mapped >= 0)
-            if self.outlier_gate > 0:  # an identified reading far outside its innovation covariance is a false return
-                distance = self._association_distances(z)
-                if distance.shape[-1]:
-                    own = distance.gather(2, mapped.clamp_min(0)[..., None]).squeeze(-1)
-                    rejected = known & (own > self.outlier_gate)
-                    self.dropped += rejected.sum(-1)
-                    known = known & ~rejected
+            known = valid & (mapped >= 0)  # the outlier gate acts in :meth:`correct`, on the same state
             target = torch.where(known, mapped, torch.where(fits, fresh, scratch))
             return target, known, fits
         distance = self._association_distances(z)  # (B, K, U)
@@ -484,9 +489,18 @@ class EKFSLAMLocaliser(Localiser):
         landmark = self.mean.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
         first = self.first_map.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
         z_hat, H_pose, H_landmark = self._linearised_observation(pose, landmark, first)
+        innovation = torch.stack([z[..., 0] - z_hat[..., 0], wrap_angle(z[..., 1] - z_hat[..., 1])], -1)
+        if self.association == "known" and self.outlier_gate > 0:
+            # an identified reading far outside its own innovation covariance is a false return
+            S = self._innovation_covariances(H_pose, H_landmark, columns)
+            distance = fs.mahalanobis_squared(
+                (innovation[..., 0], innovation[..., 1]), (S[..., 0, 0], S[..., 0, 1], S[..., 1, 1])
+            )
+            rejected = known & (distance > self.outlier_gate)
+            self.dropped += rejected.sum(-1)
+            known = known & ~rejected
         mask = known[..., None, None].to(self.state_dtype)
         H_pose, H_landmark = H_pose * mask, H_landmark * mask
-        innovation = torch.stack([z[..., 0] - z_hat[..., 0], wrap_angle(z[..., 1] - z_hat[..., 1])], -1)
         innovation = torch.where(known[..., None], innovation, 0.0).view(batch, 2 * k)
         variances = torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device)
         noise = torch.where(known[..., None], variances, 1.0).view(batch, 2 * k)
@@ -496,6 +510,25 @@ class EKFSLAMLocaliser(Localiser):
         mean[:, 2] = wrap_angle(mean[:, 2])
         self.mean[:, :n] = mean
         self.covariance[:, :n, :n] = covariance
+
+    def _innovation_covariances(self, H_pose, H_landmark, columns) -> torch.Tensor:
+        """Each observation's own innovation covariance (B, K, 2, 2) for its Jacobian blocks
+        (B, K, 2, 3), (B, K, 2, 2) and its landmark's state ``columns`` (B, K, 2)."""
+        batch, k = columns.shape[:2]
+        cov = self.covariance
+        flat = columns.reshape(batch, 2 * k)
+        cross = cov[:, :POSE].gather(2, flat[:, None, :].expand(batch, POSE, 2 * k))  # (B, 3, 2K)
+        cross = cross.view(batch, POSE, k, 2).permute(0, 2, 1, 3)  # (B, K, 3, 2)
+        rows = cov.gather(1, flat[:, :, None].expand(batch, 2 * k, cov.shape[-1]))  # (B, 2K, n)
+        own = rows.view(batch, k, 2, -1).gather(3, columns[:, :, None, :].expand(batch, k, 2, 2))  # (B, K, 2, 2)
+        pose_block = cov[:, None, :POSE, :POSE]
+        S = (
+            H_pose @ pose_block @ H_pose.transpose(-1, -2)
+            + H_pose @ cross @ H_landmark.transpose(-1, -2)
+            + H_landmark @ cross.transpose(-1, -2) @ H_pose.transpose(-1, -2)
+            + H_landmark @ own @ H_landmark.transpose(-1, -2)
+        )
+        return S + torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=S.dtype, device=S.device))
 
     def add_landmarks(self, z, target, new) -> None:
         """Append the landmarks first seen now at their map slots ``target`` (B, K): mean from the
