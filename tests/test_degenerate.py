@@ -9,7 +9,7 @@ from omegaconf import OmegaConf, open_dict
 from tensordict import TensorDictBase
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.localisation.base import NonFiniteInputError
+from failsafe_nav.localisation.base import NonFiniteInputError, raise_if_nonfinite
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 from failsafe_nav.training.trainer import DQNTrainer, check_transitions
 from tests.helpers import quiet_overrides
@@ -140,14 +140,20 @@ def test_nan_in_measurements_or_odometry_is_caught_at_the_localiser(cfg):
         return out
 
     env.base_env._observation = broken_sensor
-    with pytest.raises(NonFiniteInputError, match=r"'landmark_range' holds NaN or Inf in env row\(s\) \[2\]"):
-        env.step(td.set("action", torch.zeros(4, dtype=torch.long)))
     localiser = env.transform[0]
-    before = localiser.poses.clone()
+    env.step(td.set("action", torch.zeros(4, dtype=torch.long)))  # recorded on the device, not read back
+    with pytest.raises(NonFiniteInputError, match=r"'landmark_range' holds NaN or Inf in env row\(s\) \[2\]"):
+        localiser.raise_if_nonfinite()
+    localiser.raise_if_nonfinite()  # reported once
     bad = td.clone().set("odometry", torch.tensor([[1.0, 0.0], [math.inf, 0.0], [1.0, 0.0], [1.0, 0.0]]))
+    localiser._step(td, bad)
     with pytest.raises(NonFiniteInputError, match=r"'odometry' .* \[1\]"):
-        localiser._step(td, bad)
-    assert torch.equal(localiser.poses, before)  # nothing propagated into the filter
+        raise_if_nonfinite(env)
+    # a reset (which reads anyway) reports what it finds first
+    env.base_env._observation = sense
+    localiser._step(td, bad)
+    with pytest.raises(NonFiniteInputError, match=r"'odometry' .* \[1\]"):
+        env.reset()
 
 
 def test_non_finite_transitions_never_reach_the_replay_buffer(cfg):
@@ -209,7 +215,40 @@ def test_a_covariance_that_turns_non_finite_is_caught_naming_key_and_rows():
     env = make_env(load_config(["localiser=ekf_slam"]), num_envs=4, seed=0)
     td = env.reset()
     env.transform[0].covariance[3, 0, 0] = math.inf  # as if the filter's arithmetic had overflowed
+    env.step(td.set("action", torch.zeros(4, dtype=torch.long)))
     with pytest.raises(
         NonFiniteInputError, match=r"'pose_covariance' holds NaN or Inf in env row\(s\) \[3\]; the localiser's own"
     ):
-        env.step(td.set("action", torch.zeros(4, dtype=torch.long)))
+        raise_if_nonfinite(env)
+
+
+def test_a_nan_during_training_is_named_before_its_batch_reaches_the_buffer(tmp_path):
+    cfg = load_config(
+        quiet_overrides(
+            tmp_path,
+            "localiser=ekf_slam",
+            "env.num_envs=4",
+            "train.frames_per_batch=64",
+            "train.total_frames=256",
+            "train.init_random_frames=64",
+            "train.checkpoint_every_frames=0",
+            "agent.buffer_size=512",
+            "recorder=none",
+        )
+    )
+    trainer = DQNTrainer(cfg, tmp_path)
+    sense, calls = trainer.env.base_env._observation, []
+
+    def failing_sensor(rows, odometry):  # from the 20th step on (the second batch), row 1 reads Inf
+        out = sense(rows, odometry)
+        if len(out["landmark_range"]) == 4:  # a step of every env, not a partial reset
+            calls.append(1)
+            if len(calls) >= 20:
+                out["landmark_range"][1] = math.inf
+        return out
+
+    trainer.env.base_env._observation = failing_sensor
+    with pytest.raises(NonFiniteInputError, match=r"'landmark_range' holds NaN or Inf in env row\(s\) \[1\]"):
+        trainer.train()
+    stored = trainer.buffer.storage[: len(trainer.buffer)]
+    assert len(trainer.buffer) == 64 and bool(torch.isfinite(stored["observation"]).all())

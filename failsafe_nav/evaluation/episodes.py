@@ -10,7 +10,7 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from failsafe_nav.evaluation.map_quality import map_quality, summarise_map_quality
-from failsafe_nav.localisation.base import Localiser, position_std
+from failsafe_nav.localisation.base import Localiser, position_std, raise_if_nonfinite
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
@@ -138,6 +138,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(max_steps):
             td = env.step(policy(td))
+            raise_if_nonfinite(env)  # evaluation reads every step anyway
             if "no_path" in td.keys():
                 no_path |= td["no_path"].squeeze(-1) & ~finished
             now = td["next"]

@@ -39,6 +39,57 @@ def check_finite(tensordict: TensorDictBase, keys, where: str, cause: str = INPU
             )
 
 
+OUTPUT_CAUSE = "the localiser's own arithmetic produced it (check its noise settings)"
+
+
+class FiniteGuard:
+    """Watches tensors for NaN and Inf without reading them back every step.
+
+    :meth:`note` records on the device, per key, the env rows that held a non-finite value the
+    first time any did; :meth:`raise_if_any` (one host read) raises :class:`NonFiniteInputError`
+    naming the first such key, its rows and the cause. Call it where a read happens anyway: at a
+    reset, and before a collected batch reaches the replay buffer."""
+
+    def __init__(self, where: str, causes: dict[str, str]):
+        self.where, self.causes = where, dict(causes)  # key -> cause, in the order keys are reported
+        self.seen: torch.Tensor | None = None  # (keys,) bool
+        self.rows: torch.Tensor | None = None  # (keys, B) bool: the rows at each key's first offence
+
+    def note(self, tensordict: TensorDictBase, keys) -> None:
+        batch = tensordict.batch_size[0]
+        if self.rows is None or self.rows.shape[1] != batch:
+            self.seen = torch.zeros(len(self.causes), dtype=torch.bool, device=tensordict.device)
+            self.rows = torch.zeros(len(self.causes), batch, dtype=torch.bool, device=tensordict.device)
+        order = list(self.causes)
+        for key in keys:
+            i = order.index(key)
+            bad = ~torch.isfinite(tensordict.get(key)).reshape(batch, -1).all(-1)  # (B,)
+            first = ~self.seen[i] & bad.any()
+            self.rows[i] = torch.where(first, bad, self.rows[i])
+            self.seen[i] |= bad.any()
+
+    def raise_if_any(self) -> None:
+        if self.seen is None or not bool(self.seen.any()):
+            return
+        i = int(self.seen.nonzero()[0])
+        key = list(self.causes)[i]
+        rows = self.rows[i].nonzero().squeeze(-1).tolist()
+        self.seen.zero_()
+        self.rows.zero_()
+        raise NonFiniteInputError(
+            f"{self.where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; "
+            f"{self.causes[key]}"
+        )
+
+
+def raise_if_nonfinite(env) -> None:
+    """Raise what every localiser of ``env`` (a TransformedEnv) has recorded as non-finite."""
+    transforms = getattr(env, "transform", ())
+    for transform in transforms if hasattr(transforms, "__iter__") else (transforms,):
+        if isinstance(transform, Localiser):
+            transform.raise_if_nonfinite()
+
+
 def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:
     """sqrt of the trace of the position block of ``covariance`` (B, 3, 3): (B, 1) in m."""
     trace = covariance[:, 0, 0] + covariance[:, 1, 1]
@@ -105,15 +156,24 @@ class Localiser(Transform, abc.ABC):
         outputs[self.uncertainty_key] = position_uncertainty(outputs[self.covariance_key])
         return outputs
 
+    @property
+    def finite_guard(self) -> FiniteGuard:
+        """Non-finite inputs and outputs, recorded on the device, raised by :meth:`raise_if_nonfinite`."""
+        if getattr(self, "_finite_guard", None) is None:
+            causes = {key: INPUT_CAUSE for key in NUMERIC_INPUTS}
+            causes.update({self.out_key: OUTPUT_CAUSE, self.covariance_key: OUTPUT_CAUSE})
+            self._finite_guard = FiniteGuard(type(self).__name__, causes)
+        return self._finite_guard
+
+    def raise_if_nonfinite(self) -> None:
+        """Raise :class:`NonFiniteInputError` for the first non-finite input or output since the
+        last call (one host read); the trainer calls it before a batch reaches the replay buffer."""
+        self.finite_guard.raise_if_any()
+
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
         for key, value in self.belief(tensordict).items():
             tensordict.set(key, value)
-        check_finite(
-            tensordict,
-            (self.out_key, self.covariance_key),
-            f"{type(self).__name__} output",
-            "the localiser's own arithmetic produced it (check its noise settings)",
-        )
+        self.finite_guard.note(tensordict, (self.out_key, self.covariance_key))
         return tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -123,10 +183,13 @@ class Localiser(Transform, abc.ABC):
             rows = torch.arange(batch, device=tensordict_reset.device)
         else:
             rows = reset.reshape(batch).nonzero().squeeze(-1)
+        self.raise_if_nonfinite()  # a reset reads anyway: report what the steps since the last check saw
         check_finite(tensordict_reset, ("pose",), f"{type(self).__name__} reset")
         self.initialise(rows, tensordict_reset.get("pose")[rows], tensordict_reset)
         self._initialised_batch = batch
-        return self._write(tensordict_reset)
+        self._write(tensordict_reset)
+        self.raise_if_nonfinite()
+        return tensordict_reset
 
     def _initialised(self, batch: int) -> bool:
         """Whether state exists for a batch of ``batch`` rows (else the first reset sets up all rows).
@@ -138,7 +201,8 @@ class Localiser(Transform, abc.ABC):
         return getattr(self, "_initialised_batch", None) == batch
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        check_finite(next_tensordict, NUMERIC_INPUTS, type(self).__name__)
+        # recorded on the device, not read back: a read here would sync every step on a GPU
+        self.finite_guard.note(next_tensordict, NUMERIC_INPUTS)
         self.update(next_tensordict)
         return self._write(next_tensordict)
 

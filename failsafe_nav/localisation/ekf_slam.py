@@ -326,24 +326,30 @@ class EKFSLAMLocaliser(Localiser):
         self.step(*(tensordict.get(k) for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")))
 
     def step(self, odometry, rng, bearing, visible) -> None:
-        """Predict, associate, correct with the known landmarks, add the new ones."""
-        odometry = odometry.to(self.state_dtype)
-        self.predict(odometry)
-        scan = self._padded_scan(rng.to(self.state_dtype), bearing.to(self.state_dtype), visible)
-        if scan is None:
-            return
-        z, valid, env_slot = scan
-        if self.first_estimates and self.reanchor_distance > 0:
-            self._reanchor()
-        target, known, new = self._associate(z, valid, env_slot)
-        self.correct(z, target, known)
-        self.add_landmarks(z, target, new)
+        """Predict, associate, correct with the known landmarks, add the new ones.
 
-    def predict(self, odometry: torch.Tensor) -> None:
+        One host read per step, of two integers: the most map slots any env uses and the most
+        landmarks any env sees now. Together they bound the state this step can touch (``n``: the
+        used prefix plus room for every landmark seen opening a slot) and size the padded scan;
+        everything else is masked tensor work, run whether or not an env has anything to do."""
+        odometry = odometry.to(self.state_dtype)
+        used, k = torch.stack([self.slots_used.max(), visible.sum(-1).max()]).tolist() if len(visible) else (0, 0)
+        self.predict(odometry, self.map_start + 2 * used)
+        if k == 0:
+            return
+        n = self.map_start + 2 * min(self.num_slots, used + k)
+        z, valid, env_slot = self._padded_scan(rng.to(self.state_dtype), bearing.to(self.state_dtype), visible, k)
+        if self.first_estimates and self.reanchor_distance > 0:
+            self._reanchor(n)
+        target, known, new = self._associate(z, valid, env_slot, n)
+        self.correct(z, target, known, n)
+        self.add_landmarks(z, target, new, n)
+
+    def predict(self, odometry: torch.Tensor, n: int) -> None:
         """Move the pose by the commanded ``odometry`` (B, 2), times (1 + the estimated bias) where
         the filter keeps one; propagate the covariance rows and columns of the pose through the
-        unicycle Jacobians ``T = [G | V diag(v, w)]`` (pose, then bias) and add the odometry noise."""
-        n = self.live_size()
+        unicycle Jacobians ``T = [G | V diag(v, w)]`` (pose, then bias) and add the odometry noise;
+        ``n`` state entries at least cover what any env uses."""
         pose = self.mean[:, :POSE]
         executed = odometry
         if self.odometry_bias_std > 0:
@@ -374,22 +380,20 @@ class EKFSLAMLocaliser(Localiser):
             covariance[:, 0, 0] += self.position_variance
             covariance[:, 1, 1] += self.position_variance
 
-    def _padded_scan(self, rng, bearing, visible):
-        """This scan as (B, K) arrays, K the most landmarks any env sees: measurements z (B, K, 2),
-        validity (B, K) and env landmark slot (B, K); None when nothing is seen."""
-        env, slot = visible.nonzero(as_tuple=True)
-        if len(env) == 0:
-            return None
-        batch = visible.shape[0]
-        rank = torch.arange(len(env), device=env.device) - torch.searchsorted(env, env)
-        k = int(visible.sum(-1).max())
-        z = torch.zeros(batch, k, 2, dtype=rng.dtype, device=rng.device)
-        z[env, rank] = torch.stack([rng[env, slot], bearing[env, slot]], -1)
-        valid = torch.zeros(batch, k, dtype=torch.bool, device=env.device)
-        valid[env, rank] = True
-        env_slot = torch.zeros(batch, k, dtype=torch.long, device=env.device)
-        env_slot[env, rank] = slot
-        return z, valid, env_slot
+    @staticmethod
+    def _padded_scan(rng, bearing, visible, k: int):
+        """This scan as (B, K) arrays, ``k`` the most landmarks any env sees, in env-slot order:
+        measurements z (B, K, 2), validity (B, K) and env landmark slot (B, K). Each visible reading
+        is scattered to its rank among its env's visible ones; the hidden ones to a column K that is
+        then dropped (no ``nonzero``, so no host read)."""
+        batch, slots = visible.shape
+        place = torch.where(visible, torch.cumsum(visible.long(), -1) - 1, k)  # (B, L)
+        z = torch.zeros(batch, k + 1, 2, dtype=rng.dtype, device=rng.device)
+        z.scatter_(1, place[..., None].expand(batch, slots, 2), torch.stack([rng, bearing], -1))
+        valid = torch.zeros(batch, k + 1, dtype=torch.bool, device=visible.device).scatter_(1, place, visible)
+        env_slot = torch.zeros(batch, k + 1, dtype=torch.long, device=visible.device)
+        env_slot.scatter_(1, place, torch.arange(slots, device=visible.device).expand(batch, slots))
+        return z[:, :k], valid[:, :k], env_slot[:, :k]
 
     def _allocate(self, opening: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Next free map slots (B, K) for the ``opening`` observations in order, and whether each
@@ -399,19 +403,21 @@ class EKFSLAMLocaliser(Localiser):
         self.slots_used += fits.sum(-1)
         return fresh, fits
 
-    def _associate(self, z, valid, env_slot):
+    def _associate(self, z, valid, env_slot, n: int):
         """Target map slot (B, K) of every observation, which are known landmarks and which open new ones."""
         scratch = self.num_slots
         if self.association == "known":
             mapped = self.slot_of.gather(1, env_slot)
             opening = valid & (mapped < 0)
             fresh, fits = self._allocate(opening)
-            rows = torch.arange(len(z), device=z.device)[:, None].expand_as(env_slot)
-            self.slot_of[rows[fits], env_slot[fits]] = fresh[fits]
+            # record the new slots by a scatter (a boolean index would read back); the rest to a dump column
+            slot_of = torch.cat([self.slot_of, self.slot_of[:, :1]], 1)
+            slot_of.scatter_(1, torch.where(fits, env_slot, self.slot_of.shape[1]), fresh)
+            self.slot_of = slot_of[:, :-1].contiguous()
             known = valid & (mapped >= 0)  # the outlier gate acts in :meth:`correct`, on the same state
             target = torch.where(known, mapped, torch.where(fits, fresh, scratch))
             return target, known, fits
-        distance = self._association_distances(z)  # (B, K, U)
+        distance = self._association_distances(z, n)  # (B, K, U)
         match, matched = one_to_one(distance.masked_fill(~valid[..., None], math.inf), CHI2_2DOF_99)
         known = valid & matched
         nearest = distance.min(-1).values if distance.shape[-1] else torch.full(valid.shape, math.inf, device=z.device)
@@ -423,11 +429,10 @@ class EKFSLAMLocaliser(Localiser):
         target = torch.where(known, match, torch.where(fits, fresh, scratch))
         return target, known, fits
 
-    def _reanchor(self) -> None:
+    def _reanchor(self, n: int) -> None:
         """Move the first estimate of every landmark whose estimate has since moved more than
         ``reanchor_distance`` m to where it is now: a linearisation point that far off breaks the
         Jacobian more than the spurious information its update costs."""
-        n = self.live_size()
         batch = len(self.mean)
         m = self.map_start
         current, first = self.mean[:, m:n].view(batch, -1, 2), self.first_map[:, m:n].view(batch, -1, 2)
@@ -444,10 +449,10 @@ class EKFSLAMLocaliser(Localiser):
             H_pose, H_landmark = observability_constrained(H_pose, H_landmark, pose.expand(*first.shape[:-1], 3), first)
         return z_hat, H_pose, H_landmark
 
-    def _association_distances(self, z) -> torch.Tensor:
+    def _association_distances(self, z, n: int) -> torch.Tensor:
         """Squared Mahalanobis distance (B, K, U) of every observation to every used map slot of
         its env (inf for slots it does not use), with the joint pose-landmark covariance."""
-        live, m = (self.live_size() - self.map_start) // 2, self.map_start
+        live, m = (n - self.map_start) // 2, self.map_start
         batch, k = z.shape[:2]
         if live == 0:
             return torch.zeros(batch, k, 0, dtype=z.dtype, device=z.device)
@@ -477,11 +482,9 @@ class EKFSLAMLocaliser(Localiser):
         used = torch.arange(live, device=z.device)[None, :] < self.slots_used[:, None]
         return distance.masked_fill(~used[:, None, :], math.inf)
 
-    def correct(self, z, target, known) -> None:
-        """Joint Joseph-form correction with every observation of a known landmark."""
-        if not bool(known.any()):
-            return
-        n = self.live_size()
+    def correct(self, z, target, known, n: int) -> None:
+        """Joint Joseph-form correction with every observation of a known landmark (a no-op for an
+        env with none: its rows of the stacked Jacobian are zero)."""
         batch, k = known.shape
         slots = torch.where(known, target, 0)
         columns = landmark_columns(slots, self.map_start)  # (B, K, 2)
@@ -530,14 +533,12 @@ class EKFSLAMLocaliser(Localiser):
         )
         return S + torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=S.dtype, device=S.device))
 
-    def add_landmarks(self, z, target, new) -> None:
+    def add_landmarks(self, z, target, new, n: int) -> None:
         """Append the landmarks first seen now at their map slots ``target`` (B, K): mean from the
         inverse observation model at the corrected pose, covariance and cross-covariances
         ``G_pose Sigma G_pose^T + G_z R G_z^T`` and ``G_pose Sigma_pose,:``."""
-        if not bool(new.any()):
-            return
         batch, k = new.shape
-        n_old = self.live_size()  # already counts the new slots; their rows and columns are still zero
+        n_old = n  # already counts the new slots; their rows and columns are still zero
         # writes that must go nowhere go to the first slot no env uses (the spare slot M when all are used)
         spare = (n_old - self.map_start) // 2
         width = n_old + 2  # the used state and the spare slot

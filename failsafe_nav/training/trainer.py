@@ -22,6 +22,7 @@ from failsafe_nav.agents import make_dqn
 from failsafe_nav.config.checks import ConfigError
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
+from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
@@ -339,6 +340,7 @@ class DQNTrainer:
                         # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
                         data = n_step_transitions(data, self.multi_step)
                     data = data.reshape(-1)
+                    raise_if_nonfinite(self.env)  # what the localiser saw, named by key, before the buffer
                     check_transitions(data)
                     self.buffer.extend(data.select(*self.replay_keys))
                     self.agent.exploration.step(data.numel())
