@@ -249,3 +249,23 @@ def test_seeded_evaluation_under_the_filter_repeats_exactly():
     for key, value in first.items():
         torch.testing.assert_close(value, again[key], rtol=0, atol=0, equal_nan=True, msg=key)
     assert float(first["position_error_mean"].mean()) > 0
+
+
+@pytest.mark.parametrize("proposal", ["fastslam1", "fastslam2"])
+def test_the_sync_free_resampling_path_gives_the_same_filter(proposal):
+    # the GPU path (masked ancestors for every env, no count read back) against the CPU path
+    # (only the resampling rows), on the same scene and draws: bit for bit
+    landmarks = ring(8, 5.0)
+    scenes = [LoopScene(6, landmarks, seed=9, turn_every=6) for _ in range(2)]
+    filters = [
+        make_filter(6, 40, len(landmarks), scenes[0].pose.clone(), seed=3, proposal=proposal, sync_free=flag)
+        for flag in (True, False)
+    ]
+    resampled = 0
+    for _ in range(60):
+        for scene, pf in zip(scenes, filters):
+            pf.update(scene.step())
+        resampled += int((filters[1].log_weights == filters[1].log_weights[:, :1]).all(-1).sum())
+        for key in ("poses", "log_weights", "landmarks"):
+            assert torch.equal(getattr(filters[0], key), getattr(filters[1], key)), key
+    assert resampled > 0

@@ -227,6 +227,8 @@ class ParticleFilterConfig:
     # inside the NEES 95% bound on the validation episodes (docs/estimators.md); fastslam1 never got there
     proposal: str = checked("fastslam2", one_of("fastslam1", "fastslam2"))
     motion_noise_scale: float = checked(1.25, non_negative())  # assumed odometry noise relative to v_std, w_std
+    # resample without reading a count back (every env's ancestors, masked): null = on any device but the CPU
+    sync_free: bool | None = None
 
 
 @dataclass

@@ -55,18 +55,18 @@ class FiniteGuard:
         self.seen: torch.Tensor | None = None  # (keys,) bool
         self.rows: torch.Tensor | None = None  # (keys, B) bool: the rows at each key's first offence
 
-    def note(self, tensordict: TensorDictBase, keys) -> None:
+    def note(self, tensordict: TensorDictBase) -> None:
+        """Record which rows of each watched key hold NaN or Inf (a per-row sum: NaN and Inf
+        survive it), in a handful of batched ops and no read."""
         batch = tensordict.batch_size[0]
-        if self.rows is None or self.rows.shape[1] != batch:
-            self.seen = torch.zeros(len(self.causes), dtype=torch.bool, device=tensordict.device)
-            self.rows = torch.zeros(len(self.causes), batch, dtype=torch.bool, device=tensordict.device)
-        order = list(self.causes)
-        for key in keys:
-            i = order.index(key)
-            bad = ~torch.isfinite(tensordict.get(key)).reshape(batch, -1).all(-1)  # (B,)
-            first = ~self.seen[i] & bad.any()
-            self.rows[i] = torch.where(first, bad, self.rows[i])
-            self.seen[i] |= bad.any()
+        sums = torch.stack([tensordict.get(key).reshape(batch, -1).sum(-1).float() for key in self.causes])
+        bad = ~torch.isfinite(sums)  # (keys, B)
+        if self.rows is None or self.rows.shape != bad.shape:
+            self.seen = torch.zeros(len(self.causes), dtype=torch.bool, device=bad.device)
+            self.rows = torch.zeros_like(bad)
+        now = bad.any(-1)
+        self.rows = torch.where((now & ~self.seen)[:, None], bad, self.rows)
+        self.seen = self.seen | now
 
     def raise_if_any(self) -> None:
         if self.seen is None or not bool(self.seen.any()):
@@ -173,7 +173,6 @@ class Localiser(Transform, abc.ABC):
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
         for key, value in self.belief(tensordict).items():
             tensordict.set(key, value)
-        self.finite_guard.note(tensordict, (self.out_key, self.covariance_key))
         return tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -188,7 +187,9 @@ class Localiser(Transform, abc.ABC):
         self.initialise(rows, tensordict_reset.get("pose")[rows], tensordict_reset)
         self._initialised_batch = batch
         self._write(tensordict_reset)
-        self.raise_if_nonfinite()
+        check_finite(
+            tensordict_reset, (self.out_key, self.covariance_key), f"{type(self).__name__} reset", OUTPUT_CAUSE
+        )
         return tensordict_reset
 
     def _initialised(self, batch: int) -> bool:
@@ -201,10 +202,11 @@ class Localiser(Transform, abc.ABC):
         return getattr(self, "_initialised_batch", None) == batch
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        # recorded on the device, not read back: a read here would sync every step on a GPU
-        self.finite_guard.note(next_tensordict, NUMERIC_INPUTS)
         self.update(next_tensordict)
-        return self._write(next_tensordict)
+        self._write(next_tensordict)
+        # inputs and outputs recorded on the device, not read back: a read here would sync every step on a GPU
+        self.finite_guard.note(next_tensordict)
+        return next_tensordict
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         return self._write(next_tensordict)

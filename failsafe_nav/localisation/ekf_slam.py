@@ -329,21 +329,23 @@ class EKFSLAMLocaliser(Localiser):
         """Predict, associate, correct with the known landmarks, add the new ones.
 
         One host read per step, of two integers: the most map slots any env uses and the most
-        landmarks any env sees now. Together they bound the state this step can touch (``n``: the
-        used prefix plus room for every landmark seen opening a slot) and size the padded scan;
-        everything else is masked tensor work, run whether or not an env has anything to do."""
+        landmarks any env sees now. The first sizes the prediction, association and correction
+        (the used prefix: a slot opened this step is still empty until its landmark is added), the
+        sum of both the landmark addition, and the second the padded scan; everything else is
+        masked tensor work, run whether or not an env has anything to do."""
         odometry = odometry.to(self.state_dtype)
         used, k = torch.stack([self.slots_used.max(), visible.sum(-1).max()]).tolist() if len(visible) else (0, 0)
-        self.predict(odometry, self.map_start + 2 * used)
+        n = self.map_start + 2 * used
+        self.predict(odometry, n)
         if k == 0:
             return
-        n = self.map_start + 2 * min(self.num_slots, used + k)
         z, valid, env_slot = self._padded_scan(rng.to(self.state_dtype), bearing.to(self.state_dtype), visible, k)
         if self.first_estimates and self.reanchor_distance > 0:
             self._reanchor(n)
         target, known, new = self._associate(z, valid, env_slot, n)
-        self.correct(z, target, known, n)
-        self.add_landmarks(z, target, new, n)
+        if used:  # else no env knows a landmark yet (from the value already read)
+            self.correct(z, target, known, n)
+        self.add_landmarks(z, target, new, self.map_start + 2 * min(self.num_slots, used + k))
 
     def predict(self, odometry: torch.Tensor, n: int) -> None:
         """Move the pose by the commanded ``odometry`` (B, 2), times (1 + the estimated bias) where

@@ -66,6 +66,7 @@ class ParticleFilterLocaliser(Localiser):
         compile: bool = False,
         proposal: str = "fastslam2",
         motion_noise_scale: float = 1.25,
+        sync_free: bool | None = None,
     ):
         super().__init__()
         if association not in ("known", "nearest"):
@@ -77,6 +78,7 @@ class ParticleFilterLocaliser(Localiser):
         fs.resampling_positions(resampling, torch.zeros(1, 1))  # fail early on a bad scheme name
         self.num_particles, self.dt = int(num_particles), float(dt)
         self.proposal = proposal
+        self.sync_free = sync_free
         self.v_std, self.w_std = float(v_std) * motion_noise_scale, float(w_std) * motion_noise_scale
         self.range_var, self.bearing_var = float(range_std) ** 2, float(bearing_std) ** 2
         self.resample_threshold, self.resampling, self.association = float(resample_threshold), resampling, association
@@ -163,19 +165,28 @@ class ParticleFilterLocaliser(Localiser):
 
     def step(self, odometry, rng, bearing, visible, noise, uniforms) -> None:
         """One deterministic filter step given its random draws: motion ``noise`` (B, P, 2)
-        standard normals and resampling ``uniforms`` (B, P) in [0, 1)."""
+        standard normals and resampling ``uniforms`` (B, P) in [0, 1).
+
+        One host read per step, of three integers: the batch's observation count (the flat
+        list's length, so ``nonzero_static`` needs no sync), the map slots in use and the most
+        landmarks one env sees (their sum bounds the slots in use after the step)."""
+        if len(visible):
+            count, live, most = torch.stack([visible.sum(), self._live_slots_tensor(), visible.sum(-1).max()]).tolist()
+        else:
+            count, live, most = 0, 0, 0
+        self._scan_count, self._live, self._live_bound = count, live, min(self.num_slots, live + most)
         if self.proposal == "fastslam1":
             self.poses = fs.sample_motion(self.poses, odometry, noise, self.v_std, self.w_std, self.dt)
             gained = self.measurement_update(rng, bearing, visible)
         else:
             gained = self.fastslam2_update(odometry, rng, bearing, visible, noise)
         self.log_weights = fs.normalise_log_weights(self.log_weights + gained)
-        self.resample(uniforms)
+        self.resample(uniforms, self._live_bound)
 
     def _observations(self, rng, bearing, visible):
         """The flat list of the batch's N observations (env-major, slot order within an env):
         env (N,), slot (N,), range and bearing (N, 1), and each one's first sibling in its env."""
-        env, slot = visible.nonzero(as_tuple=True)
+        env, slot = visible.nonzero_static(size=self._scan_count).T.contiguous().unbind(0)
         return env, slot, rng[env, slot][:, None], bearing[env, slot][:, None], torch.searchsorted(env, env)
 
     def _targets(self, env, slot, poses, z_r, z_b, first_of_env):
@@ -197,9 +208,9 @@ class ParticleFilterLocaliser(Localiser):
         """
         batch, p = self.poses.shape[:2]
         gained = torch.zeros(batch, p, device=self.poses.device)
-        env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
-        if len(env) == 0:
+        if self._scan_count == 0:
             return gained
+        env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
         poses = self.poses[env]  # (N, P, 3)
         target, valid, new_loglik = self._targets(env, slot, poses, z_r, z_b, first_of_env)
         contribution, new = self._update_maps(env, target, valid, poses, z_r, z_b)
@@ -233,8 +244,9 @@ class ParticleFilterLocaliser(Localiser):
         predicted = unicycle_step(self.poses, v, w, self.dt)
         # per particle, summed over its known observations: information (3), eta (2), quad, log det S, count
         terms = torch.zeros(batch, p, 8, device=self.poses.device)
-        env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
-        if len(env):
+        observed = self._scan_count > 0
+        if observed:
+            env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
             target, valid, new_loglik = self._targets(env, slot, predicted[env], z_r, z_b, first_of_env)
             particle = torch.arange(p, device=env.device)[None, :]
             stored = self.landmarks[env[:, None], particle, target]  # (N, P, 5)
@@ -256,7 +268,7 @@ class ParticleFilterLocaliser(Localiser):
             - 0.5 * (log_det[..., 0] + log_det_proposal)
             - count[..., 0] * math.log(2 * math.pi)
         )
-        if len(env):
+        if observed:
             _, new = self._update_maps(env, target, valid, self.poses[env], z_r, z_b)
             if new_loglik is not None:
                 gained = gained.index_add_(0, env, torch.where(new, new_loglik, 0.0))
@@ -296,16 +308,21 @@ class ParticleFilterLocaliser(Localiser):
 
     def live_slots(self) -> int:
         """How many leading map slots any particle uses (the rest are empty)."""
+        return int(self._live_slots_tensor())
+
+    def _live_slots_tensor(self) -> torch.Tensor:
         if self.association == "known":
-            return int(self.slots_used.max()) if len(self.slots_used) else 0
-        return int(self.landmark_seen[..., :-1].sum(-1).max()) if self.landmarks.numel() else 0
+            return self.slots_used.max() if len(self.slots_used) else torch.zeros((), dtype=torch.long)
+        if self.landmarks.numel() == 0:
+            return torch.zeros((), dtype=torch.long)
+        return self.landmark_seen[..., :-1].sum(-1).max()
 
     def _associate(self, env, poses, z_r, z_b, first_of_env):
         """Maximum-likelihood association of each observation to each particle's known landmarks.
 
         Returns target map slots (N, P) and validity; unmatched observations open the next free
         slots of their particle, and ones beyond its capacity go to the scratch slot."""
-        live, m = self.live_slots(), self.num_slots
+        live, m = self._live, self.num_slots  # as the step began: slots opened now are not candidates
         known = self.landmarks[env, :, :live]  # (N, P, U, 5)
         r_hat, b_hat, H = fs.predict_measurement(poses[:, :, None, :], known[..., :2])
         S, _ = fs.innovation_covariance(H, known[..., 2:], self.range_var, self.bearing_var)
@@ -323,27 +340,34 @@ class ParticleFilterLocaliser(Localiser):
         target = torch.where(matched, match, torch.where(free < m, free, m))
         return target, target < m
 
-    def resample(self, uniforms: torch.Tensor) -> None:
+    def resample(self, uniforms: torch.Tensor, live: int | None = None) -> None:
         """Resample the envs whose effective sample size fell below the threshold. Each new
-        particle gets its own copy of its ancestor's map (a gather, never a view)."""
+        particle gets its own copy of its ancestor's map (a gather, never a view). ``live``: a
+        bound on the map slots in use (read when not given).
+
+        Two paths with the same result (tested): on a GPU (``sync_free``) every env's ancestors
+        with the identity where it does not resample, a mask and no count read back; on the CPU,
+        where a read costs nothing, only the resampling rows (fewer gathers)."""
         p = self.num_particles
         ess = fs.effective_sample_size(self.log_weights)
-        rows = (ess < self.resample_threshold * p).nonzero().squeeze(-1)
+        resampling = ess < self.resample_threshold * p  # (B,)
+        if self._sync_free():
+            drawn = fs.resample_indices(self.log_weights, fs.resampling_positions(self.resampling, uniforms))
+            identity = torch.arange(p, device=ess.device).expand(len(ess), p)
+            self._copy_from_ancestors(torch.where(resampling[:, None], drawn, identity), live)
+            self.log_weights = torch.where(resampling[:, None], -math.log(p), self.log_weights)
+            return
+        rows = resampling.nonzero().squeeze(-1)
         if len(rows) == 0:
             return
         live = self.live_slots()
         if 4 * len(rows) >= len(ess):
-            # Many envs resample: one gather over the whole batch, non-resampling rows keep
-            # their particles (identity ancestors). Only the used map prefix is copied.
+            # many envs resample: one gather over the whole batch, identity ancestors elsewhere
             ancestors = torch.arange(p, device=ess.device).expand(len(ess), p).clone()
             ancestors[rows] = fs.resample_indices(
                 self.log_weights[rows], fs.resampling_positions(self.resampling, uniforms[rows])
             )
-            self.poses = self.poses.gather(1, ancestors[..., None].expand(-1, -1, 3))
-            if live:
-                self.landmarks[:, :, :live] = self.landmarks[:, :, :live].gather(
-                    1, ancestors[..., None, None].expand(-1, -1, live, 5)
-                )
+            self._copy_from_ancestors(ancestors, live)
             self.log_weights[rows] = -math.log(p)
             return
         positions = fs.resampling_positions(self.resampling, uniforms[rows])
@@ -353,6 +377,19 @@ class ParticleFilterLocaliser(Localiser):
             prefix = self.landmarks[rows, :, :live]
             self.landmarks[rows, :, :live] = prefix.gather(1, ancestors[..., None, None].expand(-1, -1, live, 5))
         self.log_weights[rows] = -math.log(p)
+
+    def _copy_from_ancestors(self, ancestors: torch.Tensor, live: int | None) -> None:
+        """Every particle takes the pose and map prefix (``live`` slots) of its ancestor (B, P)."""
+        live = self.live_slots() if live is None else live
+        self.poses = self.poses.gather(1, ancestors[..., None].expand(-1, -1, 3))
+        if live:
+            self.landmarks[:, :, :live] = self.landmarks[:, :, :live].gather(
+                1, ancestors[..., None, None].expand(-1, -1, live, 5)
+            )
+
+    def _sync_free(self) -> bool:
+        """Whether to avoid host reads: ``sync_free`` as given, else on any device but the CPU."""
+        return self.sync_free if self.sync_free is not None else self.poses.device.type != "cpu"
 
     # -- outputs -------------------------------------------------------------------------------
     def outputs(self, tensordict):
