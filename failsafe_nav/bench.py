@@ -11,6 +11,7 @@ import argparse
 import io
 import json
 import math
+import platform
 import tempfile
 import time
 from pathlib import Path
@@ -211,6 +212,20 @@ def localiser_figures(quick: bool, batches=(32, 256), thread_counts=(1, 2)) -> d
     return figures
 
 
+def host_read_figures() -> dict:
+    """Host reads per steady-state chain step from this package's code, and from TorchRL's, for
+    every localiser chain (64 envs, 20 steps, the GPU code paths: see :mod:`failsafe_nav.host_reads`)."""
+    from failsafe_nav.host_reads import chain_host_reads
+
+    figures = {}
+    for name, overrides in LOCALISER_CHAINS.items():
+        if "particle_filter" in name:
+            overrides = [*overrides, "localiser.sync_free=true"]
+        counts = chain_host_reads(load_config(overrides))
+        figures[name] = {"failsafe_nav": counts.from_package("failsafe_nav"), "torchrl": counts.from_package("torchrl")}
+    return figures
+
+
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
     from failsafe_nav.training.snapshot import replay_state
@@ -268,13 +283,25 @@ def main(argv=None) -> dict:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these sizes here)")
     parser.add_argument("--skip-training", action="store_true")
     parser.add_argument(
-        "--only", choices=("env", "particle_filter", "localisers", "accuracy", "training"), help="one group of figures"
+        "--only",
+        choices=("env", "particle_filter", "localisers", "host_reads", "accuracy", "training"),
+        help="one group of figures",
     )
+    parser.add_argument(
+        "--device", default=None, help="cuda (or cpu): the device command: self-check and throughput table on it"
+    )
+    parser.add_argument("--large", action="store_true", help="with --device: also B=16384")
+    parser.add_argument("--smoke", action="store_true", help="with --device: toy sizes (the test suite's run)")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.device is not None:
+        from failsafe_nav.bench_device import run
+
+        return run(args.device, large=args.large, smoke=args.smoke)
     cfg = load_config()
     steps = 20 if args.quick else 100
     figures: dict = {"torch_threads": args.threads, "device": "cpu", "torch": torch.__version__}
+    figures["cpu"] = platform.processor() or platform.machine()
     if args.only in (None, "env"):
         reference = reference_step_rate(64, max(2, steps // 10))
         figures["reference_numpy_loop_steps_per_s_B64"] = reference
@@ -288,6 +315,8 @@ def main(argv=None) -> dict:
         figures["particle_filter"] = particle_filter_figures(args.quick)
     if args.only in (None, "localisers"):
         figures["localisers"] = localiser_figures(args.quick)
+    if args.only in (None, "host_reads"):
+        figures["host_reads_per_step"] = host_read_figures()
     if args.only in (None, "accuracy"):
         from failsafe_nav.localisation.scripted_loop import loop_accuracy
 
@@ -307,7 +336,8 @@ def main(argv=None) -> dict:
 
 
 def console_main() -> int:
-    """``failsafe-nav-bench``: :func:`main` with exit status 0 (the figures are printed)."""
+    """``failsafe-nav-bench``: :func:`main` with exit status 0 (the figures are printed); the
+    device command exits 1 when its self-check fails and 2 without the device."""
     main()
     return 0
 

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA d
     [
         "ground_truth",
         "dead_reckoning",
-        "particle_filter",
+        "particle_filter localiser.proposal=fastslam1",
         "particle_filter localiser.proposal=fastslam2",
         "ekf_slam",
         "ekf_slam localiser.association=nearest",
@@ -69,3 +69,13 @@ def test_training_steps_on_cuda(tmp_path):
 
     summary = DQNTrainer(load_config(quiet_overrides(tmp_path, "device=cuda")), tmp_path).train()
     assert summary["train_frames"] == 2048
+
+
+@pytest.mark.parametrize("localiser, bound", [("ground_truth", 0), ("ekf_slam", 1), ("particle_filter", 1)])
+def test_cuda_sync_debug_mode_agrees_with_the_host_read_bound(localiser, bound):
+    """The cross-check of the CPU host-read counter: the synchronisations CUDA itself reports from
+    this package's code per steady-state step."""
+    from failsafe_nav.bench_device import cuda_syncs_per_step
+
+    env = make_env(load_config(["device=cuda", f"localiser={localiser}"]), num_envs=64)
+    assert cuda_syncs_per_step(env, steps=10) <= bound

@@ -150,18 +150,24 @@ def h_times(matrix: torch.Tensor, H_pose, H_landmark, columns) -> torch.Tensor:
     return torch.baddbmm(landmark_part, H_pose.reshape(batch, 2 * k, POSE), matrix[:, :POSE])
 
 
-def joseph_update(mean, covariance, innovation, H_pose, H_landmark, columns, noise):
+def joint_innovation(covariance, H_pose, H_landmark, columns, noise):
+    """``C = Sigma H^T`` (B, n, 2K) and the innovation covariance ``S = H C + R`` (B, 2K, 2K) of the
+    stacked observations: Jacobian blocks as :func:`times_h_transpose`, diagonal measurement
+    variances ``noise`` (B, 2K)."""
+    cross = times_h_transpose(covariance, H_pose, H_landmark, columns)
+    S = h_times(cross, H_pose, H_landmark, columns) + torch.diag_embed(noise)
+    return cross, 0.5 * (S + S.transpose(-1, -2))
+
+
+def joseph_update(mean, covariance, innovation, cross, S):
     """One joint EKF correction of ``mean`` (B, n) and ``covariance`` (B, n, n) by the stacked
-    ``innovation`` (B, 2K), Jacobian blocks (see :func:`times_h_transpose`) and diagonal
-    measurement variances ``noise`` (B, 2K). Rows whose Jacobian is zero (padding) change nothing.
+    ``innovation`` (B, 2K) with ``cross`` and ``S`` of :func:`joint_innovation`. Rows whose
+    Jacobian is zero (padding) change nothing.
 
     The Joseph form ``(I - K H) Sigma (I - K H)^T + K R K^T``, symmetric and positive
     semi-definite for any gain ``K``, expanded with ``C = Sigma H^T`` and ``S = H C + R`` to
     ``Sigma - K C^T - (C - K S) K^T``: two (n x 2K x n) products instead of three and no dense H.
     Returns the new mean and covariance."""
-    cross = times_h_transpose(covariance, H_pose, H_landmark, columns)  # C = Sigma H^T (B, n, 2K)
-    S = h_times(cross, H_pose, H_landmark, columns) + torch.diag_embed(noise)
-    S = 0.5 * (S + S.transpose(-1, -2))
     # an env whose S is not numerically positive definite (a diverged estimate) skips this
     # correction instead of stopping the batch; no host read decides it
     cholesky, info = torch.linalg.cholesky_ex(S)
@@ -495,45 +501,29 @@ class EKFSLAMLocaliser(Localiser):
         first = self.first_map.gather(1, columns.view(batch, 2 * k)).view(batch, k, 2)
         z_hat, H_pose, H_landmark = self._linearised_observation(pose, landmark, first)
         innovation = torch.stack([z[..., 0] - z_hat[..., 0], wrap_angle(z[..., 1] - z_hat[..., 1])], -1)
+        mask = known[..., None, None].to(self.state_dtype)
+        H_pose, H_landmark = H_pose * mask, H_landmark * mask
+        variances = torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device)
+        noise = torch.where(known[..., None], variances, 1.0).view(batch, 2 * k)
+        cross, S = joint_innovation(self.covariance[:, :n, :n], H_pose, H_landmark, columns, noise)
         if self.association == "known" and self.outlier_gate > 0:
-            # an identified reading far outside its own innovation covariance is a false return
-            S = self._innovation_covariances(H_pose, H_landmark, columns)
+            # an identified reading far outside its own innovation covariance (the 2x2 diagonal
+            # block of the joint S) is a false return: its rows leave the update, as if unobserved
+            own = torch.diagonal(S.view(batch, k, 2, k, 2), dim1=1, dim2=3).permute(0, 3, 1, 2)  # (B, K, 2, 2)
             distance = fs.mahalanobis_squared(
-                (innovation[..., 0], innovation[..., 1]), (S[..., 0, 0], S[..., 0, 1], S[..., 1, 1])
+                (innovation[..., 0], innovation[..., 1]), (own[..., 0, 0], own[..., 0, 1], own[..., 1, 1])
             )
             rejected = known & (distance > self.outlier_gate)
             self.dropped += rejected.sum(-1)
             known = known & ~rejected
-        mask = known[..., None, None].to(self.state_dtype)
-        H_pose, H_landmark = H_pose * mask, H_landmark * mask
+            keep = known[..., None].expand(batch, k, 2).reshape(batch, 2 * k).to(S.dtype)
+            cross = cross * keep[:, None, :]
+            S = S * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(1 - keep)
         innovation = torch.where(known[..., None], innovation, 0.0).view(batch, 2 * k)
-        variances = torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device)
-        noise = torch.where(known[..., None], variances, 1.0).view(batch, 2 * k)
-        mean, covariance = joseph_update(
-            self.mean[:, :n], self.covariance[:, :n, :n], innovation, H_pose, H_landmark, columns, noise
-        )
+        mean, covariance = joseph_update(self.mean[:, :n], self.covariance[:, :n, :n], innovation, cross, S)
         mean[:, 2] = wrap_angle(mean[:, 2])
         self.mean[:, :n] = mean
         self.covariance[:, :n, :n] = covariance
-
-    def _innovation_covariances(self, H_pose, H_landmark, columns) -> torch.Tensor:
-        """Each observation's own innovation covariance (B, K, 2, 2) for its Jacobian blocks
-        (B, K, 2, 3), (B, K, 2, 2) and its landmark's state ``columns`` (B, K, 2)."""
-        batch, k = columns.shape[:2]
-        cov = self.covariance
-        flat = columns.reshape(batch, 2 * k)
-        cross = cov[:, :POSE].gather(2, flat[:, None, :].expand(batch, POSE, 2 * k))  # (B, 3, 2K)
-        cross = cross.view(batch, POSE, k, 2).permute(0, 2, 1, 3)  # (B, K, 3, 2)
-        rows = cov.gather(1, flat[:, :, None].expand(batch, 2 * k, cov.shape[-1]))  # (B, 2K, n)
-        own = rows.view(batch, k, 2, -1).gather(3, columns[:, :, None, :].expand(batch, k, 2, 2))  # (B, K, 2, 2)
-        pose_block = cov[:, None, :POSE, :POSE]
-        S = (
-            H_pose @ pose_block @ H_pose.transpose(-1, -2)
-            + H_pose @ cross @ H_landmark.transpose(-1, -2)
-            + H_landmark @ cross.transpose(-1, -2) @ H_pose.transpose(-1, -2)
-            + H_landmark @ own @ H_landmark.transpose(-1, -2)
-        )
-        return S + torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=S.dtype, device=S.device))
 
     def add_landmarks(self, z, target, new, n: int) -> None:
         """Append the landmarks first seen now at their map slots ``target`` (B, K): mean from the
