@@ -97,3 +97,15 @@ def test_a_configuration_too_large_for_memory_is_refused_naming_its_keys():
     check_memory(load_config(["localiser=particle_filter"]), available=24e9)
     with pytest.raises(ConfigError, match=r"replay buffer .* \(agent.buffer_size=100000000\)"):
         check_memory(load_config(["agent.buffer_size=100000000"]), available=24e9)
+
+
+def test_envs_too_large_for_the_gpu_are_refused_before_they_are_built():
+    from failsafe_nav.training.memory import check_device_memory
+
+    cfg = load_config(["localiser=ekf_slam", "env.num_envs=65536", "train.frames_per_batch=65536"])
+    with pytest.raises(
+        ConfigError, match=r"the envs need about \d+\.\d GB of cuda memory, more than the 8.0 GB free: EKF-SLAM"
+    ):
+        check_device_memory(cfg, "cuda", free=8e9)
+    check_device_memory(load_config(["localiser=ekf_slam"]), "cuda", free=8e9)  # the default fits
+    check_device_memory(cfg, "cpu")  # the CPU: host memory is check_memory's

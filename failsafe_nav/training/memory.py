@@ -92,3 +92,21 @@ def check_memory(cfg: DictConfig, available: float | None = None) -> None:
         f"this configuration needs about {total / GB:.1f} GB of memory, more than the {available / GB:.1f} GB "
         f"available: {detail}"
     )
+
+
+def check_device_memory(cfg: DictConfig, device, free: float | None = None) -> None:
+    """On a GPU, refuse a configuration whose envs' filter state (the estimate's localiser part)
+    exceeds the device's ``free`` memory (asked of the device when not given), in one line."""
+    import torch
+
+    if torch.device(device).type != "cuda" and free is None:
+        return
+    free = float(torch.cuda.mem_get_info(device)[0]) if free is None else free
+    parts = [p for p in estimate(cfg) if p.what != "replay buffer"]
+    need = sum(p.bytes for p in parts)
+    if need > free:
+        detail = "; ".join(f"{p.what} {p.bytes / GB:.1f} GB ({p.keys})" for p in parts)
+        raise ConfigError(
+            f"the envs need about {need / GB:.1f} GB of {device} memory, "
+            f"more than the {free / GB:.1f} GB free: {detail}"
+        )

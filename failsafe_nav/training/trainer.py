@@ -26,7 +26,7 @@ from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
-from failsafe_nav.training.memory import check_memory
+from failsafe_nav.training.memory import check_device_memory, check_memory
 from failsafe_nav.training.snapshot import (
     env_state,
     load_env_state,
@@ -129,6 +129,7 @@ class DQNTrainer:
             torch.set_num_threads(cfg.train.num_threads)
         torch.manual_seed(cfg.seed)
         self.device = resolve_device(cfg.device)
+        check_device_memory(cfg, self.device)
         self.env = make_env(cfg, seed=cfg.seed, device=self.device)
         self.validation_env = make_env(
             cfg, num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
