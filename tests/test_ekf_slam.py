@@ -13,6 +13,18 @@ DT = 0.25
 MEASURED = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
 
 
+def step_both(ekf, refs, measured, t, count_checks=False):
+    """One step of the batched filter and of each env's dense reference; they must agree."""
+    ekf.update(measured)
+    for b, ref in enumerate(refs):
+        ref.step(*(measured[k][b].numpy().astype(np.float64 if k != "landmark_visible" else bool) for k in MEASURED))
+        n = len(ref.mean)
+        if count_checks:
+            assert int(ekf.slots_used[b]) == ref.landmarks and int(ekf.dropped[b]) == ref.dropped, f"step {t}"
+        np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
+        np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"step {t}")
+
+
 def make_ekf(batch, slots, start, **kwargs):
     ekf = EKFSLAMLocaliser(dt=DT, **kwargs)
     ekf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
@@ -68,15 +80,7 @@ def test_bias_state_and_position_noise_match_the_reference_and_learn_the_bias():
         for b in range(batch)
     ]
     for t in range(200):
-        measured = scene.step()
-        ekf.update(measured)
-        for b, ref in enumerate(refs):
-            ref.step(
-                *(measured[k][b].numpy().astype(np.float64 if k != "landmark_visible" else bool) for k in MEASURED)
-            )
-            n = len(ref.mean)
-            np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
-            np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"step {t}")
+        step_both(ekf, refs, scene.step(), t)
     speed_bias = ekf.mean[:, 3].float()
     assert float((speed_bias - scene.speed_bias[:, 0]).abs().max()) < 0.02 < float(scene.speed_bias[:, 0].abs().max())
     means, used = ekf.estimated_landmarks()
@@ -107,16 +111,7 @@ def test_gates_match_the_reference_where_they_act(association, jacobians):
         for b in range(batch)
     ]
     for t in range(120):
-        measured = scene.step()
-        ekf.update(measured)
-        for b, ref in enumerate(refs):
-            ref.step(
-                *(measured[k][b].numpy().astype(np.float64 if k != "landmark_visible" else bool) for k in MEASURED)
-            )
-            n = len(ref.mean)
-            assert int(ekf.slots_used[b]) == ref.landmarks and int(ekf.dropped[b]) == ref.dropped, f"step {t}"
-            np.testing.assert_allclose(ekf.mean[b, :n].numpy(), ref.mean, atol=1e-4, err_msg=f"mean at step {t}")
-            np.testing.assert_allclose(ekf.covariance[b, :n, :n].numpy(), ref.cov, atol=1e-4, err_msg=f"step {t}")
+        step_both(ekf, refs, scene.step(), t, count_checks=True)
     assert int(ekf.dropped.sum()) > 0
 
 

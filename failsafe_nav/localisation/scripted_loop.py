@@ -18,6 +18,19 @@ def ring(n: int, radius: float, phase: float = 0.0) -> torch.Tensor:
     return torch.stack([radius * angles.cos(), radius * angles.sin()], -1)
 
 
+def measurements(command: torch.Tensor, scan) -> TensorDict:
+    """What a localiser sees of one step: the commanded ``odometry`` (B, 2) and the scan."""
+    return TensorDict(
+        {
+            "odometry": command,
+            "landmark_range": scan.range,
+            "landmark_bearing": scan.bearing,
+            "landmark_visible": scan.visible,
+        },
+        [command.shape[0]],
+    )
+
+
 def loop_landmarks() -> torch.Tensor:
     """8 landmarks, 2 m outside and inside a loop of radius 4 m."""
     return torch.cat([ring(4, 6.0), ring(4, 2.0, phase=math.pi / 4)])
@@ -49,15 +62,7 @@ class LoopScene:
         executed = command + torch.randn(batch, 2, generator=self.gen) * torch.tensor([v_std, w_std])
         self.pose = unicycle_step(self.pose, executed[:, 0], executed[:, 1], self.dt)
         scan = observe_landmarks(self.pose, self.landmarks, self.mask, 5.0, range_std, bearing_std, self.gen)
-        return TensorDict(
-            {
-                "odometry": command,
-                "landmark_range": scan.range,
-                "landmark_bearing": scan.bearing,
-                "landmark_visible": scan.visible,
-            },
-            [batch],
-        )
+        return measurements(command, scan)
 
 
 @dataclass
@@ -184,12 +189,4 @@ class LongLoopScene:
         if self.outlier_rate > 0:
             scan = add_outliers(scan, self.outlier_rate, self.sensor_range, self.gen)
         self.times_observed += scan.visible.long()
-        return TensorDict(
-            {
-                "odometry": command,
-                "landmark_range": scan.range,
-                "landmark_bearing": scan.bearing,
-                "landmark_visible": scan.visible,
-            },
-            [batch],
-        )
+        return measurements(command, scan)
