@@ -105,11 +105,14 @@ def self_check(device: torch.device, smoke: bool) -> dict:
     from failsafe_nav.localisation import EKFSLAMLocaliser, ParticleFilterLocaliser
     from failsafe_nav.localisation.scripted_loop import LoopScene, loop_landmarks
 
-    steps = 20 if smoke else 200
+    steps, particles = (10, 20) if smoke else (200, 100)
     results: dict = {}
     for name, make in (
         ("ekf_slam", lambda: EKFSLAMLocaliser()),
-        ("fastslam2_P100", lambda: ParticleFilterLocaliser(num_particles=100, proposal="fastslam2", sync_free=True)),
+        (
+            "fastslam2_P100",
+            lambda: ParticleFilterLocaliser(num_particles=particles, proposal="fastslam2", sync_free=True),
+        ),
     ):
         scene = LoopScene(16, loop_landmarks(), seed=1)
         cpu, here = make(), make().to(device)
@@ -138,11 +141,11 @@ def self_check(device: torch.device, smoke: bool) -> dict:
         )
         if "particle" in overrides[0]:
             cfg.localiser.sync_free = True
-        env = make_env(cfg, num_envs=32)
-        td = env.rollout(10, break_when_any_done=False)
+        env = make_env(cfg, num_envs=8 if smoke else 32)
+        td = env.rollout(5 if smoke else 10, break_when_any_done=False)
         if td.device.type != device.type or not bool(torch.isfinite(td["next", "observation"]).all()):
             raise DeviceCheckFailed(f"the {name} chain on {device} produced non-finite observations")
-        reads = chain_host_reads(cfg, batch=32, steps=5).from_package("failsafe_nav")
+        reads = chain_host_reads(cfg, batch=8 if smoke else 32, steps=3 if smoke else 5).from_package("failsafe_nav")
         results[f"{name}_host_reads_per_step"] = reads
         if reads > HOST_READ_BOUND[name]:
             raise DeviceCheckFailed(
