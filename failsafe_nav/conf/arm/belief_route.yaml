@@ -9,3 +9,6 @@ defaults:
   - _self_
 reward:
   uncertainty_factor: 300.0
+  # chosen on validation episodes under the OC-EKF default (0.3 / 0.4 / 0.5: 58.5 / 58.0 / 48.0% at
+  # seed 0): the honest filter's wider belief made 0.5 wait into timeouts (docs/estimators.md)
+  goal_confidence: 0.3
