@@ -14,6 +14,7 @@ from pathlib import Path
 
 from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
+from failsafe_nav.evaluation.markdown import pipe_table
 
 EXIT_INCOMPLETE = 1
 PERCENT = {
@@ -58,10 +59,9 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
         "landmark error m",
     ]
     assert len(headers) == 2 + len(REPORTED), "one header per reported metric"
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    for row in chosen:
-        lines.append("| " + " | ".join([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)]) + " |")
-    return "\n".join(lines)
+    return pipe_table(
+        headers, ([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)] for row in chosen)
+    )
 
 
 def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline") -> list[Path]:

@@ -19,6 +19,7 @@ import yaml
 
 from failsafe_nav.config import load_config
 from failsafe_nav.evaluation.episodes import evaluate_policy
+from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.policy import load_policy
 
@@ -151,10 +152,7 @@ def markdown(results: dict[str, dict]) -> str:
         "NEES median",
         "NEES <= 5.99 %",
     ]
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    for name, summary in results.items():
-        lines.append("| " + " | ".join([name, *(_cell(summary, key) for key in COLUMNS)]) + " |")
-    return "\n".join(lines)
+    return pipe_table(headers, ([name, *(_cell(summary, key) for key in COLUMNS)] for name, summary in results.items()))
 
 
 def main(argv=None) -> dict:

@@ -23,6 +23,7 @@ from tensordict import TensorDict
 
 from failsafe_nav.evaluation.episodes import CHI2_2DOF_95, position_nees
 from failsafe_nav.evaluation.map_quality import map_quality
+from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
 from failsafe_nav.localisation.scripted_loop import LongLoopScene, ring
 
@@ -108,9 +109,8 @@ def long_run(layout: str, noise: str, world: str, estimator: str, batch: int, st
     cls, kwargs = ESTIMATORS[estimator]
     if kwargs.get("odometry_bias_std") == WORLD_BIAS:
         kwargs = {**kwargs, "odometry_bias_std": WORLDS[world].get("speed_bias_std", 0.0)}
-    localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, **kwargs)
-    if cls is ParticleFilterLocaliser:
-        localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, seed=seed, **kwargs)
+    seeded = {"seed": seed} if cls is ParticleFilterLocaliser else {}  # the particle filter's own draws
+    localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, **seeded, **kwargs)
     localiser.initialise(
         torch.arange(batch),
         scene.pose.clone(),
@@ -163,7 +163,7 @@ def markdown(results: dict[str, dict]) -> str:
         "duplicates %",
         "landmark error m",
     ]
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    rows = []
     for name, r in results.items():
         condition, estimator = name.rsplit(" : ", 1)
         mapped = (
@@ -173,13 +173,21 @@ def markdown(results: dict[str, dict]) -> str:
         )
         duplicates = f"{100 * r['duplicate_fraction']:.1f}" if "duplicate_fraction" in r else ""
         landmark_error = f"{r['landmark_error_mean']:.2f}" if r.get("landmark_error_mean") is not None else ""
-        lines.append(
-            f"| {condition} | {estimator} | {100 * r['nees_within_95_fraction']:.1f} | "
-            f"{100 * r['nees_within_95_first_half']:.1f} | {100 * r['nees_within_95_second_half']:.1f} | "
-            f"{r['position_nees_mean']:.2f} | {r['position_error_rmse']:.3f} | "
-            f"{mapped} | {duplicates} | {landmark_error} |"
+        rows.append(
+            [
+                condition,
+                estimator,
+                f"{100 * r['nees_within_95_fraction']:.1f}",
+                f"{100 * r['nees_within_95_first_half']:.1f}",
+                f"{100 * r['nees_within_95_second_half']:.1f}",
+                f"{r['position_nees_mean']:.2f}",
+                f"{r['position_error_rmse']:.3f}",
+                mapped,
+                duplicates,
+                landmark_error,
+            ]
         )
-    return "\n".join(lines)
+    return pipe_table(headers, rows)
 
 
 def main(argv=None) -> dict:
