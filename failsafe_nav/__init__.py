@@ -15,7 +15,7 @@ def make_env(cfg, num_envs: int | None = None, seed: int | None = None, device=N
 
 
 def load_policy(checkpoint_path, env=None, device="cpu"):
-    """A greedy Q-value actor from a checkpoint file or a run dir (see :mod:`failsafe_nav.policy`)."""
-    from failsafe_nav.policy import load_policy as _load_policy
+    """The greedy actor of a checkpoint file or a run dir (see :func:`failsafe_nav.training.checkpoint.load_policy`)."""
+    from failsafe_nav.training.checkpoint import load_policy as _load_policy
 
     return _load_policy(checkpoint_path, env=env, device=device)

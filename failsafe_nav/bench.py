@@ -229,12 +229,12 @@ def host_read_figures() -> dict:
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
     from failsafe_nav.training.snapshot import replay_state
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.trainer import Trainer
 
     cfg = load_config(
         [
             f"train.total_frames={frames}",
-            "train.init_random_frames=2560",
+            "agent.init_random_frames=2560",
             "train.validation_every_frames=0",
             "train.checkpoint_every_frames=0",
             "train.validation_episodes=10",
@@ -245,11 +245,11 @@ def training_rate(frames: int) -> dict[str, float]:
         ]
     )
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = DQNTrainer(cfg, tmp)
+        trainer = Trainer(cfg, tmp)
         start = time.perf_counter()
         summary = trainer.train()
         total = time.perf_counter() - start
-        batch = trainer.buffer.sample()
+        batch = trainer.agent.buffer.sample()
         updates = 30
         start = time.perf_counter()
         for _ in range(updates):
@@ -258,7 +258,7 @@ def training_rate(frames: int) -> dict[str, float]:
         folder = Path(tmp) / "checkpoints"
         completed_mb = sum(p.stat().st_size for p in folder.glob("*.pt")) / 1e6  # latest.pt (no buffer) + best.pt
         packed = io.BytesIO()
-        torch.save(replay_state(trainer.buffer), packed)  # the buffer as latest.pt holds it while training
+        torch.save(replay_state(trainer.agent.buffer), packed)  # the buffer as latest.pt holds it while training
         start = time.perf_counter()
         path = trainer.save()  # the full resumable checkpoint, replay buffer included, as while training
         save_s = time.perf_counter() - start
@@ -266,12 +266,12 @@ def training_rate(frames: int) -> dict[str, float]:
     return {
         "checkpoint_save_s": save_s,
         "checkpoint_mb": checkpoint_mb,
-        "checkpoint_bytes_per_buffered_frame": packed.getbuffer().nbytes / len(trainer.buffer),
+        "checkpoint_bytes_per_buffered_frame": packed.getbuffer().nbytes / len(trainer.agent.buffer),
         "completed_run_checkpoints_mb": completed_mb,
         "frames_per_s": summary["train_frames_per_s"],
         "wall_s_incl_final_eval": total,
         "update_ms": update_ms,
-        "updates_per_batch": cfg.train.updates_per_batch,
+        "updates_per_batch": cfg.agent.updates_per_batch,
         "frames_per_batch": cfg.train.frames_per_batch,
         "num_envs": cfg.env.num_envs,
     }

@@ -184,12 +184,12 @@ def _rate(step, batch: int, steps: int, device: torch.device) -> float:
 
 
 def env_rates(cfg, batch: int, steps: int, device: torch.device) -> dict[str, float]:
-    """Env-steps/s of the chain alone (random actions) and with the DQN policy choosing them,
-    with automatic partial resets as a collector steps."""
-    from failsafe_nav.agents.dqn import make_dqn
+    """Env-steps/s of the chain alone (random actions) and with the agent's exploring policy choosing
+    them, with automatic partial resets as a collector steps."""
+    from failsafe_nav.agents.base import make_agent
 
     env = make_env(cfg, num_envs=batch)
-    agent = make_dqn(cfg.agent, env.observation_spec["observation"].shape[-1], env.action_spec_unbatched, device)
+    agent = make_agent(cfg, device)
     state = {"td": env.reset()}
 
     def random_step():
@@ -205,9 +205,9 @@ def env_rates(cfg, batch: int, steps: int, device: torch.device) -> dict[str, fl
 
 
 def training_rate(overrides, batch: int, device: torch.device, batches: int) -> float:
-    """Frames/s of the DQN trainer with ``batch`` envs and 4 B frames per batch, after one batch
+    """Frames/s of the (DQN) trainer with ``batch`` envs and 4 B frames per batch, after one batch
     of random frames (its final evaluation is kept to 2 episodes)."""
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.trainer import Trainer
 
     frames = 4 * batch
     cfg = config(
@@ -216,7 +216,7 @@ def training_rate(overrides, batch: int, device: torch.device, batches: int) -> 
             f"env.num_envs={batch}",
             f"train.frames_per_batch={frames}",
             f"train.total_frames={frames * (batches + 1)}",
-            f"train.init_random_frames={frames}",
+            f"agent.init_random_frames={frames}",
             f"agent.buffer_size={max(frames * (batches + 1), 1024)}",
             f"agent.batch_size={min(256, frames)}",
             "train.validation_every_frames=0",
@@ -228,7 +228,7 @@ def training_rate(overrides, batch: int, device: torch.device, batches: int) -> 
         device,
     )
     with tempfile.TemporaryDirectory() as tmp:
-        summary = DQNTrainer(cfg, tmp).train()
+        summary = Trainer(cfg, tmp).train()
     return float(summary["train_frames_per_s"])
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import yaml
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from failsafe_nav.cli import hydra_main, written_outputs
 from failsafe_nav.config import validate
@@ -94,11 +94,12 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
             "(or agent=coastal_planner / agent=shortest_planner, the oracle planners, without one)"
         )
     cfg, inherited = (cfg, []) if oracle else evaluation_config(cfg)
+    agent_given = any(override_key(o).split(".")[0] == "agent" for o in HydraConfig.get().overrides.task)
     device = resolve_device(cfg.device)
     if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
         torch.set_num_threads(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
-    policy, extra = load_for_evaluation(cfg, device, oracle)
+    policy, extra = load_for_evaluation(cfg, device, oracle, agent_given)
     summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited})
     if oracle:
         # an oracle's evaluation dir is its run: the same extra evaluations a training run ends with
@@ -114,14 +115,22 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     return summary
 
 
-def load_for_evaluation(cfg: DictConfig, device, oracle: bool) -> tuple[object, dict]:
+def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool = False) -> tuple[object, dict]:
     """The policy to evaluate and what metrics.json records of where it came from: an oracle
-    planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``."""
+    planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``, rebuilt by the
+    agent class that trained it. An ``agent=`` of this command (``agent_given``) must be that agent;
+    otherwise ``cfg.agent`` becomes the checkpoint's (its env transforms join the chain)."""
     from hydra.utils import instantiate
 
+    from failsafe_nav.agents.base import agent_target
     from failsafe_nav.pipeline import make_env
-    from failsafe_nav.policy import policy_from_checkpoint
-    from failsafe_nav.training.checkpoint import BEST, load_checkpoint
+    from failsafe_nav.training.checkpoint import (
+        BEST,
+        check_agent,
+        load_checkpoint,
+        policy_from_checkpoint,
+        upgrade_legacy,
+    )
 
     if oracle:
         return instantiate(cfg.agent), {"agent": cfg.agent.name, "oracle": True}
@@ -129,6 +138,12 @@ def load_for_evaluation(cfg: DictConfig, device, oracle: bool) -> tuple[object, 
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
     except (FileNotFoundError, RuntimeError, EOFError) as err:
         raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
+    state = upgrade_legacy(state)
+    if agent_given:
+        check_agent(state, cfg.agent, f"checkpoint={cfg.checkpoint}")
+    elif agent_target(cfg.agent) != state["agent_class"]:
+        with open_dict(cfg):
+            cfg.agent = OmegaConf.create(state["config"]["agent"])
     for line in trained_with(state.get("config", {}), cfg):
         log.info(line)
     probe = make_env(cfg, num_envs=1, device=device)

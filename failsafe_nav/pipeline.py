@@ -65,7 +65,8 @@ def seed_env(env: TransformedEnv, seed: int) -> None:
 
 def make_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
     """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
-    reward -> episode return. ``num_envs``/``seed``/``device`` override the config's."""
+    reward -> episode return, then the transforms the agent's modules need (a recurrent policy's
+    primer). ``num_envs``/``seed``/``device`` override the config's."""
     base = make_base_env(cfg, num_envs, seed, device)
     e = cfg.env
     transforms = Compose(
@@ -82,5 +83,17 @@ def make_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = No
         StepCounter(max_steps=e.max_steps),
         instantiate(cfg.reward),
         RewardSum(),
+        *agent_env_transforms(cfg),
     )
     return TransformedEnv(base, transforms)
+
+
+def agent_env_transforms(cfg: DictConfig) -> list:
+    """:meth:`Agent.env_transforms` of the learning agent ``cfg.agent`` selects; none for a planner."""
+    from failsafe_nav.agents.base import Agent, agent_class
+
+    agent = cfg.get("agent")
+    if not isinstance(agent, DictConfig) or "_target_" not in agent:
+        return []
+    cls = agent_class(agent)
+    return cls.env_transforms(agent) if isinstance(cls, type) and issubclass(cls, Agent) else []

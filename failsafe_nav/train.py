@@ -63,7 +63,7 @@ def update_latest_link(output_dir: str | Path) -> Path | None:
 
 def train(cfg: DictConfig, output_dir: str) -> dict:
     from failsafe_nav.training.resume import existing_run, resume_config
-    from failsafe_nav.training.trainer import DQNTrainer, TrainingInterrupted
+    from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 
     if cfg.resume:
         output_dir = cfg.resume
@@ -74,7 +74,7 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
     if state is not None:
         print(f"continuing from frame {state['frames']} of {output_dir}", flush=True)
     try:
-        summary = DQNTrainer(cfg, output_dir, resume=state).train()
+        summary = Trainer(cfg, output_dir, resume=state).train()
     except TrainingInterrupted as stop:
         print(stop, file=sys.stderr)
         sys.exit(128 + stop.signum)

@@ -9,7 +9,7 @@ def quiet_overrides(tmp_path, *extra):
     return [
         "train.total_frames=2048",
         "train.frames_per_batch=256",
-        "train.init_random_frames=512",
+        "agent.init_random_frames=512",
         "train.validation_episodes=8",
         "train.validation_every_frames=0",
         "train.checkpoint_every_frames=1024",

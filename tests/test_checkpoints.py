@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from failsafe_nav import ConfigError, load_config
-from failsafe_nav.training.checkpoint import FORMAT_KEY, CheckpointError, load_checkpoint
+from failsafe_nav.training.checkpoint import FORMAT_KEY, FORMAT_VERSION, CheckpointError, load_checkpoint
 from failsafe_nav.training.memory import check_memory
 from failsafe_nav.training.resume import existing_run
 from failsafe_nav.training.snapshot import pack_transitions, replay_state, unpack_transitions
-from failsafe_nav.training.trainer import DQNTrainer
+from failsafe_nav.training.trainer import Trainer
 from tests.helpers import quiet_overrides
 
 MAX_BYTES_PER_FRAME = 400
@@ -23,14 +23,14 @@ def finished(tmp_path_factory):
     """A finished run with the default network (74-512-512-5) and 3-step returns."""
     run_dir = tmp_path_factory.mktemp("run")
     overrides = [o for o in quiet_overrides(run_dir, "recorder=none") if not o.startswith("agent.hidden_sizes")]
-    trainer = DQNTrainer(load_config(overrides), run_dir)
+    trainer = Trainer(load_config(overrides), run_dir)
     trainer.train()
     return run_dir, trainer
 
 
 def test_packed_replay_buffer_round_trips_bit_for_bit_and_stays_under_400_bytes_per_frame(finished):
     _, trainer = finished
-    data = trainer.buffer.storage[: len(trainer.buffer)]
+    data = trainer.agent.buffer.storage[: len(trainer.agent.buffer)]
     ended = data.get(("next", "done")).squeeze(-1)
     assert ended.any() and (data.get("steps_to_next_obs") < 3).any()  # episode ends and short n-step tails
     packed = pack_transitions(data)
@@ -42,11 +42,11 @@ def test_packed_replay_buffer_round_trips_bit_for_bit_and_stays_under_400_bytes_
     assert len(packed["next_observation_extra"]) <= trainer.episodes + trainer.cfg.env.num_envs
     assert not torch.equal(next_observation[ended][0], data.get("observation")[ended][0])
     buffer = io.BytesIO()
-    torch.save(replay_state(trainer.buffer), buffer)
-    per_frame = buffer.getbuffer().nbytes / len(trainer.buffer)
+    torch.save(replay_state(trainer.agent.buffer), buffer)
+    per_frame = buffer.getbuffer().nbytes / len(trainer.agent.buffer)
     unpacked = io.BytesIO()
     torch.save(data.clone(), unpacked)  # the layout before packing: every observation twice
-    assert per_frame <= MAX_BYTES_PER_FRAME < unpacked.getbuffer().nbytes / len(trainer.buffer)
+    assert per_frame <= MAX_BYTES_PER_FRAME < unpacked.getbuffer().nbytes / len(trainer.agent.buffer)
 
 
 @pytest.mark.slow
@@ -54,14 +54,12 @@ def test_a_finished_run_keeps_megabytes_unless_told_to_keep_its_buffer(finished,
     run_dir, trainer = finished
     folder = run_dir / "checkpoints"
     assert sum(p.stat().st_size for p in folder.glob("*.pt")) <= MAX_COMPLETED_RUN_MB * 1e6
-    assert load_checkpoint(folder / "latest.pt")["resume"]["replay"] is None
+    assert load_checkpoint(folder / "latest.pt")["agent"]["replay"] is None
     assert trainer.save()  # while training, latest.pt holds the buffer
-    assert load_checkpoint(folder / "latest.pt")["resume"]["replay"]["data"] is not None
-    kept = DQNTrainer(
-        load_config(quiet_overrides(tmp_path, "recorder=none", "train.keep_replay_buffer=true")), tmp_path
-    )
+    assert load_checkpoint(folder / "latest.pt")["agent"]["replay"]["data"] is not None
+    kept = Trainer(load_config(quiet_overrides(tmp_path, "recorder=none", "agent.keep_replay_buffer=true")), tmp_path)
     kept.train()
-    replay = load_checkpoint(tmp_path / "checkpoints" / "latest.pt")["resume"]["replay"]
+    replay = load_checkpoint(tmp_path / "checkpoints" / "latest.pt")["agent"]["replay"]
     assert len(replay["data"]["transitions"]) == len(kept.buffer) == 2048
 
 
@@ -82,7 +80,7 @@ def test_a_checkpoint_of_another_format_is_refused_for_resume(finished, tmp_path
     state[FORMAT_KEY] = 1
     (tmp_path / "checkpoints").mkdir()
     torch.save(state, tmp_path / "checkpoints" / "latest.pt")
-    with pytest.raises(CheckpointError, match="has format 1; this failsafe-nav resumes format 2 only"):
+    with pytest.raises(CheckpointError, match=f"has format 1; this failsafe-nav resumes format {FORMAT_VERSION} only"):
         existing_run(trainer.cfg, tmp_path)
 
 

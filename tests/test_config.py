@@ -195,10 +195,10 @@ def test_unknown_keys_and_options_fail(override):
 @pytest.mark.parametrize("localiser", ["ground_truth", pytest.param("particle_filter", marks=pytest.mark.slow)])
 def test_short_training_writes_checkpoint_log_and_summary(tmp_path, localiser):
     from failsafe_nav import load_policy
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.trainer import Trainer
 
     cfg = load_config(quiet_overrides(tmp_path, f"localiser={localiser}"))
-    summary = DQNTrainer(cfg, tmp_path).train()
+    summary = Trainer(cfg, tmp_path).train()
     assert summary["train_frames"] == 2048 and summary["episodes"] == 8
     saved = json.loads((tmp_path / "metrics.json").read_text())
     rates = sum(saved[f"{k}_rate"] for k in ("success", "collision", "lost", "false_goal", "timeout"))

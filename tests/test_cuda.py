@@ -64,10 +64,10 @@ def test_localiser_on_cuda_matches_cpu(localiser):
 
 
 def test_training_steps_on_cuda(tmp_path):
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.trainer import Trainer
     from tests.helpers import quiet_overrides
 
-    summary = DQNTrainer(load_config(quiet_overrides(tmp_path, "device=cuda")), tmp_path).train()
+    summary = Trainer(load_config(quiet_overrides(tmp_path, "device=cuda")), tmp_path).train()
     assert summary["train_frames"] == 2048
 
 

@@ -11,7 +11,7 @@ from tensordict import TensorDictBase
 from failsafe_nav import load_config, make_env
 from failsafe_nav.localisation.base import NonFiniteInputError, raise_if_nonfinite
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
-from failsafe_nav.training.trainer import DQNTrainer, check_transitions
+from failsafe_nav.training.trainer import Trainer, check_transitions
 from tests.helpers import quiet_overrides
 
 # rules a degenerate world needs: starts may touch obstacles, see nothing, sit on the goal
@@ -175,14 +175,14 @@ def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_pat
             "env.num_envs=256",
             "train.frames_per_batch=1024",
             "train.total_frames=6144",
-            "train.init_random_frames=3072",
+            "agent.init_random_frames=3072",
             "train.checkpoint_every_frames=0",
             "agent.buffer_size=8192",
             "recorder=none",
             "env.max_steps=30",
         )
     )
-    trainer = DQNTrainer(cfg, tmp_path)
+    trainer = Trainer(cfg, tmp_path)
     localiser = trainer.env.transform[0]
     initialise = localiser.initialise
     resets = []
@@ -204,8 +204,8 @@ def test_stress_256_envs_with_partial_terminations_no_nan_no_filter_leak(tmp_pat
     assert trainer.frames == 6144 and trainer.episodes > 100
     partial = [n for n in resets[1:] if n < 256]
     assert len(partial) > 10  # many resets of some rows while the others kept going
-    size = len(trainer.buffer)
-    stored = trainer.buffer.storage[:size]
+    size = len(trainer.agent.buffer)
+    stored = trainer.agent.buffer.storage[:size]
     assert (
         size == 6144 and torch.isfinite(stored["observation"]).all() and torch.isfinite(stored["next", "reward"]).all()
     )
@@ -230,13 +230,13 @@ def test_a_nan_during_training_is_named_before_its_batch_reaches_the_buffer(tmp_
             "env.num_envs=4",
             "train.frames_per_batch=64",
             "train.total_frames=256",
-            "train.init_random_frames=64",
+            "agent.init_random_frames=64",
             "train.checkpoint_every_frames=0",
             "agent.buffer_size=512",
             "recorder=none",
         )
     )
-    trainer = DQNTrainer(cfg, tmp_path)
+    trainer = Trainer(cfg, tmp_path)
     sense, calls = trainer.env.base_env._observation, []
 
     def failing_sensor(rows, odometry):  # from the 20th step on (the second batch), row 1 reads Inf
@@ -250,5 +250,5 @@ def test_a_nan_during_training_is_named_before_its_batch_reaches_the_buffer(tmp_
     trainer.env.base_env._observation = failing_sensor
     with pytest.raises(NonFiniteInputError, match=r"'landmark_range' holds NaN or Inf in env row\(s\) \[1\]"):
         trainer.train()
-    stored = trainer.buffer.storage[: len(trainer.buffer)]
-    assert len(trainer.buffer) == 64 and bool(torch.isfinite(stored["observation"]).all())
+    stored = trainer.agent.buffer.storage[: len(trainer.agent.buffer)]
+    assert len(trainer.agent.buffer) == 64 and bool(torch.isfinite(stored["observation"]).all())

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from failsafe_nav import load_config
-from failsafe_nav.training.trainer import DQNTrainer
+from failsafe_nav.training.trainer import Trainer
 from tests.helpers import quiet_overrides, read_logs
 
 pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
@@ -23,7 +23,7 @@ def run(run_dir, *extra):
             *extra,
         )
     )
-    DQNTrainer(cfg, run_dir).train()
+    Trainer(cfg, run_dir).train()
     metrics = json.loads((run_dir / "metrics.json").read_text())
     return {k: v for k, v in metrics.items() if k not in TIMINGS}, read_logs(run_dir)
 

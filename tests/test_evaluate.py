@@ -4,7 +4,7 @@ import json
 import pytest
 
 from failsafe_nav import load_config
-from failsafe_nav.training.trainer import DQNTrainer
+from failsafe_nav.training.trainer import Trainer
 from tests.helpers import quiet_overrides, run_cli
 
 pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
@@ -16,7 +16,7 @@ EVAL = ["eval.episodes=6", "eval.trace_episodes=2", "recorder.episodes=2"]
 def trained_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("run")
     cfg = load_config(quiet_overrides(run_dir, *EVAL, "+experiment=paper_ablation"))
-    summary = DQNTrainer(cfg, run_dir).train()
+    summary = Trainer(cfg, run_dir).train()
     return run_dir, summary
 
 

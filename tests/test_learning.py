@@ -21,7 +21,7 @@ def test_driving_straight_at_the_goal_fails_on_default_maps():
 
 
 def test_short_training_beats_a_random_policy_on_the_same_episodes(tmp_path):
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.trainer import Trainer
 
     overrides = [
         "map=scatter",
@@ -34,9 +34,9 @@ def test_short_training_beats_a_random_policy_on_the_same_episodes(tmp_path):
         "agent.hidden_sizes=[128,128]",
         "agent.eps_anneal_frames=20000",
         "agent.lr=1e-3",
-        "train.updates_per_batch=16",
+        "agent.updates_per_batch=16",
         "train.total_frames=50000",
-        "train.init_random_frames=2048",
+        "agent.init_random_frames=2048",
         "train.validation_episodes=100",
         "train.validation_every_frames=0",
         "train.checkpoint_every_frames=0",
@@ -44,7 +44,7 @@ def test_short_training_beats_a_random_policy_on_the_same_episodes(tmp_path):
         "logger=none",
     ]
     cfg = load_config(overrides)
-    trainer = DQNTrainer(cfg, tmp_path)
+    trainer = Trainer(cfg, tmp_path)
     learned = trainer.train()
     env = make_env(cfg, num_envs=100)
     random_summary, _ = evaluate_policy(

@@ -83,10 +83,10 @@ def test_planner_needs_its_env_and_is_refused_by_training():
     with pytest.raises(RuntimeError, match="bind"):
         planner(None)
     from failsafe_nav.config import ConfigError
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.trainer import Trainer
 
     with pytest.raises(ConfigError, match="oracle planner and needs no training"):
-        DQNTrainer(load_config(["agent=coastal_planner"]), "/nonexistent")
+        Trainer(load_config(["agent=coastal_planner"]), "/nonexistent")
 
 
 def test_planner_acts_on_the_belief_not_the_truth():

@@ -9,7 +9,7 @@ import torch
 
 from failsafe_nav import load_config
 from failsafe_nav.training.checkpoint import load_checkpoint
-from failsafe_nav.training.trainer import DQNTrainer, TrainingInterrupted
+from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 from tests.helpers import quiet_overrides, read_logs, run_cli
 
 pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
@@ -24,23 +24,23 @@ RUN = [
 ]
 
 
-def stop_at(trainer: DQNTrainer, frames: int) -> None:
+def stop_at(trainer: Trainer, frames: int) -> None:
     """Deliver SIGTERM to the trainer once ``frames`` frames are collected, as a signal would."""
-    extend = trainer.buffer.extend
+    learn = trainer.agent.learn
 
-    def extend_then_maybe_stop(data):
-        out = extend(data)
+    def learn_then_maybe_stop(data, collected):
+        out = learn(data, collected)
         if trainer.frames >= frames and not trainer.stop_requested:
             trainer.request_stop(signal.SIGTERM)
         return out
 
-    trainer.buffer.extend = extend_then_maybe_stop
+    trainer.agent.learn = learn_then_maybe_stop
 
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("straight")
-    trainer = DQNTrainer(load_config(quiet_overrides(run_dir, *RUN)), run_dir)
+    trainer = Trainer(load_config(quiet_overrides(run_dir, *RUN)), run_dir)
     return run_dir, trainer, trainer.train()
 
 
@@ -48,19 +48,21 @@ def uninterrupted(tmp_path_factory):
 def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, uninterrupted, interrupt_at):
     straight_dir, straight, straight_summary = uninterrupted
     cfg = load_config(quiet_overrides(tmp_path, *RUN))
-    first = DQNTrainer(cfg, tmp_path)
+    first = Trainer(cfg, tmp_path)
     stop_at(first, interrupt_at)
     with pytest.raises(TrainingInterrupted, match=f"SIGTERM at {interrupt_at} frames"):
         first.train()
     state = load_checkpoint(tmp_path)
-    assert state["frames"] == interrupt_at and len(state["resume"]["replay"]["data"]["transitions"]) == interrupt_at
+    assert state["frames"] == interrupt_at and len(state["agent"]["replay"]["data"]["transitions"]) == interrupt_at
 
-    resumed = DQNTrainer(cfg, tmp_path, resume=state)
+    resumed = Trainer(cfg, tmp_path, resume=state)
     summary = resumed.train()
     assert (resumed.frames, resumed.episodes, resumed.updates) == (straight.frames, straight.episodes, straight.updates)
-    assert len(resumed.buffer) == len(straight.buffer) == 3072
-    size = len(straight.buffer)
-    assert torch.equal(resumed.buffer.storage[:size]["observation"], straight.buffer.storage[:size]["observation"])
+    assert len(resumed.agent.buffer) == len(straight.agent.buffer) == 3072
+    size = len(straight.agent.buffer)
+    assert torch.equal(
+        resumed.agent.buffer.storage[:size]["observation"], straight.agent.buffer.storage[:size]["observation"]
+    )
     for key in (
         "success_rate",
         "collision_rate",
@@ -123,9 +125,9 @@ def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp
 def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_path):
     cfg_for = lambda run_dir: load_config(quiet_overrides(run_dir, *RUN, "localiser=ekf_slam"))  # noqa: E731
     straight_dir, interrupted_dir = tmp_path / "straight", tmp_path / "interrupted"
-    straight = DQNTrainer(cfg_for(straight_dir), straight_dir)
+    straight = Trainer(cfg_for(straight_dir), straight_dir)
     straight_summary = straight.train()
-    first = DQNTrainer(cfg_for(interrupted_dir), interrupted_dir)
+    first = Trainer(cfg_for(interrupted_dir), interrupted_dir)
     stop_at(first, 1280)
     with pytest.raises(TrainingInterrupted):
         first.train()
@@ -133,9 +135,11 @@ def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_pa
     localiser_state = state["resume"]["env"]["transforms"][0]
     assert set(localiser_state) == {"mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped"}
     assert int(localiser_state["slots_used"].sum()) > 0  # the filter's map was saved mid-episode
-    resumed = DQNTrainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
+    resumed = Trainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
     summary = resumed.train()
-    assert torch.equal(resumed.buffer.storage[:3072]["observation"], straight.buffer.storage[:3072]["observation"])
+    assert torch.equal(
+        resumed.agent.buffer.storage[:3072]["observation"], straight.agent.buffer.storage[:3072]["observation"]
+    )
     for key in ("success_rate", "mean_return", "position_error_rmse", "position_nees_mean", "nees_within_95_fraction"):
         assert summary[key] == straight_summary[key], key
     assert summary["position_nees_mean"] is not None

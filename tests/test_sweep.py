@@ -11,7 +11,7 @@ pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tie
 
 TINY = [
     "train.total_frames=512",
-    "train.init_random_frames=256",
+    "agent.init_random_frames=256",
     "train.validation_every_frames=0",
     "train.validation_episodes=4",
     "train.checkpoint_every_frames=0",

@@ -3,7 +3,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data.postprocs import MultiStep
 
-from failsafe_nav.training.trainer import n_step_transitions
+from failsafe_nav.agents.dqn import n_step_transitions
 
 
 def test_n_step_transitions_before_a_terminal_step_are_terminal():
@@ -37,12 +37,12 @@ def test_the_belief_arm_trains_end_to_end_and_its_policy_loads_with_the_larger_s
     import json
 
     from failsafe_nav import load_config, make_env
-    from failsafe_nav.policy import load_policy
-    from failsafe_nav.training.trainer import DQNTrainer
+    from failsafe_nav.training.checkpoint import load_policy
+    from failsafe_nav.training.trainer import Trainer
     from tests.helpers import quiet_overrides
 
     cfg = load_config(quiet_overrides(tmp_path, "arm=belief", "localiser=ekf_slam", "recorder=none"))
-    summary = DQNTrainer(cfg, tmp_path).train()
+    summary = Trainer(cfg, tmp_path).train()
     assert summary["train_frames"] == 2048 and summary["position_nees_mean"] > 0
     env = make_env(cfg, num_envs=3)
     assert env.observation_spec["observation"].shape == (3, 76)

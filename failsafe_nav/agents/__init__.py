@@ -1,6 +1,17 @@
-"""Agents: the Q-network and the DQN assembly."""
+"""Agents: the seam the training loop uses (:class:`Agent`), DQN, PPO and the oracle planners."""
 
-from failsafe_nav.agents.dqn import DQNAgent, make_actor, make_dqn
+from failsafe_nav.agents.base import Agent, agent_class, learning_agent_class, make_agent
+from failsafe_nav.agents.dqn import DQNAgent, make_actor
+from failsafe_nav.agents.ppo import PPOAgent
 from failsafe_nav.agents.qnet import QNetwork
 
-__all__ = ["DQNAgent", "make_actor", "make_dqn", "QNetwork"]
+__all__ = [
+    "Agent",
+    "DQNAgent",
+    "PPOAgent",
+    "QNetwork",
+    "agent_class",
+    "learning_agent_class",
+    "make_actor",
+    "make_agent",
+]

@@ -1,18 +1,49 @@
-"""Assembling a DQN agent from TorchRL parts: QValueActor, EGreedyModule, DQNLoss, target updater."""
+"""DQN from TorchRL parts: QValueActor, EGreedyModule, DQNLoss, a target updater, a replay buffer
+and n-step returns (MultiStep), as in the paper (double DQN and the dueling head are options)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
 
 import torch
 from omegaconf import DictConfig
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torchrl.data import Categorical
+from torchrl.data import Categorical, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.postprocs import MultiStep
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
+from failsafe_nav.agents.base import Agent
 from failsafe_nav.agents.qnet import QNetwork
+
+log = logging.getLogger(__name__)
+
+REPLAY_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
+
+
+def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDictBase:
+    """n-step transitions of a (B, T) collector batch, with the terminal flags of the step each
+    one now ends at.
+
+    TorchRL's MultiStep sums the rewards and shifts ``next`` by ``steps_to_next_obs``, but it
+    leaves ``next.done`` and ``next.terminated`` in place, so the up to n - 1 transitions before a
+    terminal step would bootstrap from a terminal state. We gather those flags from the shifted
+    step as well.
+    """
+    out = multi_step(data.select(*REPLAY_KEYS, ("collector", "mask"), strict=False))
+    last = torch.arange(data.shape[-1], device=data.device) + out.get("steps_to_next_obs") - 1
+    for key in ("done", "terminated"):
+        out.set(("next", key), data.get(("next", key)).gather(-2, last[..., None]))
+    return out
 
 
 def make_actor(agent_cfg: DictConfig, observation_size: int, action_spec: Categorical, device=None) -> QValueActor:
@@ -21,64 +52,124 @@ def make_actor(agent_cfg: DictConfig, observation_size: int, action_spec: Catego
     return QValueActor(network.to(device), in_keys=["observation"], spec=action_spec)
 
 
-@dataclass
-class DQNAgent:
-    """Everything training needs: the greedy ``actor``, the exploring ``policy``, the ``loss``
-    (with its target network), the ``target_updater``, the ``optimiser`` and ``exploration``."""
+class DQNAgent(Agent):
+    """The paper's agent: a greedy ``actor``, an epsilon-greedy ``policy``, a replay buffer filled
+    with n-step transitions of each batch, and ``updates_per_batch`` gradient steps per batch once
+    ``init_random_frames`` frames (collected uniformly at random) are in."""
 
-    actor: QValueActor
-    policy: TensorDictSequential
-    exploration: EGreedyModule
-    loss: DQNLoss
-    target_updater: TargetNetUpdater
-    optimiser: torch.optim.Optimizer
-    grad_clip: float
+    def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
+        super().__init__(config, observation_size, action_spec, device)
+        self.actor = self.make_actor(config, observation_size, action_spec, self.device)
+        self.exploration = EGreedyModule(
+            action_spec,
+            eps_init=config.eps_init,
+            eps_end=config.eps_end,
+            annealing_num_steps=config.eps_anneal_frames,
+            device=self.device,
+        )
+        self.policy = TensorDictSequential(self.actor, self.exploration)
+        self.loss = DQNLoss(
+            self.actor,
+            loss_function=config.loss_function,
+            delay_value=True,
+            double_dqn=config.double_dqn,
+            action_space=action_spec,
+        )
+        self.loss.make_value_estimator(gamma=config.gamma)
+        if config.target_update == "soft":
+            self.target_updater: TargetNetUpdater = SoftUpdate(self.loss, tau=config.tau)
+        else:
+            self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.hard_update_interval)
+        self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
+        self.buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(config.buffer_size, device=self.device), batch_size=config.batch_size
+        )
+        n_steps = config.n_steps
+        self.multi_step = MultiStep(gamma=config.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
+        self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
 
-    def update(self, batch) -> dict[str, float]:
-        """One gradient step on ``batch``; returns the loss as a tensor-free dict."""
+    @classmethod
+    def make_actor(cls, config, observation_size, action_spec, device) -> QValueActor:
+        return make_actor(config, observation_size, action_spec, device)
+
+    def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict:
+        random_frames = -(-self.config.init_random_frames // frames_per_batch) * frames_per_batch  # whole batches
+        return {"init_random_frames": max(random_frames - frames, 0)}
+
+    def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """One gradient step on a sampled ``batch``."""
         losses = self.loss(batch)
         loss = losses["loss"]
         self.optimiser.zero_grad(set_to_none=True)
         loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.grad_clip)
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
         self.optimiser.step()
         self.target_updater.step()
         return {"loss": loss.detach(), "grad_norm": grad_norm.detach()}
 
-    def state_dict(self) -> dict:
+    def store(self, batch: TensorDictBase) -> None:
+        """Put a (B, T) collector batch into the replay buffer as (n-step) transitions."""
+        if self.multi_step is not None:
+            # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
+            batch = n_step_transitions(batch, self.multi_step)
+        self.buffer.extend(batch.reshape(-1).select(*self.replay_keys))
+
+    def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
+        self.store(batch)
+        self.exploration.step(batch.numel())
+        losses = []
+        if frames >= self.config.init_random_frames:
+            for _ in range(self.config.updates_per_batch):
+                sample = self.buffer.sample()
+                sample.set(("next", "reward"), sample.get(("next", "reward")) * self.config.reward_scale)
+                losses.append(self.update(sample)["loss"])
+        return {"loss": torch.stack(losses).mean()} if losses else {}
+
+    def scalars(self) -> dict[str, float]:
+        return {"epsilon": float(self.exploration.eps)}
+
+    def state_dict(self, finished: bool = False) -> dict:
+        from failsafe_nav.training.snapshot import replay_state
+
         return {
             "loss": self.loss.state_dict(),
             "optimiser": self.optimiser.state_dict(),
             "exploration": self.exploration.state_dict(),
+            "replay": replay_state(self.buffer) if self._keeps_replay(finished) else None,
         }
 
+    def _keeps_replay(self, finished: bool) -> bool:
+        # a finished run keeps its buffer only with keep_replay_buffer (to train it longer, exactly)
+        return self.config.checkpoint_replay_buffer and (not finished or self.config.keep_replay_buffer)
+
     def load_state_dict(self, state: dict) -> None:
+        from failsafe_nav.training.snapshot import load_replay_state
+
         self.loss.load_state_dict(state["loss"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.exploration.load_state_dict(state["exploration"])
+        if state.get("replay") is not None:
+            load_replay_state(self.buffer, state["replay"])
+        else:
+            log.warning(
+                "the checkpoint holds no replay buffer (agent.keep_replay_buffer / agent.checkpoint_replay_buffer "
+                "were false): the continued run refills it, so it is not the run an uninterrupted one would be"
+            )
 
+    @classmethod
+    def memory_parts(cls, cfg: DictConfig):
+        from failsafe_nav.training.memory import MemoryPart
+        from failsafe_nav.transforms.binning import observation_size
 
-def make_dqn(agent_cfg: DictConfig, observation_size: int, action_spec: Categorical, device=None) -> DQNAgent:
-    actor = make_actor(agent_cfg, observation_size, action_spec, device)
-    exploration = EGreedyModule(
-        action_spec,
-        eps_init=agent_cfg.eps_init,
-        eps_end=agent_cfg.eps_end,
-        annealing_num_steps=agent_cfg.eps_anneal_frames,
-        device=device,
-    )
-    policy = TensorDictSequential(actor, exploration)
-    loss = DQNLoss(
-        actor,
-        loss_function=agent_cfg.loss_function,
-        delay_value=True,
-        double_dqn=agent_cfg.double_dqn,
-        action_space=action_spec,
-    )
-    loss.make_value_estimator(gamma=agent_cfg.gamma)
-    if agent_cfg.target_update == "soft":
-        target_updater: TargetNetUpdater = SoftUpdate(loss, tau=agent_cfg.tau)
-    else:
-        target_updater = HardUpdate(loss, value_network_update_interval=agent_cfg.hard_update_interval)
-    optimiser = torch.optim.Adam(loss.parameters(), lr=agent_cfg.lr)
-    return DQNAgent(actor, policy, exploration, loss, target_updater, optimiser, agent_cfg.grad_clip)
+        obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
+        # observation and next observation (float32), action and steps_to_next_obs (int64), reward, flags
+        frame = 2 * 4 * obs + 8 + 8 + 4 + 2
+        size = cfg.agent.buffer_size
+        return [MemoryPart("replay buffer", size * frame, f"agent.buffer_size={size}")]
+
+    @classmethod
+    def check_config(cls, cfg: DictConfig) -> None:
+        from failsafe_nav.config.checks import ConfigError
+
+        if cfg.agent.eps_end > cfg.agent.eps_init:
+            raise ConfigError(f"agent.eps_end={cfg.agent.eps_end} is greater than agent.eps_init={cfg.agent.eps_init}")

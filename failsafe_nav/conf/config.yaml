@@ -5,8 +5,8 @@ defaults:
   - map: mixed
   - localiser: ground_truth
   - reward: failsafe
-  - agent: dqn
   - train: default
+  - agent: dqn      # after train: an agent option may set its own train defaults (agent=ppo)
   - logger: csv
   - eval: default
   - recorder: rerun

@@ -16,6 +16,11 @@ RENAMED_KEYS = {
     "train.eval_every_frames": "train.validation_every_frames",
     "train.eval_episodes": "train.validation_episodes",
     "train.eval_seed": "train.validation_seed",
+    # DQN's own keys moved to its schema when agents became selectable (agent=dqn,ppo)
+    "train.init_random_frames": "agent.init_random_frames",
+    "train.updates_per_batch": "agent.updates_per_batch",
+    "train.checkpoint_replay_buffer": "agent.checkpoint_replay_buffer",
+    "train.keep_replay_buffer": "agent.keep_replay_buffer",
 }
 
 

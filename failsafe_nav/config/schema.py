@@ -290,6 +290,9 @@ class BeliefRewardConfig(RewardConfig):
 
 @dataclass
 class DQNConfig:
+    """The paper's DQN (agents/dqn.py): double DQN, n-step returns, an epsilon-greedy policy."""
+
+    _target_: str = "failsafe_nav.agents.DQNAgent"
     name: str = "dqn"
     hidden_sizes: list[int] = checked([512, 512], non_empty())
     double_dqn: bool = True
@@ -308,6 +311,32 @@ class DQNConfig:
     grad_clip: float = checked(10.0, positive())
     reward_scale: float = checked(0.01, positive())  # applied to sampled rewards before the loss
     n_steps: int = checked(3, at_least(1))  # n-step returns (TorchRL MultiStep); 1 = plain DQN
+    init_random_frames: int = checked(10_000, at_least(0))  # uniformly random actions before learning starts
+    updates_per_batch: int = checked(8, at_least(0))  # gradient steps per collector batch
+    checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer while training: resume loses nothing
+    # a finished run's latest.pt keeps it too (hundreds of MB; then training it longer stays exact)
+    keep_replay_buffer: bool = False
+
+
+@dataclass
+class PPOConfig:
+    """Clipped PPO with GAE (agents/ppo.py): learns from each on-policy batch, then drops it."""
+
+    _target_: str = "failsafe_nav.agents.PPOAgent"
+    name: str = "ppo"
+    hidden_sizes: list[int] = checked([256, 256], non_empty())  # of the policy and of the value network
+    activation: str = checked("tanh", one_of("tanh", "relu"))
+    gamma: float = checked(0.99, probability())
+    gae_lambda: float = checked(0.95, probability())
+    clip_epsilon: float = checked(0.2, positive())
+    epochs: int = checked(4, at_least(1))  # passes over each batch
+    minibatch_size: int = checked(1024, at_least(1))  # frames per gradient step (<= train.frames_per_batch)
+    entropy_coeff: float = checked(0.01, non_negative())
+    critic_coeff: float = checked(0.5, non_negative())
+    normalize_advantage: bool = True  # per minibatch
+    lr: float = checked(3e-4, positive())
+    grad_clip: float = checked(0.5, positive())
+    reward_scale: float = checked(0.01, positive())  # applied to the batch's rewards before GAE
 
 
 @dataclass
@@ -336,16 +365,11 @@ class CoastalPlannerConfig:
 class TrainConfig:
     total_frames: int = checked(1_000_000, at_least(1))
     frames_per_batch: int = checked(256, at_least(1))
-    init_random_frames: int = checked(10_000, at_least(0))
-    updates_per_batch: int = checked(8, at_least(0))
     validation_every_frames: int = checked(125_000, at_least(0))  # 0: only at the end
     validation_episodes: int = checked(200, at_least(1))  # validation episodes
     validation_seed: int = 12345  # validation episodes: periodic evaluation and the choice of best.pt
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: int = checked(250_000, at_least(0))
-    checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer while training: resume loses nothing
-    # a finished run's latest.pt keeps it too (hundreds of MB; then training it longer stays exact)
-    keep_replay_buffer: bool = False
     auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True
@@ -391,7 +415,7 @@ class Config:
     map: Any = None
     localiser: Any = None
     reward: Any = None  # typed by its option's schema, or by its class's (validate.apply_class_schemas)
-    agent: Any = None  # typed by its option's schema: dqn, or an oracle planner (evaluate only)
+    agent: Any = None  # typed by its option's schema (dqn, ppo), or by its class's; oracle planners evaluate only
     train: TrainConfig = field(default_factory=TrainConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -420,7 +444,7 @@ SCHEMAS = {
         "ekf_slam": EKFSLAMConfig,
     },
     "reward": {"failsafe": RewardConfig, "belief": BeliefRewardConfig},
-    "agent": {"dqn": DQNConfig, "coastal_planner": CoastalPlannerConfig},
+    "agent": {"dqn": DQNConfig, "ppo": PPOConfig, "coastal_planner": CoastalPlannerConfig},
     "train": {"default": TrainConfig},
     "logger": {"default": LoggerConfig},
     "eval": {"default": EvalConfig},

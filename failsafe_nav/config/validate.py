@@ -11,10 +11,11 @@ from omegaconf.errors import OmegaConfBaseException
 from failsafe_nav.config.checks import ConfigError
 
 # groups whose option may be a class of the user's own, with arguments no schema here knows
-EXTENSIBLE_GROUPS = ("map", "localiser", "reward")
+EXTENSIBLE_GROUPS = ("map", "localiser", "reward", "agent")
 
 
-def _import_class(path: str, key: str) -> type:
+def import_class(path: str, key: str) -> type:
+    """The class (or callable) at ``path``; one line naming ``key._target_`` when it cannot be imported."""
     from hydra.utils import get_class
 
     try:
@@ -32,7 +33,7 @@ def schema_for_class(cls: type, group: str) -> type | None:
     for schema in SCHEMAS.get(group, {}).values():
         target = getattr(schema, "_target_", None)
         if isinstance(target, str):
-            by_class.setdefault(_import_class(target, group), schema)
+            by_class.setdefault(import_class(target, group), schema)
     return next((by_class[base] for base in cls.__mro__ if base in by_class), None)
 
 
@@ -40,7 +41,7 @@ def _typed_by_class(node: DictConfig, group: str, key: str) -> DictConfig:
     """An untyped option (a user's YAML without a schema) typed by its class's nearest project base:
     the project's fields get their defaults, types and range checks, the class's own extra
     arguments stay as they are."""
-    cls = _import_class(node._target_, key)
+    cls = import_class(node._target_, key)
     schema = schema_for_class(cls, group)
     if schema is None:
         if group == "reward":
@@ -146,7 +147,7 @@ def check_routes(cfg: DictConfig) -> None:
 
     budget = cfg.env.max_steps * cfg.env.dt * max(cfg.env.linear_velocities)
     for key, node in _map_nodes(cfg):
-        if "_target_" not in node or not hasattr(_import_class(node._target_, key), "longest_route"):
+        if "_target_" not in node or not hasattr(import_class(node._target_, key), "longest_route"):
             continue
         try:
             generator = instantiate(node)
@@ -176,6 +177,22 @@ def check_map_capacity(cfg: DictConfig) -> None:
         )
 
 
+def check_agent(cfg: DictConfig) -> None:
+    """The agent option names an importable class; a learning agent's own cross-group rules hold."""
+    from failsafe_nav.agents.base import Agent
+
+    agent = cfg.get("agent")
+    if not isinstance(agent, DictConfig) or "_target_" not in agent:
+        name = agent.get("name", "?") if isinstance(agent, DictConfig) else agent
+        raise ConfigError(
+            f"agent._target_ is missing (agent={name}): name the agent's class (a subclass of "
+            "failsafe_nav.agents.Agent), or list /schema/agent/dqn@_here_ first in the option's defaults"
+        )
+    cls = import_class(agent._target_, "agent")
+    if isinstance(cls, type) and issubclass(cls, Agent):
+        cls.check_config(cfg)
+
+
 def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
@@ -186,8 +203,7 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"train.frames_per_batch={cfg.train.frames_per_batch} is not a multiple of "
             f"env.num_envs={cfg.env.num_envs}: every batch must hold whole env steps"
         )
-    if "eps_end" in cfg.agent and cfg.agent.eps_end > cfg.agent.eps_init:
-        raise ConfigError(f"agent.eps_end={cfg.agent.eps_end} is greater than agent.eps_init={cfg.agent.eps_init}")
+    check_agent(cfg)
     if cfg.map.get("_target_", "").endswith("FileMap") and not cfg.map.path:
         raise ConfigError("map.path is empty: map=file needs map.path=/path/to/map.yaml")
     check_routes(cfg)

@@ -21,7 +21,7 @@ from failsafe_nav.config import load_config
 from failsafe_nav.evaluation.episodes import evaluate_policy
 from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.pipeline import make_env
-from failsafe_nav.policy import load_policy
+from failsafe_nav.training.checkpoint import load_policy
 
 FS1, FS2 = "localiser.proposal=fastslam1", "localiser.proposal=fastslam2"
 # every setting spelt out, so that the table does not move when a default does

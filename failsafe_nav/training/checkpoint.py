@@ -1,4 +1,5 @@
-"""Checkpoints: written atomically, found from a run dir or a file."""
+"""Checkpoints: written atomically, found from a run dir or a file, and the greedy policy loaded
+from one (:func:`load_policy`)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ from failsafe_nav.config.checks import ConfigError
 LATEST = "latest.pt"
 BEST = "best.pt"
 # what a checkpoint's layout is; resume reads this format only (2: packed replay buffer, writer
-# state through its state_dict, torchrl.modules.MLP parameter names for the dueling network)
-FORMAT_VERSION = 2
+# state through its state_dict, torchrl.modules.MLP parameter names for the dueling network; 3: the
+# agent's class recorded, its state (replay buffer included) under "agent")
+FORMAT_VERSION = 3
 FORMAT_KEY = "format_version"
 
 
@@ -75,3 +77,74 @@ def check_format(state: dict, file: str | Path) -> None:
             f"checkpoint {file} has format {version}; this failsafe-nav resumes format {FORMAT_VERSION} only "
             "(written by another version): start a new run, or use the version that wrote it"
         )
+
+
+# train.* keys that format 2 (DQN only) held and that are agent.* keys since
+LEGACY_AGENT_KEYS = ("init_random_frames", "updates_per_batch", "checkpoint_replay_buffer", "keep_replay_buffer")
+
+
+def upgrade_legacy(state: dict) -> dict:
+    """A checkpoint written before agents were selectable (format < 3, always DQN), with its config
+    in today's layout: ``agent._target_`` set to DQN and DQN's train keys moved to the agent, so
+    that its weights load. Its training state stays in the old layout (resume refuses it)."""
+    if state.get(FORMAT_KEY, 1) >= 3:
+        return state
+    from failsafe_nav.agents.base import DEFAULT_AGENT
+
+    saved = state["config"]
+    config = {**saved, "agent": dict(saved.get("agent", {})), "train": dict(saved["train"])}
+    config["agent"].setdefault("_target_", DEFAULT_AGENT)
+    for key in LEGACY_AGENT_KEYS:
+        if key in config["train"]:
+            config["agent"][key] = config["train"].pop(key)
+    return {**state, "config": config, "agent_class": config["agent"]["_target_"]}
+
+
+def checkpoint_agent(state: dict) -> str:
+    """The agent class that wrote ``state``."""
+    return state.get("agent_class") or upgrade_legacy(state)["agent_class"]
+
+
+def check_agent(state: dict, agent_cfg, what: str) -> None:
+    """Refuse, in one line naming both, a checkpoint of another agent than ``agent_cfg``'s."""
+    from failsafe_nav.agents.base import agent_target
+
+    saved, asked = checkpoint_agent(state), agent_target(agent_cfg)
+    if saved != asked:
+        name = state["config"].get("agent", {}).get("name", saved.rsplit(".", 1)[-1])
+        raise CheckpointError(
+            f"{what} holds a {name} agent ({saved}), not the agent={agent_cfg.get('name', '?')} asked for ({asked}): "
+            "drop agent= to evaluate it as it was trained, or give a checkpoint of that agent"
+        )
+
+
+def load_policy(checkpoint_path, env=None, device="cpu"):
+    """The greedy actor saved in ``checkpoint_path``, rebuilt by the agent class that trained it,
+    in eval mode. A run dir gives its ``best.pt`` (best validation success), else its ``latest.pt``.
+
+    With ``env``, the observation size and action count are checked against it.
+    """
+    return policy_from_checkpoint(load_checkpoint(checkpoint_path, device, prefer=BEST), env, device)
+
+
+def policy_from_checkpoint(state: dict, env=None, device="cpu"):
+    """The greedy actor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
+    from omegaconf import OmegaConf
+
+    from failsafe_nav.agents.base import env_sizes, learning_agent_class
+
+    state = upgrade_legacy(state)
+    cfg = OmegaConf.create(state["config"])
+    observation_size, action_spec = env_sizes(cfg)
+    if env is not None:
+        env_obs = env.observation_spec["observation"].shape[-1]
+        env_actions = env.action_spec_unbatched.n
+        if (env_obs, env_actions) != (observation_size, action_spec.n):
+            raise ValueError(
+                f"checkpoint expects observation size {observation_size} and {action_spec.n} actions; "
+                f"the env has {env_obs} and {env_actions}"
+            )
+    cls = learning_agent_class(cfg.agent, "checkpoint's agent")
+    actor = cls.make_actor(cfg.agent, observation_size, action_spec.to(device), device)
+    actor.load_state_dict(state["actor"])
+    return actor.eval()

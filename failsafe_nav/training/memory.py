@@ -10,7 +10,6 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from failsafe_nav.config.checks import ConfigError
-from failsafe_nav.transforms.binning import observation_size
 
 # the update's temporaries (resampling gathers, proposals, Joseph-form products) hold about this
 # many copies of the filter's state at once
@@ -44,10 +43,14 @@ def landmark_slots(cfg: DictConfig) -> int:
 
 def estimate(cfg: DictConfig) -> list[MemoryPart]:
     """The large allocations of a training run of ``cfg`` (bytes, an estimate)."""
-    obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
-    # observation and next observation (float32), action and steps_to_next_obs (int64), reward, flags
-    frame = 2 * 4 * obs + 8 + 8 + 4 + 2
-    parts = [MemoryPart("replay buffer", cfg.agent.buffer_size * frame, f"agent.buffer_size={cfg.agent.buffer_size}")]
+    from failsafe_nav.agents.base import learning_agent_class
+
+    return [*learning_agent_class(cfg.agent).memory_parts(cfg), *env_parts(cfg)]
+
+
+def env_parts(cfg: DictConfig) -> list[MemoryPart]:
+    """The filter state of the training, validation and evaluation envs (bytes, an estimate)."""
+    parts = []
     envs = cfg.env.num_envs + max(cfg.train.validation_episodes, cfg.eval.episodes)
     env_keys = (
         f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
@@ -102,7 +105,7 @@ def check_device_memory(cfg: DictConfig, device, free: float | None = None) -> N
     if torch.device(device).type != "cuda" and free is None:
         return
     free = float(torch.cuda.mem_get_info(device)[0]) if free is None else free
-    parts = [p for p in estimate(cfg) if p.what != "replay buffer"]
+    parts = env_parts(cfg)
     need = sum(p.bytes for p in parts)
     if need > free:
         detail = "; ".join(f"{p.what} {p.bytes / GB:.1f} GB ({p.keys})" for p in parts)

@@ -1,4 +1,12 @@
-"""The DQN training loop: TorchRL collector, replay buffer, loss, logger, periodic evaluation."""
+"""The training loop of every agent: TorchRL collector, the agent's learn step, logger, validation,
+best weights, checkpoints and signals. What is specific to an algorithm lives in its agent
+(``agents/``); the loop below is the same for all.
+
+TorchRL's ``torchrl.trainers.Trainer`` is not used: its hooks own the replay buffer and the
+optimiser step, which here belong to the agent (a replay buffer for DQN, none for PPO), and its
+checkpointing does not hold the collector's mid-episode step or the env chain's filter state that
+exact resume needs.
+"""
 
 from __future__ import annotations
 
@@ -13,13 +21,10 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.checkpoint import GlobalRNGState, StopOnSignal
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.data.postprocs import MultiStep
 from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
-from failsafe_nav.agents import make_dqn
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.agents.base import agent_target, check_fits, learning_agent_class, make_agent
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.localisation.base import raise_if_nonfinite
@@ -27,39 +32,19 @@ from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
-from failsafe_nav.training.snapshot import (
-    env_state,
-    load_env_state,
-    load_replay_state,
-    replay_state,
-)
+from failsafe_nav.training.snapshot import env_state, load_env_state
 
 log = logging.getLogger(__name__)
 
-REPLAY_KEYS = (
-    "observation",
-    "action",
-    ("next", "observation"),
-    ("next", "reward"),
-    ("next", "done"),
-    ("next", "terminated"),
+VALIDATION_SCALARS = (
+    "success_rate",
+    "collision_rate",
+    "lost_rate",
+    "timeout_rate",
+    "false_goal_rate",
+    "mean_return",
+    "position_error_rmse",
 )
-
-
-def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDictBase:
-    """n-step transitions of a (B, T) collector batch, with the terminal flags of the step each
-    one now ends at.
-
-    TorchRL's MultiStep sums the rewards and shifts ``next`` by ``steps_to_next_obs``, but it
-    leaves ``next.done`` and ``next.terminated`` in place, so the up to n - 1 transitions before a
-    terminal step would bootstrap from a terminal state. We gather those flags from the shifted
-    step as well.
-    """
-    out = multi_step(data.select(*REPLAY_KEYS, ("collector", "mask"), strict=False))
-    last = torch.arange(data.shape[-1], device=data.device) + out.get("steps_to_next_obs") - 1
-    for key in ("done", "terminated"):
-        out.set(("next", key), data.get(("next", key)).gather(-2, last[..., None]))
-    return out
 
 
 class TrainingInterrupted(Exception):
@@ -98,8 +83,8 @@ def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
     }
 
 
-class DQNTrainer:
-    """Trains a DQN navigator for ``cfg`` and writes everything under ``output_dir``:
+class Trainer:
+    """Trains the agent ``cfg.agent`` selects and writes everything under ``output_dir``:
     ``logs/`` (TorchRL logger), ``checkpoints/latest.pt`` (the last state, to resume from),
     ``checkpoints/best.pt`` (the weights with the best validation success), ``config.yaml`` and
     the held-out evaluation of :func:`~failsafe_nav.evaluation.held_out.evaluate_to_dir`
@@ -109,18 +94,14 @@ class DQNTrainer:
     Validation episodes (``train.validation_seed``) pick the weights; ``metrics.json`` reports them on
     held-out episodes (``eval.seed``), so the selection does not flatter the figures.
 
-    ``latest.pt`` holds everything needed to continue exactly (``resume``): weights, target
-    network, optimiser, exploration, counters, the runtime state of every env and of the
-    collector mid-episode, RNG states, the replay buffer (``train.checkpoint_replay_buffer``) and
-    the validation history. SIGINT and SIGTERM write it at the end of the current batch and stop.
+    ``latest.pt`` holds everything needed to continue exactly (``resume``): the agent's weights and
+    its own state (for DQN: target network, optimiser, exploration, the replay buffer), counters,
+    the runtime state of every env and of the collector mid-episode, RNG states and the validation
+    history. SIGINT and SIGTERM write it at the end of the current batch and stop.
     """
 
     def __init__(self, cfg: DictConfig, output_dir: str | Path, resume: dict | None = None):
-        if "_target_" in cfg.agent:  # only the oracle planners have one; they plan, they do not learn
-            raise ConfigError(
-                f"agent={cfg.agent.name} is an oracle planner and needs no training: "
-                f"python -m failsafe_nav.evaluate agent={cfg.agent.name} ..."
-            )
+        learning_agent_class(cfg.agent)  # an oracle planner or a non-agent class: refused in one line
         check_memory(cfg)
         self.cfg = cfg
         self.output_dir = Path(output_dir)
@@ -134,20 +115,14 @@ class DQNTrainer:
         self.validation_env = make_env(
             cfg, num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
         )
-        observation_size = self.env.observation_spec["observation"].shape[-1]
-        self.agent = make_dqn(cfg.agent, observation_size, self.env.action_spec_unbatched, self.device)
-        self.buffer = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(cfg.agent.buffer_size, device=self.device), batch_size=cfg.agent.batch_size
-        )
-        n_steps = cfg.agent.n_steps
-        self.multi_step = MultiStep(gamma=cfg.agent.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
-        self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
+        self.agent = make_agent(cfg, self.device)
+        check_fits(self.agent, self.env)
         self.best: dict | None = None
         self.validated_at = -1
         self.frames = self.episodes = self.updates = self.batches = 0
         self.elapsed = 0.0
         self.window: dict[str, list[torch.Tensor]] = self._empty_window()
-        self.losses: list[torch.Tensor] = []
+        self.learnt: list[dict[str, torch.Tensor]] = []
         self.collector: Collector | None = None
         self._resume = resume
         # SIGINT/SIGTERM: a checkpoint at the end of the batch, then stop; a second one stops at once
@@ -168,50 +143,45 @@ class DQNTrainer:
         return {key: [] for key in ("return", "length", *OUTCOMES)}
 
     # -- checkpoints -----------------------------------------------------------------------
-    def checkpoint_state(self, full: bool = False, replay: bool = True) -> dict:
+    def checkpoint_state(self, full: bool = False, finished: bool = False) -> dict:
         state = {
             "config": OmegaConf.to_container(self.cfg, resolve=True),
+            "agent_class": agent_target(self.cfg.agent),
             "actor": self.agent.actor.state_dict(),
-            "agent": self.agent.state_dict(),
             "frames": self.frames,
             "episodes": self.episodes,
             "updates": self.updates,
         }
         if full:
+            state["agent"] = self.agent.state_dict(finished=finished)
             state["resume"] = {
                 "batches": self.batches,
                 "elapsed": self.elapsed,
                 "best": self.best,
                 "validated_at": self.validated_at,
                 "window": self.window,
-                "losses": self.losses,
+                "learnt": self.learnt,
                 "rng": GlobalRNGState().state_dict(),
                 "env": env_state(self.env),
                 "carrier": carrier.clone()
                 if (carrier := getattr(self.collector, "_carrier", None)) is not None
                 else None,
-                "replay": replay_state(self.buffer) if replay and self.cfg.train.checkpoint_replay_buffer else None,
             }
         return state
 
-    def save(self, replay: bool = True) -> Path:
-        """Write the full resumable state to ``checkpoints/latest.pt`` (atomically); ``replay=False``
-        leaves the replay buffer out (a resumed run then refills it)."""
-        return save_checkpoint(self.checkpoint_state(full=True, replay=replay), self.output_dir)
+    def save(self, finished: bool = False) -> Path:
+        """Write the full resumable state to ``checkpoints/latest.pt`` (atomically); ``finished``
+        lets the agent leave out what only an unfinished run needs (DQN's replay buffer, unless
+        ``agent.keep_replay_buffer``)."""
+        return save_checkpoint(self.checkpoint_state(full=True, finished=finished), self.output_dir)
 
     def _load_counters(self, state: dict) -> None:
+        self.agent.actor.load_state_dict(state["actor"])
         self.agent.load_state_dict(state["agent"])
         self.frames, self.episodes, self.updates = state["frames"], state["episodes"], state["updates"]
         extra = state["resume"]
         self.batches, self.elapsed, self.best = extra["batches"], extra["elapsed"], extra["best"]
-        self.validated_at, self.window, self.losses = extra["validated_at"], extra["window"], extra["losses"]
-        if extra["replay"] is not None:
-            load_replay_state(self.buffer, extra["replay"])
-        elif self.frames:
-            log.warning(
-                "the checkpoint holds no replay buffer (train.keep_replay_buffer / train.checkpoint_replay_buffer "
-                "were false): the continued run refills it, so it is not the run an uninterrupted one would be"
-            )
+        self.validated_at, self.window, self.learnt = extra["validated_at"], extra["window"], extra["learnt"]
 
     def _continue_collection(self, collector: Collector) -> None:
         """Put the envs, the collector's current step and the RNGs where the checkpoint left them.
@@ -263,33 +233,27 @@ class DQNTrainer:
         summary = self.evaluate()
         self.validated_at = self.frames
         if self.logger is not None:
-            for key in (
-                "success_rate",
-                "collision_rate",
-                "lost_rate",
-                "timeout_rate",
-                "mean_return",
-                "position_error_rmse",
-            ):
+            for key in VALIDATION_SCALARS:
                 self.logger.log_scalar(f"eval/{key}", summary[key], step=self.frames)
         score = (summary["success_rate"], summary["mean_return"])
         if self.best is None or score > self.best["score"]:
             self.best = {"score": score, "frames": self.frames, "actor": copy.deepcopy(self.agent.actor.state_dict())}
             save_checkpoint({**self.checkpoint_state(), "actor": self.best["actor"]}, self.output_dir, BEST)
         log.info(
-            "validation at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f",
+            "validation at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f false goal %.2f",
             self.frames,
             summary["success_rate"],
             summary["collision_rate"],
             summary["lost_rate"],
             summary["timeout_rate"],
+            summary["false_goal_rate"],
         )
         return summary
 
-    def _log(self, window: dict[str, list[torch.Tensor]], losses: list[torch.Tensor], fps: float) -> dict[str, float]:
-        scalars = {"frames_per_s": fps, "epsilon": float(self.agent.exploration.eps), "episodes": self.episodes}
-        if losses:
-            scalars["loss"] = float(torch.stack(losses).mean())
+    def _log(self, window: dict[str, list[torch.Tensor]], learnt: list[dict], fps: float) -> dict[str, float]:
+        scalars = {"frames_per_s": fps, "episodes": self.episodes, "updates": self.updates, **self.agent.scalars()}
+        for key in dict.fromkeys(k for values in learnt for k in values):
+            scalars[key] = float(torch.stack([values[key] for values in learnt if key in values]).mean())
         if window["return"]:
             for key, values in window.items():
                 scalars[f"episode_{key}" if key in ("return", "length") else f"{key}_rate"] = float(
@@ -299,6 +263,21 @@ class DQNTrainer:
             for key, value in scalars.items():
                 self.logger.log_scalar(f"train/{key}", value, step=self.frames)
         return scalars
+
+    def step(self, data: TensorDictBase) -> None:
+        """One collector batch (envs x steps): episode statistics, the guards, the agent's learning."""
+        self.frames += data.numel()
+        self.batches += 1
+        stats = episode_stats(data.reshape(-1))
+        self.episodes += len(stats["return"])
+        for key, value in stats.items():
+            self.window[key].append(value)
+        raise_if_nonfinite(self.env)  # what the localiser saw, named by key, before the agent learns from it
+        check_transitions(data)
+        learnt = self.agent.learn(data, self.frames)
+        if learnt:
+            self.learnt.append(learnt)
+            self.updates += 1
 
     def train(self) -> dict[str, float]:
         cfg = self.cfg.train
@@ -314,9 +293,10 @@ class DQNTrainer:
             self.agent.policy,
             frames_per_batch=cfg.frames_per_batch,
             total_frames=max(total - self.frames, cfg.frames_per_batch),
-            init_random_frames=max(whole_batches(cfg.init_random_frames, cfg.frames_per_batch) - self.frames, 0),
             device=self.device,
+            # the agent's env transforms are in the chain already (make_env), for evaluation as well
             auto_register_policy_transforms=False,
+            **self.agent.collector_kwargs(self.frames, cfg.frames_per_batch),
         )
         if self._resume is not None:
             self._continue_collection(collector)
@@ -327,42 +307,21 @@ class DQNTrainer:
             total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True
         )
         started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
-        scale = self.cfg.agent.reward_scale
         with self.stop:  # SIGINT/SIGTERM handlers (main thread only) while collecting
             try:
                 for data in collector if self.frames < total else ():
-                    self.frames += data.numel()
-                    self.batches += 1
-                    stats = episode_stats(data.reshape(-1))
-                    self.episodes += len(stats["return"])
-                    for key, value in stats.items():
-                        self.window[key].append(value)
-                    if self.multi_step is not None:
-                        # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
-                        data = n_step_transitions(data, self.multi_step)
-                    data = data.reshape(-1)
-                    raise_if_nonfinite(self.env)  # what the localiser saw, named by key, before the buffer
-                    check_transitions(data)
-                    self.buffer.extend(data.select(*self.replay_keys))
-                    self.agent.exploration.step(data.numel())
-                    if self.frames >= cfg.init_random_frames:
-                        for _ in range(cfg.updates_per_batch):
-                            sample = self.buffer.sample()
-                            sample.set(("next", "reward"), sample.get(("next", "reward")) * scale)
-                            self.losses.append(self.agent.update(sample)["loss"])
-                            self.updates += 1
+                    self.step(data)
                     bar.update(data.numel())
                     if self.batches % cfg.log_every_batches == 0:
                         now = time.perf_counter()
-                        scalars = self._log(self.window, self.losses, (self.frames - last_frames) / (now - last_log))
+                        scalars = self._log(self.window, self.learnt, (self.frames - last_frames) / (now - last_log))
                         last_log, last_frames = now, self.frames
                         if "success_rate" in scalars:
                             bar.set_postfix(
                                 success=f"{scalars['success_rate']:.2f}",
                                 ret=f"{scalars['episode_return']:.0f}",
-                                eps=f"{scalars['epsilon']:.2f}",
                             )
-                        self.window, self.losses = self._empty_window(), []
+                        self.window, self.learnt = self._empty_window(), []
                     if next_eval is not None and self.frames >= next_eval:
                         self.validate()
                         next_eval += every_eval
@@ -373,9 +332,8 @@ class DQNTrainer:
                     if self.stop.requested:
                         self.save()
                         raise TrainingInterrupted(signal.Signals[self.stop.signal_name], self.frames, self.output_dir)
-                # before the collector shuts down (it holds the envs' current step); a finished run keeps
-                # its replay buffer only with train.keep_replay_buffer (to train it longer, exactly)
-                self.save(replay=cfg.keep_replay_buffer or self.frames < total)
+                # before the collector shuts down (it holds the envs' current step)
+                self.save(finished=self.frames >= total)
             finally:
                 bar.close()
                 collector.shutdown()

@@ -1,0 +1,146 @@
+"""The agent seam: what the generic training loop asks of a learning agent.
+
+An agent option (``conf/agent/<name>.yaml``) names its class with ``_target_``; the class derives from
+:class:`Agent` and is built from its config node, the observation size, the unbatched action spec
+and the device. The loop (``training/trainer.py``) collects batches with :attr:`Agent.policy`, hands
+each one to :meth:`Agent.learn`, validates and saves :attr:`Agent.actor`, and checkpoints
+:meth:`Agent.state_dict`; nothing in it knows which algorithm runs.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import TYPE_CHECKING, Any
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Categorical
+from torchrl.envs import Transform
+
+from failsafe_nav.config.checks import ConfigError
+
+if TYPE_CHECKING:
+    from failsafe_nav.training.memory import MemoryPart
+
+# what ``agent._target_`` means when a config has none: checkpoints written before agents were
+# selectable by class, and DQN options written without one
+DEFAULT_AGENT = "failsafe_nav.agents.dqn.DQNAgent"
+
+
+class Agent(abc.ABC):
+    """A learning agent over the env chain's ``observation`` and its index ``action``.
+
+    Subclasses set :attr:`actor` (greedy: validation, ``best.pt``, :func:`~failsafe_nav.load_policy`)
+    and :attr:`policy` (exploring: what the collector runs), and implement :meth:`learn`.
+    Everything else has a default that fits a stateless, transform-free agent.
+    """
+
+    actor: TensorDictModuleBase
+    policy: TensorDictModuleBase
+
+    def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device: torch.device):
+        self.config = config
+        self.observation_size = observation_size
+        self.action_spec = action_spec
+        self.device = torch.device(device)
+
+    # -- what the loop calls ------------------------------------------------------------------
+    @abc.abstractmethod
+    def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
+        """Learn from one collector batch (envs x steps), after ``frames`` frames collected in all;
+        returns scalars to log (tensors, read only when logged)."""
+
+    @classmethod
+    def make_actor(
+        cls, config: DictConfig, observation_size: int, action_spec: Categorical, device
+    ) -> TensorDictModuleBase:
+        """The greedy actor alone (to load saved weights into), without the training parts."""
+        raise NotImplementedError(f"{cls.__name__} does not build a greedy actor on its own")
+
+    @classmethod
+    def env_transforms(cls, config: DictConfig) -> list[Transform]:
+        """Transforms the agent's modules need at the end of every env chain it acts in (a recurrent
+        policy's primer and ``InitTracker``): training, validation and evaluation alike."""
+        return []
+
+    def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict[str, Any]:
+        """Extra arguments of the TorchRL collector, given the ``frames`` already collected."""
+        return {}
+
+    def scalars(self) -> dict[str, float]:
+        """Values the loop logs under ``train/`` beside the episode statistics (exploration rate...)."""
+        return {}
+
+    def state_dict(self, finished: bool = False) -> dict:
+        """Everything beyond the actor's weights that an exact resume needs; ``finished`` (the run
+        is over) may leave out what only an unfinished run needs, such as a replay buffer."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:  # noqa: B027  (optional hook: a stateless agent has none)
+        """Restore :meth:`state_dict`."""
+
+    @classmethod
+    def memory_parts(cls, cfg: DictConfig) -> list[MemoryPart]:
+        """The agent's large allocations for the start-up memory check (a replay buffer)."""
+        return []
+
+    @classmethod  # noqa: B027  (optional hook)
+    def check_config(cls, cfg: DictConfig) -> None:
+        """Rules of the agent's config that span groups (raise :class:`ConfigError` naming the key)."""
+
+
+def agent_target(agent_cfg: DictConfig | dict) -> str:
+    return agent_cfg.get("_target_") or DEFAULT_AGENT
+
+
+def agent_class(agent_cfg: DictConfig | dict, key: str = "agent") -> type:
+    """The class ``agent._target_`` names (DQN without one), importable and callable."""
+    from failsafe_nav.config.validate import import_class
+
+    return import_class(agent_target(agent_cfg), key)
+
+
+def learning_agent_class(agent_cfg: DictConfig, key: str = "agent") -> type[Agent]:
+    """:func:`agent_class`, refused in one line unless it is an :class:`Agent` (an oracle planner
+    plans and is only evaluated)."""
+    cls = agent_class(agent_cfg, key)
+    if isinstance(cls, type) and issubclass(cls, Agent):
+        return cls
+    name = agent_cfg.get("name", "?")
+    if getattr(cls, "needs_training", True) is False:
+        raise ConfigError(
+            f"agent={name} is an oracle planner and needs no training: python -m failsafe_nav.evaluate agent={name} ..."
+        )
+    raise ConfigError(
+        f"{key}._target_={agent_target(agent_cfg)!r} is not a subclass of {Agent.__module__}.Agent: "
+        "training needs its policy, actor and learn()"
+    )
+
+
+def env_sizes(cfg: DictConfig) -> tuple[int, Categorical]:
+    """The observation size and the unbatched action spec the env chain of ``cfg`` has."""
+    from failsafe_nav.transforms.binning import observation_size
+
+    size = observation_size(cfg.env.n_bins, bool(cfg.env.get("observe_uncertainty", False)))
+    return size, Categorical(len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities))
+
+
+def make_agent(cfg: DictConfig, device) -> Agent:
+    """The agent ``cfg.agent`` selects, sized for the env chain of ``cfg``."""
+    cls = learning_agent_class(cfg.agent)
+    size, action_spec = env_sizes(cfg)
+    return cls(cfg.agent, size, action_spec.to(device), device)
+
+
+def check_fits(agent: Agent, env) -> None:
+    """Refuse an agent whose observation size or action count differs from ``env``'s, in one line."""
+    env_size = env.observation_spec["observation"].shape[-1]
+    env_actions = env.action_spec_unbatched
+    if agent.observation_size != env_size or getattr(env_actions, "n", None) != agent.action_spec.n:
+        raise ConfigError(
+            f"agent={agent.config.get('name', '?')} acts on observations of size {agent.observation_size} with "
+            f"{agent.action_spec.n} actions; the env chain has {env_size} and "
+            f"{getattr(env_actions, 'n', env_actions)}: check env.n_bins, env.observe_uncertainty and the velocities"
+        )

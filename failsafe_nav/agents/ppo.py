@@ -1,0 +1,117 @@
+"""PPO from TorchRL parts: a categorical ``ProbabilisticActor``, a ``ValueOperator``, ``GAE`` and
+``ClipPPOLoss`` over the env chain's index actions, learning from each on-policy collector batch."""
+
+from __future__ import annotations
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Categorical
+from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from failsafe_nav.agents.base import Agent
+from failsafe_nav.config.checks import ConfigError
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+class PPOAgent(Agent):
+    """Clipped PPO (Schulman et al., 2017) with GAE (lambda ``gae_lambda``): every collector batch
+    (``env.num_envs`` x ``train.frames_per_batch / env.num_envs`` steps) is learnt from for ``epochs``
+    passes in shuffled minibatches of ``minibatch_size`` frames, then dropped.
+
+    The ``actor`` samples actions while collecting (the collector's exploration type is random) and
+    takes the most probable one in validation and evaluation (deterministic), so one module is both
+    :attr:`actor` and :attr:`policy`.
+    """
+
+    def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
+        super().__init__(config, observation_size, action_spec, device)
+        self.actor = self.policy = self.make_actor(config, observation_size, action_spec, self.device)
+        value_network = MLP(
+            in_features=observation_size,
+            out_features=1,
+            num_cells=list(config.hidden_sizes),
+            activation_class=ACTIVATIONS[config.activation],
+        )
+        self.critic = ValueOperator(value_network.to(self.device), in_keys=["observation"])
+        self.advantage = GAE(gamma=config.gamma, lmbda=config.gae_lambda, value_network=self.critic, average_gae=False)
+        self.loss = ClipPPOLoss(
+            self.actor,
+            self.critic,
+            clip_epsilon=config.clip_epsilon,
+            entropy_coeff=config.entropy_coeff,
+            critic_coeff=config.critic_coeff,
+            loss_critic_type="smooth_l1",
+            normalize_advantage=config.normalize_advantage,
+        )
+        self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
+
+    @classmethod
+    def make_actor(cls, config, observation_size, action_spec, device) -> ProbabilisticActor:
+        logits = MLP(
+            in_features=observation_size,
+            out_features=action_spec.n,
+            num_cells=list(config.hidden_sizes),
+            activation_class=ACTIVATIONS[config.activation],
+        )
+        return ProbabilisticActor(
+            TensorDictModule(logits.to(device), in_keys=["observation"], out_keys=["logits"]),
+            in_keys=["logits"],
+            out_keys=["action"],
+            spec=action_spec,
+            distribution_class=torch.distributions.Categorical,
+            return_log_prob=True,
+        )
+
+    def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
+        batch = batch.select(
+            "observation",
+            "action",
+            "action_log_prob",
+            ("next", "observation"),
+            ("next", "reward"),
+            ("next", "done"),
+            ("next", "terminated"),
+            strict=True,
+        )
+        batch.set(("next", "reward"), batch.get(("next", "reward")) * self.config.reward_scale)
+        with torch.no_grad():
+            self.advantage(batch)  # over the (envs, steps) batch: time is its last dim
+        flat = batch.reshape(-1)
+        totals = {"loss_objective": [], "loss_critic": [], "entropy": [], "clip_fraction": []}
+        for _ in range(self.config.epochs):
+            order = torch.randperm(flat.numel(), device=flat.device)
+            for index in order.split(self.config.minibatch_size):
+                losses = self.loss(flat[index])
+                loss = losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
+                self.optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
+                self.optimiser.step()
+                for key, values in totals.items():
+                    values.append(losses[key].detach())
+        # entropy in nats (at most log |A|), clip_fraction: share of ratios the clip cut
+        return {
+            "loss": torch.stack(totals["loss_objective"]).mean(),
+            **{key.removeprefix("loss_"): torch.stack(values).float().mean() for key, values in totals.items()},
+        }
+
+    def state_dict(self, finished: bool = False) -> dict:
+        return {"loss": self.loss.state_dict(), "optimiser": self.optimiser.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.optimiser.load_state_dict(state["optimiser"])
+
+    @classmethod
+    def check_config(cls, cfg: DictConfig) -> None:
+        if cfg.agent.minibatch_size > cfg.train.frames_per_batch:
+            raise ConfigError(
+                f"agent.minibatch_size={cfg.agent.minibatch_size} is larger than train.frames_per_batch="
+                f"{cfg.train.frames_per_batch}, the on-policy batch it is drawn from: lower it or raise the batch"
+            )

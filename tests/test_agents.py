@@ -1,0 +1,221 @@
+"""The agent seam: PPO through the same loop as DQN, checkpoints that record their agent, a user's
+own agent class from its own package, and the one-line refusals."""
+
+import json
+import math
+import signal
+import textwrap
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from torchrl.data import Categorical
+
+from failsafe_nav import load_config, make_env
+from failsafe_nav.agents import DQNAgent, PPOAgent
+from failsafe_nav.config import ConfigError
+from failsafe_nav.training.checkpoint import (
+    FORMAT_KEY,
+    LEGACY_AGENT_KEYS,
+    CheckpointError,
+    check_agent,
+    load_checkpoint,
+    load_policy,
+)
+from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
+from tests.helpers import quiet_overrides
+
+
+def ppo_overrides(tmp_path, *extra):
+    """A tiny PPO run: 4 batches of 8 envs x 64 steps."""
+    return [
+        "agent=ppo",
+        "train.total_frames=2048",
+        "train.frames_per_batch=512",
+        "env.num_envs=8",
+        "agent.hidden_sizes=[32,32]",
+        "agent.minibatch_size=128",
+        "agent.epochs=2",
+        "train.validation_episodes=8",
+        "train.validation_every_frames=1024",
+        "train.checkpoint_every_frames=1024",
+        "train.progress_bar=false",
+        "train.log_every_batches=1",
+        "eval.episodes=8",
+        "eval.trace_episodes=1",
+        "recorder=none",
+        f"hydra.run.dir={tmp_path}",
+        *extra,
+    ]
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("ppo")
+    trainer = Trainer(load_config(ppo_overrides(run_dir)), run_dir)
+    return run_dir, trainer, trainer.train()
+
+
+def test_ppo_trains_through_the_generic_loop_and_its_checkpoint_names_the_agent(ppo_run):
+    run_dir, trainer, summary = ppo_run
+    assert isinstance(trainer.agent, PPOAgent) and summary["train_frames"] == 2048
+    assert trainer.updates == 4  # one learning step per batch
+    state = load_checkpoint(run_dir)
+    assert state["agent_class"] == "failsafe_nav.agents.PPOAgent"
+    assert set(state["agent"]) == {"loss", "optimiser"}  # no replay buffer: on-policy
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["episodes"] == 8 and 0.0 <= metrics["success_rate"] <= 1.0
+    losses = (run_dir / "logs" / "train" / "scalars" / "train" / "entropy.csv").read_text().splitlines()
+    entropy = [float(line.split(",")[1]) for line in losses]
+    assert len(entropy) == 4 and all(1.0 < h <= math.log(5) for h in entropy)  # nats over 5 actions, still exploring
+
+
+def test_a_ppo_checkpoint_loads_as_its_greedy_actor_with_the_trained_weights(ppo_run):
+    run_dir, trainer, _ = ppo_run
+    env = make_env(trainer.cfg, num_envs=4, seed=3)
+    policy = load_policy(run_dir, env=env)
+    td = env.reset()
+    logits = policy(td.clone())["logits"]
+    assert torch.equal(policy(td.clone())["action"], logits.argmax(-1))  # deterministic: the mode
+    best = load_checkpoint(run_dir / "checkpoints" / "best.pt")
+    for name, weight in policy.state_dict().items():
+        assert torch.equal(weight, best["actor"][name]), name
+
+
+def test_ppo_resumes_bit_exact_after_sigterm(tmp_path, ppo_run):
+    _, straight, straight_summary = ppo_run
+    cfg = load_config(ppo_overrides(tmp_path))
+    first = Trainer(cfg, tmp_path)
+    learn = first.agent.learn
+
+    def learn_then_stop(data, frames):
+        out = learn(data, frames)
+        if frames == 1536 and not first.stop_requested:  # between checkpoints
+            first.request_stop(signal.SIGTERM)
+        return out
+
+    first.agent.learn = learn_then_stop
+    with pytest.raises(TrainingInterrupted, match="SIGTERM at 1536 frames"):
+        first.train()
+    resumed = Trainer(cfg, tmp_path, resume=load_checkpoint(tmp_path))
+    summary = resumed.train()
+    for name, weight in straight.agent.loss.state_dict().items():
+        assert torch.equal(resumed.agent.loss.state_dict()[name], weight), name
+    for key in ("success_rate", "mean_return", "selected_frames", "train_episodes"):
+        assert summary[key] == straight_summary[key], key
+
+
+def test_a_checkpoint_of_one_agent_is_refused_for_another_naming_both(ppo_run):
+    run_dir, _, _ = ppo_run
+    state = load_checkpoint(run_dir)
+    with pytest.raises(CheckpointError, match=r"holds a ppo agent \(failsafe_nav.agents.PPOAgent\), not the agent=dqn"):
+        check_agent(state, load_config([]).agent, f"checkpoint={run_dir}")
+    check_agent(state, load_config(["agent=ppo"]).agent, "same agent")
+
+
+def test_a_checkpoint_written_before_agents_were_selectable_loads_as_dqn(tmp_path):
+    run_dir = tmp_path / "run"
+    cfg = load_config(quiet_overrides(run_dir, "recorder=none", "train.total_frames=768"))
+    Trainer(cfg, run_dir).train()
+    state = load_checkpoint(run_dir / "checkpoints" / "best.pt")
+    old_config = state["config"]  # back to format 2: no agent class, DQN's keys under train
+    del old_config["agent"]["_target_"]
+    for key in LEGACY_AGENT_KEYS:
+        old_config["train"][key] = old_config["agent"].pop(key)
+    legacy = {FORMAT_KEY: 2, "config": old_config, "actor": state["actor"], "frames": state["frames"]}
+    torch.save(legacy, tmp_path / "old.pt")
+    policy = load_policy(tmp_path / "old.pt", env=make_env(cfg, num_envs=2))
+    for name, weight in policy.state_dict().items():
+        assert torch.equal(weight, state["actor"][name]), name
+    assert type(policy).__name__ == "QValueActor"
+
+
+def test_renamed_dqn_keys_name_their_new_place():
+    with pytest.raises(ConfigError, match="train.updates_per_batch was renamed agent.updates_per_batch"):
+        load_config(["train.updates_per_batch=4"])
+
+
+def test_bad_agent_configs_fail_in_one_line_naming_the_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"agent.minibatch_size=8192 is larger than train.frames_per_batch=4096"):
+        load_config(["agent=ppo", "agent.minibatch_size=8192"])
+    (tmp_path / "agent").mkdir()
+    (tmp_path / "agent" / "untargeted.yaml").write_text("name: untargeted\nlr: 0.1\n")
+    with pytest.raises(ConfigError, match=r"agent._target_ is missing \(agent=untargeted\)") as err:
+        load_config(["agent=untargeted"], config_dirs=[tmp_path])
+    assert "\n" not in str(err.value)
+    (tmp_path / "agent" / "not_an_agent.yaml").write_text("_target_: collections.OrderedDict\nname: odd\n")
+    cfg = load_config(["agent=not_an_agent"], config_dirs=[tmp_path])
+    with pytest.raises(ConfigError, match=r"agent._target_='collections.OrderedDict' is not a subclass of .*Agent"):
+        Trainer(cfg, tmp_path / "run")
+
+
+def test_an_agent_that_does_not_fit_the_env_chain_is_refused(tmp_path):
+    from failsafe_nav.agents.base import check_fits
+
+    cfg = load_config(["env.angular_velocities=[-1.0,0.0,1.0]"])
+    agent = DQNAgent(cfg.agent, 74, Categorical(5), "cpu")
+    with pytest.raises(ConfigError, match=r"agent=dqn acts on observations of size 74 with 5 actions; .* has 74 and 3"):
+        check_fits(agent, make_env(cfg, num_envs=1))
+
+
+USER_AGENT = '''
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.modules import QValueModule
+
+from failsafe_nav.agents import Agent
+
+
+class ImitateHeading(Agent):
+    """Learns, by regression, to turn towards the goal: a user's agent in its own package."""
+
+    def __init__(self, config, observation_size, action_spec, device):
+        super().__init__(config, observation_size, action_spec, device)
+        self.actor = self.policy = self.make_actor(config, observation_size, action_spec, device)
+        self.optimiser = torch.optim.SGD(self.actor.parameters(), lr=config.lr)
+
+    @classmethod
+    def make_actor(cls, config, observation_size, action_spec, device):
+        values = TensorDictModule(torch.nn.Linear(observation_size, action_spec.n), ["observation"], ["action_value"])
+        return TensorDictSequential(values, QValueModule(spec=action_spec))
+
+    def learn(self, batch, frames):
+        heading = batch["observation"][..., -1:].reshape(-1, 1)  # goal bearing / pi, in [-1, 1]
+        turns = torch.linspace(1, -1, self.action_spec.n)  # the five turns, right to left, as bearings
+        target = -(heading - turns).abs()
+        values = self.actor[0](batch.reshape(-1).select("observation"))["action_value"]
+        loss = torch.nn.functional.mse_loss(values, target)
+        self.optimiser.zero_grad()
+        loss.backward()
+        self.optimiser.step()
+        return {"loss": loss.detach()}
+
+    def state_dict(self, finished=False):
+        return {"optimiser": self.optimiser.state_dict()}
+
+    def load_state_dict(self, state):
+        self.optimiser.load_state_dict(state["optimiser"])
+'''
+
+
+def test_a_users_own_agent_from_its_own_package_trains_evaluates_and_resumes(tmp_path, monkeypatch):
+    package = tmp_path / "my_agents"
+    package.mkdir()
+    (package / "__init__.py").write_text(textwrap.dedent(USER_AGENT))
+    (tmp_path / "conf" / "agent").mkdir(parents=True)
+    option = "_target_: my_agents.ImitateHeading\nname: imitate\nlr: 0.05\n"
+    (tmp_path / "conf" / "agent" / "imitate.yaml").write_text(option)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    run_dir = tmp_path / "run"
+    overrides = [o for o in quiet_overrides(run_dir, "recorder=none") if not o.startswith("agent.")]
+    cfg = load_config(["agent=imitate", *overrides], config_dirs=[tmp_path / "conf"])
+    trainer = Trainer(cfg, run_dir)
+    summary = trainer.train()
+    assert summary["train_frames"] == 2048 and trainer.updates == 8
+    loss = [float(line.split(",")[1]) for line in (run_dir / "logs/train/scalars/train/loss.csv").read_text().split()]
+    assert loss[-1] < loss[0]  # it learns
+    state = load_checkpoint(run_dir)
+    assert state["agent_class"] == "my_agents.ImitateHeading" and "optimiser" in state["agent"]
+    policy = load_policy(run_dir, env=make_env(cfg, num_envs=2))
+    assert type(policy).__name__ == "TensorDictSequential"
+    assert OmegaConf.select(cfg, "agent.lr") == 0.05
