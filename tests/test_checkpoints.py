@@ -60,7 +60,7 @@ def test_a_finished_run_keeps_megabytes_unless_told_to_keep_its_buffer(finished,
     kept = Trainer(load_config(quiet_overrides(tmp_path, "recorder=none", "agent.keep_replay_buffer=true")), tmp_path)
     kept.train()
     replay = load_checkpoint(tmp_path / "checkpoints" / "latest.pt")["agent"]["replay"]
-    assert len(replay["data"]["transitions"]) == len(kept.buffer) == 2048
+    assert len(replay["data"]["transitions"]) == len(kept.agent.buffer) == 2048
 
 
 def test_a_truncated_latest_pt_is_refused_and_left_as_it_is(finished, tmp_path):
@@ -89,7 +89,7 @@ def test_a_configuration_too_large_for_memory_is_refused_naming_its_keys():
     with pytest.raises(
         ConfigError,
         match=r"needs about \d+\.\d GB of memory, more than the 24.0 GB available: "
-        r"particle filter .*localiser.num_particles=2000000 x env.num_envs=8",
+        r"particle filter .*localiser.num_particles=2000000 x \d+ landmark slots x env.num_envs=8",
     ):
         check_memory(cfg, available=24e9)
     check_memory(load_config(["localiser=particle_filter"]), available=24e9)

@@ -46,7 +46,7 @@ class PPOAgent(Agent):
             clip_epsilon=config.clip_epsilon,
             entropy_coeff=config.entropy_coeff,
             critic_coeff=config.critic_coeff,
-            loss_critic_type="smooth_l1",
+            loss_critic_type=config.critic_loss,
             normalize_advantage=config.normalize_advantage,
         )
         self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=config.lr)

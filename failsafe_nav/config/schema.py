@@ -333,6 +333,7 @@ class PPOConfig:
     minibatch_size: int = checked(1024, at_least(1))  # frames per gradient step (<= train.frames_per_batch)
     entropy_coeff: float = checked(0.01, non_negative())
     critic_coeff: float = checked(0.5, non_negative())
+    critic_loss: str = checked("l2", one_of("l2", "l1", "smooth_l1"))
     normalize_advantage: bool = True  # per minibatch
     lr: float = checked(3e-4, positive())
     grad_clip: float = checked(0.5, positive())

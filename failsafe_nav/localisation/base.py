@@ -90,6 +90,16 @@ def raise_if_nonfinite(env) -> None:
             transform.raise_if_nonfinite()
 
 
+def landmark_slots(cfg) -> int:
+    """Landmark slots per env: the localiser's ``max_landmarks`` if set, else the map generator's."""
+    configured = int(cfg.localiser.get("max_landmarks", 0) or 0)
+    if configured:
+        return configured
+    from hydra.utils import instantiate
+
+    return int(instantiate(cfg.map).max_landmarks)
+
+
 def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:
     """sqrt of the trace of the position block of ``covariance`` (B, 3, 3): (B, 1) in m."""
     trace = covariance[:, 0, 0] + covariance[:, 1, 1]
@@ -111,11 +121,19 @@ class Localiser(Transform, abc.ABC):
     :meth:`update` (one step from odometry and measurements) and :meth:`outputs` (``pose_estimate``
     (B, 3) and ``pose_covariance`` (B, 3, 3) of x m, y m, heading rad, plus their extra outputs
     declared by :meth:`extra_specs`). Every localiser writes ``pose_uncertainty`` (B, 1, m: sqrt of
-    the trace of the position block of the covariance) from that covariance. State lives in the
-    module, one row per env; only rows being reset are re-initialised. The map frame is anchored
-    at the start pose, which every robot knows.
+    the trace of the position block of the covariance) from that covariance. The map frame is
+    anchored at the start pose, which every robot knows.
+
+    **State.** A localiser names the attributes that make up its per-env state in
+    ``RUNTIME_STATE``: tensors with the env batch first, and ``torch.Generator`` streams. That
+    declaration drives the rest: a reset re-initialises only the rows being reset once the declared
+    tensors hold a row per env (:meth:`_initialised`); checkpoints save and restore exactly those
+    attributes (``training/snapshot.py``), so a resumed run continues bit for bit; :meth:`reseed`
+    restarts the declared generators; and the memory check measures the declared tensors
+    (:meth:`memory_per_env`) unless the class gives a formula of its own.
     """
 
+    RUNTIME_STATE: tuple[str, ...] = ()
     out_key = "pose_estimate"
     covariance_key = "pose_covariance"
     uncertainty_key = "pose_uncertainty"
@@ -192,14 +210,40 @@ class Localiser(Transform, abc.ABC):
         )
         return tensordict_reset
 
-    def _initialised(self, batch: int) -> bool:
-        """Whether state exists for a batch of ``batch`` rows (else the first reset sets up all rows).
+    def _declared(self) -> dict[str, object]:
+        return {name: getattr(self, name, None) for name in self.RUNTIME_STATE}
 
-        The base remembers the batch it last initialised, so a localiser that does not override
-        this is re-initialised only in the rows that reset: answering False here would put every
-        env back at its true pose whenever any env resets, a silent ground-truth leak. Built-in
-        localisers answer from their own state, which a checkpoint restores."""
+    def _initialised(self, batch: int) -> bool:
+        """Whether state exists for a batch of ``batch`` rows (else the first reset sets up all rows):
+        every declared tensor has ``batch`` rows (true after a checkpoint restored them too).
+
+        A localiser that declares no tensors is judged by the batch it last initialised, so it is
+        still re-initialised only in the rows that reset: answering False would put every env back
+        at its true pose whenever any env resets, a silent ground-truth leak."""
+        tensors = [value for value in self._declared().values() if isinstance(value, torch.Tensor)]
+        if tensors:
+            return all(value.ndim > 0 and value.shape[0] == batch for value in tensors)
         return getattr(self, "_initialised_batch", None) == batch
+
+    def reseed(self, seed: int) -> None:
+        """Restart every declared random stream (``torch.Generator`` in ``RUNTIME_STATE``) from ``seed``."""
+        for value in self._declared().values():
+            if isinstance(value, torch.Generator):
+                value.manual_seed(int(seed))
+
+    @classmethod
+    def memory_per_env(cls, cfg) -> tuple[str, float, str]:
+        """(what, bytes per env, the keys that drive it) of the state declared for config ``cfg``,
+        for the start-up memory check: measured on a one-env chain here; a class whose state a
+        config parameter scales (particles, map slots) gives a formula instead, which allocates nothing."""
+        from failsafe_nav.pipeline import make_env
+
+        env = make_env(cfg, num_envs=1, device="cpu")
+        env.reset()
+        localiser = next(t for t in env.transform if isinstance(t, Localiser))
+        declared = localiser._declared().values()
+        size = float(sum(v.numel() * v.element_size() for v in declared if isinstance(v, torch.Tensor)))
+        return cls.__name__, size, "its declared RUNTIME_STATE"
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         self.update(next_tensordict)

@@ -40,9 +40,6 @@ class DeadReckoningLocaliser(Localiser):
         self.register_buffer("estimate", torch.zeros(0, 3), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 3, 3), persistent=False)
 
-    def _initialised(self, batch: int) -> bool:
-        return self.estimate.shape[0] == batch
-
     def initialise(self, rows, start_pose, tensordict):
         batch = tensordict.batch_size[0]
         if not self._initialised(batch):

@@ -34,7 +34,7 @@ import torch
 from tensordict import TensorDictBase
 
 from failsafe_nav.localisation import fastslam as fs
-from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.localisation.base import Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_angle
 
 CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association: a re-observation
@@ -289,13 +289,18 @@ class EKFSLAMLocaliser(Localiser):
         self.register_buffer("first_map", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("dropped", torch.zeros(0, dtype=torch.long), persistent=False)
 
+    @classmethod
+    def memory_per_env(cls, cfg):
+        """The joint covariance, (3 + 2 x slots)^2 floats, dominates."""
+        slots = landmark_slots(cfg)
+        state = 3 + 2 * slots
+        width = 8 if cfg.localiser.get("dtype", "float64") == "float64" else 4
+        return "EKF-SLAM", state * state * width, f"{slots} landmark slots"
+
     # -- state -----------------------------------------------------------------------------
     @property
     def num_slots(self) -> int:
         return (self.mean.shape[-1] - self.map_start) // 2 - 1
-
-    def _initialised(self, batch: int) -> bool:
-        return self.mean.shape[0] == batch
 
     def initialise(self, rows, start_pose, tensordict):
         batch = tensordict.batch_size[0]

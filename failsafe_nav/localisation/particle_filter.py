@@ -10,7 +10,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 
 from failsafe_nav.localisation import fastslam as fs
-from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.localisation.base import Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import control_jacobian_entries, unicycle_step
 
 CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
@@ -96,6 +96,14 @@ class ParticleFilterLocaliser(Localiser):
         self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
         self.register_buffer("slots_used", torch.zeros(0, dtype=torch.long), persistent=False)
 
+    @classmethod
+    def memory_per_env(cls, cfg):
+        """Per particle: landmark means and covariances (5 floats) and a seen flag per slot, pose, weight."""
+        slots = landmark_slots(cfg)
+        particle = (slots + 1) * (5 * 4 + 1) + 4 * 4
+        particles = cfg.localiser.num_particles
+        return "particle filter", particles * particle, f"localiser.num_particles={particles} x {slots} landmark slots"
+
     def reseed(self, seed: int) -> None:
         """Restart the filter's random stream (motion noise, resampling draws) from ``seed``."""
         self.seed = int(seed)
@@ -106,9 +114,6 @@ class ParticleFilterLocaliser(Localiser):
         return {"effective_sample_size": Unbounded((1,)), "effective_sample_fraction": Unbounded((1,))}
 
     # -- state -----------------------------------------------------------------------------
-    def _initialised(self, batch: int) -> bool:
-        return self.poses.shape[0] == batch
-
     def _allocate(self, batch: int, slots: int, device: torch.device) -> None:
         p = self.num_particles
         self.rng = torch.Generator(device=device).manual_seed(self.seed)

@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from failsafe_nav.config.checks import ConfigError
@@ -35,12 +34,6 @@ def available_bytes() -> float | None:
     return None
 
 
-def landmark_slots(cfg: DictConfig) -> int:
-    """Landmark slots per env: the localiser's ``max_landmarks`` if set, else the map generator's."""
-    configured = int(cfg.localiser.get("max_landmarks", 0) or 0)
-    return configured or int(instantiate(cfg.map).max_landmarks)
-
-
 def estimate(cfg: DictConfig) -> list[MemoryPart]:
     """The large allocations of a training run of ``cfg`` (bytes, an estimate)."""
     from failsafe_nav.agents.base import learning_agent_class
@@ -56,27 +49,12 @@ def env_parts(cfg: DictConfig) -> list[MemoryPart]:
         f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
         f"eval.episodes={cfg.eval.episodes}) = {envs} envs"
     )
-    localiser = cfg.localiser
-    if "num_particles" in localiser:
-        slots = landmark_slots(cfg)
-        # per particle: landmark means and covariances (5 floats) and a seen flag per slot, pose, weight
-        particle = (slots + 1) * (5 * 4 + 1) + 4 * 4
-        parts.append(
-            MemoryPart(
-                "particle filter",
-                WORKING_COPIES * envs * localiser.num_particles * particle,
-                f"localiser.num_particles={localiser.num_particles} x {env_keys} x {slots} landmark slots",
-            )
-        )
-    elif str(localiser.get("_target_", "")).endswith("EKFSLAMLocaliser"):
-        slots = landmark_slots(cfg)
-        state = 3 + 2 * slots
-        width = 8 if localiser.get("dtype", "float64") == "float64" else 4
-        parts.append(
-            MemoryPart(
-                "EKF-SLAM", WORKING_COPIES * envs * state * state * width, f"{env_keys} x {slots} landmark slots"
-            )
-        )
+    from failsafe_nav.config.validate import import_class
+
+    cls = import_class(cfg.localiser._target_, "localiser")
+    if getattr(cls, "RUNTIME_STATE", ()):
+        what, per_env, keys = cls.memory_per_env(cfg)
+        parts.append(MemoryPart(what, WORKING_COPIES * envs * per_env, f"{keys} x {env_keys}"))
     return parts
 
 
