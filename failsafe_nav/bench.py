@@ -228,7 +228,7 @@ def host_read_figures() -> dict:
 
 def training_rate(frames: int) -> dict[str, float]:
     """Frames/s of the default training config after the random warm-up, and its update cost."""
-    from failsafe_nav.training.snapshot import replay_state
+    from failsafe_nav.agents.replay import replay_state
     from failsafe_nav.training.trainer import Trainer
 
     cfg = load_config(

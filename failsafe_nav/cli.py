@@ -140,16 +140,19 @@ def written_outputs(output_dir: str | Path) -> list[str]:
     return found
 
 
-MAP_SELECTORS = ("map=", "+map=", "++map=", "experiment=", "+experiment=", "++experiment=")
+MAP_SELECTORS = ("map", "experiment")
 
 
 def map_path_hint(args: list[str]) -> str | None:
     """A hint for ``map.path=...`` given without ``map=file`` (Hydra would only say the key is not
     in the default map's schema)."""
-    overrides = [a for a in args if not a.startswith("-")]
-    if any(a.startswith(("map.path=", "+map.path=")) for a in overrides) and not any(
-        a.startswith(MAP_SELECTORS) for a in overrides
-    ):
+    from failsafe_nav.config.overrides import override_key
+
+    try:
+        keys = {override_key(a) for a in args if not a.startswith("-") and "=" in a}
+    except ConfigError:
+        return None  # Hydra reports the malformed override itself
+    if "map.path" in keys and not keys & set(MAP_SELECTORS):
         return "config error: map.path needs map=file (the default map is generated, it reads no file): add map=file"
     return None
 
@@ -176,25 +179,3 @@ def hydra_main(config_name: str):
         return main
 
     return decorate
-
-
-def help_groups() -> str:
-    """Every config group with its options, one per line (for ``--help``): the groups on Hydra's
-    search path, the user's included, without Hydra's own groups and the schema entries."""
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.object_type import ObjectType
-
-    loader = GlobalHydra.instance().config_loader()
-
-    def groups(parent: str = ""):
-        for name in sorted(loader.list_groups(parent)):
-            group = f"{parent}/{name}" if parent else name
-            if group in ("hydra", "schema"):
-                continue
-            if loader.get_group_options(group, ObjectType.CONFIG):
-                yield group
-            yield from groups(group)
-
-    listed = list(groups())
-    width = max((len(g) for g in listed), default=0)
-    return "\n".join(f"  {g.ljust(width)}  {', '.join(sorted(loader.get_group_options(g)))}" for g in listed)

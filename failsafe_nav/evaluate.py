@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from failsafe_nav.cli import hydra_main, written_outputs
 from failsafe_nav.config import validate
+from failsafe_nav.config.overrides import override_key, override_root
 from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.training.checkpoint import CheckpointError
@@ -28,10 +29,6 @@ COMPARED = ("localiser", "map", "reward")
 NOT_INHERITED = ("hydra", "resume", "checkpoint")  # training overrides an evaluation does not take over
 
 
-def override_key(override: str) -> str:
-    return override.split("=", 1)[0].lstrip("+~")
-
-
 def training_overrides(checkpoint: str) -> list[str] | None:
     """The overrides the checkpoint's training run was started with, None outside a Hydra run dir."""
     path = Path(checkpoint)
@@ -39,7 +36,7 @@ def training_overrides(checkpoint: str) -> list[str] | None:
     saved = run_dir / ".hydra" / "overrides.yaml"
     if not saved.is_file():
         return None
-    return [o for o in yaml.safe_load(saved.read_text()) or [] if override_key(o).split(".")[0] not in NOT_INHERITED]
+    return [o for o in yaml.safe_load(saved.read_text()) or [] if override_root(o) not in NOT_INHERITED]
 
 
 def evaluation_config(cfg: DictConfig) -> tuple[DictConfig, list[str]]:
@@ -94,7 +91,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
             "(or agent=coastal_planner / agent=shortest_planner, the oracle planners, without one)"
         )
     cfg, inherited = (cfg, []) if oracle else evaluation_config(cfg)
-    agent_given = any(override_key(o).split(".")[0] == "agent" for o in HydraConfig.get().overrides.task)
+    agent_given = any(override_root(o) == "agent" for o in HydraConfig.get().overrides.task)
     device = resolve_device(cfg.device)
     if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
         torch.set_num_threads(cfg.train.num_threads)

@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from failsafe_nav import ConfigError, load_config
+from failsafe_nav.agents.replay import pack_transitions, replay_state, unpack_transitions
 from failsafe_nav.training.checkpoint import FORMAT_KEY, FORMAT_VERSION, CheckpointError, load_checkpoint
 from failsafe_nav.training.memory import check_memory
 from failsafe_nav.training.resume import existing_run
-from failsafe_nav.training.snapshot import pack_transitions, replay_state, unpack_transitions
 from failsafe_nav.training.trainer import Trainer
 from tests.helpers import quiet_overrides
 

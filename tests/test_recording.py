@@ -6,6 +6,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from failsafe_nav import load_config, make_env
 from failsafe_nav.agents.scripted import GoalSeekingPolicy
 from failsafe_nav.evaluation import OUTCOMES, evaluate_policy
+from failsafe_nav.evaluation.episodes import outcome_names
 from failsafe_nav.evaluation.trace import EpisodeTrace, load_trace_episode
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.recording import RerunRecorder
@@ -46,7 +47,7 @@ def test_recording_holds_the_episode_the_env_produced(tmp_path):
     policy = GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt)
     trace = EpisodeTrace(3)
     _, records = evaluate_policy(env, policy, 11, cfg.env.max_steps, trace)
-    paths = RerunRecorder(episodes=2).write(trace, records["outcome"], tmp_path)
+    paths = RerunRecorder(episodes=2).write(trace, outcome_names(records["outcome"]), tmp_path)
     assert [p.name for p in paths] == ["episode_000.rrd", "episode_001.rrd"]
 
     for row, path in enumerate(paths):
@@ -95,7 +96,7 @@ def test_recording_draws_the_95_percent_ellipse_and_the_nees_series(tmp_path):
     _, records = evaluate_policy(
         env, GoalSeekingPolicy(cfg.env.angular_velocities, cfg.env.dt), 5, cfg.env.max_steps, trace
     )
-    (path,) = RerunRecorder(episodes=1).write(trace, records["outcome"], tmp_path)
+    (path,) = RerunRecorder(episodes=1).write(trace, outcome_names(records["outcome"]), tmp_path)
     episode = trace.episode(0)
     steps, ellipses = read_column(path, "/world/robot/estimate_95", "LineStrips2D:strips")
     np.testing.assert_array_equal(steps, np.arange(len(episode["pose"])))

@@ -10,7 +10,7 @@ each one to :meth:`Agent.learn`, validates and saves :attr:`Agent.actor`, and ch
 from __future__ import annotations
 
 import abc
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 from omegaconf import DictConfig
@@ -20,9 +20,6 @@ from torchrl.data import Categorical
 from torchrl.envs import Transform
 
 from failsafe_nav.config.checks import ConfigError
-
-if TYPE_CHECKING:
-    from failsafe_nav.training.memory import MemoryPart
 
 # what ``agent._target_`` means when a config has none: checkpoints written before agents were
 # selectable by class, and DQN options written without one
@@ -82,8 +79,9 @@ class Agent(abc.ABC):
         """Restore :meth:`state_dict`."""
 
     @classmethod
-    def memory_parts(cls, cfg: DictConfig) -> list[MemoryPart]:
-        """The agent's large allocations for the start-up memory check (a replay buffer)."""
+    def memory_parts(cls, cfg: DictConfig) -> list[tuple[str, float, str]]:
+        """The agent's large allocations for the start-up memory check (a replay buffer), each as
+        (what, bytes, the config keys that drive it)."""
         return []
 
     @classmethod  # noqa: B027  (optional hook)

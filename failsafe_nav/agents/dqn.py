@@ -17,6 +17,7 @@ from torchrl.objectives.utils import TargetNetUpdater
 
 from failsafe_nav.agents.base import Agent
 from failsafe_nav.agents.qnet import QNetwork
+from failsafe_nav.config.checks import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -129,7 +130,7 @@ class DQNAgent(Agent):
         return {"epsilon": float(self.exploration.eps)}
 
     def state_dict(self, finished: bool = False) -> dict:
-        from failsafe_nav.training.snapshot import replay_state
+        from failsafe_nav.agents.replay import replay_state
 
         return {
             "loss": self.loss.state_dict(),
@@ -143,7 +144,7 @@ class DQNAgent(Agent):
         return self.config.checkpoint_replay_buffer and (not finished or self.config.keep_replay_buffer)
 
     def load_state_dict(self, state: dict) -> None:
-        from failsafe_nav.training.snapshot import load_replay_state
+        from failsafe_nav.agents.replay import load_replay_state
 
         self.loss.load_state_dict(state["loss"])
         self.optimiser.load_state_dict(state["optimiser"])
@@ -158,18 +159,15 @@ class DQNAgent(Agent):
 
     @classmethod
     def memory_parts(cls, cfg: DictConfig):
-        from failsafe_nav.training.memory import MemoryPart
         from failsafe_nav.transforms.binning import observation_size
 
         obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
         # observation and next observation (float32), action and steps_to_next_obs (int64), reward, flags
         frame = 2 * 4 * obs + 8 + 8 + 4 + 2
         size = cfg.agent.buffer_size
-        return [MemoryPart("replay buffer", size * frame, f"agent.buffer_size={size}")]
+        return [("replay buffer", size * frame, f"agent.buffer_size={size}")]
 
     @classmethod
     def check_config(cls, cfg: DictConfig) -> None:
-        from failsafe_nav.config.checks import ConfigError
-
         if cfg.agent.eps_end > cfg.agent.eps_init:
             raise ConfigError(f"agent.eps_end={cfg.agent.eps_end} is greater than agent.eps_init={cfg.agent.eps_init}")

@@ -26,8 +26,10 @@ RENAMED_KEYS = {
 
 def check_renamed_keys(overrides) -> None:
     """Raise :class:`ConfigError` naming the new key for an override that uses a renamed one."""
+    from failsafe_nav.config.overrides import override_key
+
     for override in overrides:
-        key = override.lstrip("+~").split("=", 1)[0]
+        key = override_key(override)
         if key in RENAMED_KEYS:
             raise ConfigError(f"{key} was renamed {RENAMED_KEYS[key]}: use {RENAMED_KEYS[key]}=...")
 

@@ -45,10 +45,10 @@ def _typed_by_class(node: DictConfig, group: str, key: str) -> DictConfig:
     schema = schema_for_class(cls, group)
     if schema is None:
         if group == "reward":
-            from failsafe_nav.transforms import FailsafeReward
+            from failsafe_nav.config.schema import RewardConfig
 
             raise ConfigError(
-                f"{key}._target_={node._target_!r} is not a subclass of {FailsafeReward.__module__}.FailsafeReward: "
+                f"{key}._target_={node._target_!r} is not a subclass of {RewardConfig._target_}: "
                 "the endpoint rules and the evaluation read its fields (goal_tolerance, min_landmarks)"
             )
         return node
@@ -179,8 +179,6 @@ def check_map_capacity(cfg: DictConfig) -> None:
 
 def check_agent(cfg: DictConfig) -> None:
     """The agent option names an importable class; a learning agent's own cross-group rules hold."""
-    from failsafe_nav.agents.base import Agent
-
     agent = cfg.get("agent")
     if not isinstance(agent, DictConfig) or "_target_" not in agent:
         name = agent.get("name", "?") if isinstance(agent, DictConfig) else agent
@@ -188,9 +186,9 @@ def check_agent(cfg: DictConfig) -> None:
             f"agent._target_ is missing (agent={name}): name the agent's class (a subclass of "
             "failsafe_nav.agents.Agent), or list /schema/agent/dqn@_here_ first in the option's defaults"
         )
-    cls = import_class(agent._target_, "agent")
-    if isinstance(cls, type) and issubclass(cls, Agent):
-        cls.check_config(cfg)
+    check = getattr(import_class(agent._target_, "agent"), "check_config", None)
+    if check is not None:  # a learning agent's own rules (Agent.check_config)
+        check(cfg)
 
 
 def validate(cfg: DictConfig) -> DictConfig:

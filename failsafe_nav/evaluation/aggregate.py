@@ -10,6 +10,7 @@ from pathlib import Path
 
 import yaml
 
+from failsafe_nav.config.overrides import override_key, override_value, without_keys
 from failsafe_nav.evaluation.episodes import OUTCOME_RATES
 from failsafe_nav.evaluation.held_out import METRICS, UNDER
 
@@ -47,11 +48,11 @@ class Run:
 
     @property
     def seed(self) -> str:
-        return next((o.split("=", 1)[1] for o in self.overrides if o.split("=", 1)[0] == "seed"), "0")
+        return next((override_value(o) for o in self.overrides if override_key(o) == "seed"), "0")
 
     @property
     def arm_overrides(self) -> tuple[str, ...]:
-        return tuple(sorted(o for o in self.overrides if o.split("=", 1)[0].lstrip("+~") not in IGNORED_OVERRIDES))
+        return tuple(sorted(without_keys(self.overrides, IGNORED_OVERRIDES)))
 
 
 @dataclass

@@ -9,8 +9,8 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-from failsafe_nav.evaluation.map_quality import map_quality, summarise_map_quality
 from failsafe_nav.localisation.base import Localiser, position_std, raise_if_nonfinite
+from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
@@ -18,6 +18,13 @@ from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
 # no_path: an oracle planner found no free route from start to goal (the episode still runs, as the
 # planner drives on, but is counted apart)
 OUTCOMES = ("success", "collision", "lost", "false_goal", "timeout", "no_path")
+
+
+def outcome_names(outcomes) -> list[str]:
+    """The OUTCOMES name of each index in ``outcomes`` (an episode record's ``outcome``)."""
+    return [OUTCOMES[int(i)] for i in outcomes]
+
+
 OUTCOME_RATES = tuple(f"{outcome}_rate" for outcome in OUTCOMES)  # the summary keys of their shares
 CHI2_2DOF_95 = 5.991  # 95% point of chi-square with 2 dof: an honest filter's NEES stays below it 95% of the time
 SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined

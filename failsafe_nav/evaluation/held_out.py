@@ -10,7 +10,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from failsafe_nav.evaluation.episodes import OUTCOMES, evaluate_policy
+from failsafe_nav.evaluation.episodes import OUTCOMES, evaluate_policy, outcome_names
 from failsafe_nav.evaluation.trace import EpisodeTrace
 from failsafe_nav.pipeline import make_env
 
@@ -79,7 +79,7 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
     if trace is not None:
         trace.save(output_dir / TRAJECTORIES)
         if recorder is not None:
-            recorder.write(trace, records["outcome"], output_dir / RECORDINGS)
+            recorder.write(trace, outcome_names(records["outcome"]), output_dir / RECORDINGS)
     env.close()
     return summary
 

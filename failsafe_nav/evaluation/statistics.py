@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from failsafe_nav.config.overrides import override_key, override_value, without_keys
 from failsafe_nav.evaluation.aggregate import Run
 
 # the override that names an arm, first found wins: an oracle planner's agent=, else the reward's arm= or reward=
@@ -33,12 +34,11 @@ def split_arm(run: Run) -> tuple[str, str, str]:
     overrides = list(run.arm_overrides)
     for key in COMPARED_KEYS:
         for override in overrides:
-            name, _, value = override.partition("=")
-            if name.lstrip("+~") == key:
+            if override_key(override) == key:
                 rest = [o for o in overrides if o != override]
                 if key == "agent":
-                    rest = [o for o in rest if o.partition("=")[0].lstrip("+~") not in CONTEXT_FREE_UNDER_AGENT]
-                return key, value, ",".join(rest) or "all runs"
+                    rest = without_keys(rest, CONTEXT_FREE_UNDER_AGENT)
+                return key, override_value(override), ",".join(rest) or "all runs"
     return "", ",".join(overrides) or "default", "all runs"
 
 

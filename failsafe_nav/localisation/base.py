@@ -232,18 +232,11 @@ class Localiser(Transform, abc.ABC):
                 value.manual_seed(int(seed))
 
     @classmethod
-    def memory_per_env(cls, cfg) -> tuple[str, float, str]:
-        """(what, bytes per env, the keys that drive it) of the state declared for config ``cfg``,
-        for the start-up memory check: measured on a one-env chain here; a class whose state a
-        config parameter scales (particles, map slots) gives a formula instead, which allocates nothing."""
-        from failsafe_nav.pipeline import make_env
-
-        env = make_env(cfg, num_envs=1, device="cpu")
-        env.reset()
-        localiser = next(t for t in env.transform if isinstance(t, Localiser))
-        declared = localiser._declared().values()
-        size = float(sum(v.numel() * v.element_size() for v in declared if isinstance(v, torch.Tensor)))
-        return cls.__name__, size, "its declared RUNTIME_STATE"
+    def memory_per_env(cls, cfg) -> tuple[str, float, str] | None:
+        """(what, bytes per env, the keys that drive it) of the state for config ``cfg``, for the
+        start-up memory check, where a config parameter scales it (particles, map slots); None lets
+        the check measure the declared state on a one-env chain."""
+        return None
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         self.update(next_tensordict)

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
 
-from failsafe_nav.evaluation import OUTCOMES
-from failsafe_nav.evaluation.trace import EpisodeTrace
 from failsafe_nav.recording.blueprint import default_blueprint
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES
+
+if TYPE_CHECKING:  # recording reads evaluation's traces; it never imports evaluation at run time
+    from failsafe_nav.evaluation.trace import EpisodeTrace
 
 TRUE_COLOUR = (40, 110, 230)
 ESTIMATE_COLOUR = (220, 40, 40)
@@ -51,7 +54,7 @@ def map_quality_series(episode: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     seen three times, mapped, duplicates and mean landmark error (m, NaN while the map is empty)."""
     import torch
 
-    from failsafe_nav.evaluation.map_quality import map_quality
+    from failsafe_nav.localisation.map_quality import map_quality
 
     steps = len(episode["pose"])
     quality = map_quality(
@@ -131,14 +134,14 @@ class RerunRecorder:
         self.landmark_radius = float(landmark_radius)
         self.application_id = application_id
 
-    def write(self, trace: EpisodeTrace, outcomes, folder: str | Path) -> list[Path]:
-        """One file per traced episode up to ``episodes``; ``outcomes`` are OUTCOMES indices."""
+    def write(self, trace: EpisodeTrace, outcomes: Sequence[str], folder: str | Path) -> list[Path]:
+        """One file per traced episode up to ``episodes``; ``outcomes`` name each episode's outcome."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         paths = []
         for index in range(min(self.episodes, trace.episodes)):
             path = folder / f"episode_{index:03d}.rrd"
-            self.write_episode(trace.episode(index), OUTCOMES[int(outcomes[index])], path, index)
+            self.write_episode(trace.episode(index), outcomes[index], path, index)
             paths.append(path)
         return paths
 

@@ -38,7 +38,8 @@ def estimate(cfg: DictConfig) -> list[MemoryPart]:
     """The large allocations of a training run of ``cfg`` (bytes, an estimate)."""
     from failsafe_nav.agents.base import learning_agent_class
 
-    return [*learning_agent_class(cfg.agent).memory_parts(cfg), *env_parts(cfg)]
+    agent = [MemoryPart(*part) for part in learning_agent_class(cfg.agent).memory_parts(cfg)]
+    return [*agent, *env_parts(cfg)]
 
 
 def env_parts(cfg: DictConfig) -> list[MemoryPart]:
@@ -53,9 +54,25 @@ def env_parts(cfg: DictConfig) -> list[MemoryPart]:
 
     cls = import_class(cfg.localiser._target_, "localiser")
     if getattr(cls, "RUNTIME_STATE", ()):
-        what, per_env, keys = cls.memory_per_env(cfg)
+        what, per_env, keys = cls.memory_per_env(cfg) or measured_state(cfg, cls)
         parts.append(MemoryPart(what, WORKING_COPIES * envs * per_env, f"{keys} x {env_keys}"))
     return parts
+
+
+def measured_state(cfg: DictConfig, cls: type) -> tuple[str, float, str]:
+    """The bytes per env of a localiser's declared state (``RUNTIME_STATE``), measured on a
+    one-env chain of ``cfg`` after a reset."""
+    import torch
+
+    from failsafe_nav.localisation import Localiser
+    from failsafe_nav.pipeline import make_env
+
+    env = make_env(cfg, num_envs=1, device="cpu")
+    env.reset()
+    localiser = next(t for t in env.transform if isinstance(t, Localiser))
+    declared = [getattr(localiser, name, None) for name in localiser.RUNTIME_STATE]
+    size = float(sum(v.numel() * v.element_size() for v in declared if isinstance(v, torch.Tensor)))
+    return cls.__name__, size, "its declared RUNTIME_STATE"
 
 
 def check_memory(cfg: DictConfig, available: float | None = None) -> None:

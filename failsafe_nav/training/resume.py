@@ -7,6 +7,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from failsafe_nav.config.overrides import override_key, without_keys
 from failsafe_nav.training.checkpoint import (
     LATEST,
     CheckpointError,
@@ -53,8 +54,8 @@ def config_differences(saved: dict, current: dict) -> list[str]:
 def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
     """The config and state of the run dir ``cfg.resume`` with the allowed ``overrides`` applied;
     any other override is an error."""
-    given = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "resume"]
-    refused = [o for o in given if o.split("=", 1)[0] not in RESUMABLE_OVERRIDES]
+    given = without_keys(overrides, ["resume"])
+    refused = without_keys(given, RESUMABLE_OVERRIDES)
     if refused:
         raise CheckpointError(
             f"resume={cfg.resume} continues that run's own config; only {', '.join(RESUMABLE_OVERRIDES)} "
@@ -63,7 +64,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, di
     state = load_resumable(cfg.resume, f"resume={cfg.resume}")
     saved = OmegaConf.create(state["config"])
     for key in RESUMABLE_OVERRIDES:
-        if any(o.split("=", 1)[0] == key for o in given):
+        if any(override_key(o) == key for o in given):
             OmegaConf.update(saved, key, OmegaConf.select(cfg, key))
     return saved, state
 

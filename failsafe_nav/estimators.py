@@ -1,6 +1,6 @@
 """One trained policy under several localisers on the same seeded episodes: the estimator table.
 
-``python -m failsafe_nav.evaluation.estimators RUN_DIR [--episodes 200] [--seed 54321] [--arms a b ...]
+``python -m failsafe_nav.estimators RUN_DIR [--episodes 200] [--seed 54321] [--arms a b ...]
 [--out DIR]`` evaluates the run's best weights under each arm of :data:`ARMS` (localiser overrides,
 on top of the run's own config) on the same ``--episodes`` episodes of ``--seed`` and writes
 ``estimators.json`` and ``estimators.md`` (success, false goal, collision, position and heading
@@ -18,6 +18,7 @@ import torch
 import yaml
 
 from failsafe_nav.config import load_config
+from failsafe_nav.config.overrides import override_root
 from failsafe_nav.evaluation.episodes import evaluate_policy
 from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.pipeline import make_env
@@ -105,7 +106,7 @@ def run_overrides(run_dir: Path) -> list[str]:
     return [
         o
         for o in yaml.safe_load(saved.read_text()) or []
-        if o.split("=", 1)[0].lstrip("+~").split(".")[0] not in ("hydra", "resume", "checkpoint", "recorder", "train")
+        if override_root(o) not in ("hydra", "resume", "checkpoint", "recorder", "train")
     ]
 
 

@@ -1,0 +1,66 @@
+"""The package's layering: no import cycles between its subpackages and modules, counting the
+imports inside functions (only ``if TYPE_CHECKING:`` blocks are left out)."""
+
+import ast
+from pathlib import Path
+
+import failsafe_nav
+
+PACKAGE = Path(failsafe_nav.__file__).parent
+
+
+def unit(module: str) -> str:
+    """A subpackage (``failsafe_nav.localisation``) or a top-level module (``failsafe_nav.cli``)."""
+    return ".".join(module.split(".")[:2])
+
+
+def imports(path: Path):
+    tree = ast.parse(path.read_text())
+    skipped = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skipped.update(id(child) for child in ast.walk(node))
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("failsafe_nav"):
+            yield node.module
+        elif isinstance(node, ast.Import):
+            yield from (alias.name for alias in node.names if alias.name.startswith("failsafe_nav"))
+
+
+def dependency_graph() -> dict[str, set[str]]:
+    graph: dict[str, set[str]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        module = ".".join(("failsafe_nav", *path.relative_to(PACKAGE).with_suffix("").parts))
+        source = unit(module)
+        for target in imports(path):
+            if unit(target) not in (source, "failsafe_nav"):
+                graph.setdefault(source, set()).add(unit(target))
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    found, state = [], {}
+
+    def visit(node, stack):
+        state[node] = "open"
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == "open":
+                found.append([*stack[stack.index(nxt) :], nxt])
+            elif nxt not in state:
+                visit(nxt, [*stack, nxt])
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    return found
+
+
+def test_no_import_cycles_between_subpackages_or_modules():
+    assert cycles(dependency_graph()) == []
+
+
+def test_the_cycle_finder_finds_one():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
