@@ -329,11 +329,14 @@ class PPOConfig:
     gamma: float = checked(0.99, probability())
     gae_lambda: float = checked(0.95, probability())
     clip_epsilon: float = checked(0.2, positive())
-    epochs: int = checked(4, at_least(1))  # passes over each batch
-    minibatch_size: int = checked(1024, at_least(1))  # frames per gradient step (<= train.frames_per_batch)
-    entropy_coeff: float = checked(0.01, non_negative())
+    # epochs, minibatch_size and entropy_coeff chosen on the validation episodes of the ground-truth
+    # task (seed 0, 1M frames: 80% against 72-78% for 4 epochs of 1024, lr 1e-3, an l2 critic,
+    # entropy 0 at lr 1e-4, and 128 envs; docs/agents.md)
+    epochs: int = checked(10, at_least(1))  # passes over each batch
+    minibatch_size: int = checked(512, at_least(1))  # frames per gradient step (<= train.frames_per_batch)
+    entropy_coeff: float = checked(0.003, non_negative())
     critic_coeff: float = checked(0.5, non_negative())
-    critic_loss: str = checked("l2", one_of("l2", "l1", "smooth_l1"))
+    critic_loss: str = checked("smooth_l1", one_of("l2", "l1", "smooth_l1"))
     normalize_advantage: bool = True  # per minibatch
     lr: float = checked(3e-4, positive())
     grad_clip: float = checked(0.5, positive())
