@@ -1,5 +1,6 @@
 import itertools
 import json
+import re
 
 import pytest
 from hydra.errors import ConfigCompositionException
@@ -186,10 +187,24 @@ def test_bad_values_name_the_key(override, key):
         load_config(override.split())
 
 
-@pytest.mark.parametrize("override", ["env.dtt=0.1", "map=nowhere", "reward.r_lots=1"])
+@pytest.mark.parametrize("override", ["env.dtt=0.1", "map=nowhere"])
 def test_unknown_keys_and_options_fail(override):
     with pytest.raises(ConfigCompositionException):
         load_config([override])
+
+
+@pytest.mark.parametrize(
+    "override, key, cls",
+    [
+        ("reward.r_lots=1", "reward.r_lots", "FailsafeReward"),
+        ("localiser=particle_filter localiser.num_particle=3", "localiser.num_particle", "ParticleFilterLocaliser"),
+        ("map=scatter +map.sizee=3", "map.sizee", "ScatterMap"),
+    ],
+)
+def test_a_misspelt_key_of_a_built_option_names_the_class_it_is_not_an_argument_of(override, key, cls):
+    with pytest.raises(ConfigError, match=rf"^{re.escape(key)} is not an argument of \S+{cls} \(it takes .*\)") as err:
+        load_config(override.split())
+    assert "\n" not in str(err.value)
 
 
 @pytest.mark.parametrize("localiser", ["ground_truth", pytest.param("particle_filter", marks=pytest.mark.slow)])

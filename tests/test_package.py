@@ -51,6 +51,14 @@ USER_PACKAGE = {
         marker: ""
     """,
     "my_conf/reward/broken.yaml": "_target_: deepstop_nav.BrokenReward\n",
+    # inherits a project option and adds its own class's argument
+    "my_conf/reward/deepstop_failsafe.yaml": """
+        defaults:
+          - failsafe
+          - _self_
+        _target_: deepstop_nav.DeepStopReward
+        stop_tolerance: 0.35
+    """,
     "my_conf/localiser/labelled.yaml": """
         _target_: deepstop_nav.LabelledFilter
         num_particles: 7
@@ -102,6 +110,18 @@ def test_a_users_classes_with_arguments_of_their_own_compose_and_keep_the_range_
     assert cfg.reward.stop_tolerance == 0.3
     cfg = load_config(["reward=deepstop"], config_dirs=["pkg://deepstop_nav.conf"])
     assert (cfg.reward.stop_tolerance, cfg.reward.goal_tolerance) == (0.2, 0.5)
+
+
+def test_an_option_inheriting_a_project_option_adds_its_own_class_arguments(user_package):
+    conf = user_package / "my_conf"
+    cfg = load_config(["reward=deepstop_failsafe"], config_dirs=[conf])
+    assert (cfg.reward.stop_tolerance, cfg.reward.r_lost, cfg.reward.goal_tolerance) == (0.35, -300.0, 0.5)
+    reward = next(t for t in make_env(cfg, num_envs=1).transform if type(t).__name__ == "DeepStopReward")
+    assert reward.stop_tolerance == 0.35
+    with pytest.raises(ConfigError, match=r"^reward.stop_tolerence is not an argument of deepstop_nav.DeepStopReward"):
+        load_config(["reward=deepstop_failsafe", "+reward.stop_tolerence=0.1"], config_dirs=[conf])
+    with pytest.raises(ConfigError, match=r"reward.goal_tolerance=0.0 is not allowed"):  # the project's checks stay
+        load_config(["reward=deepstop_failsafe", "reward.goal_tolerance=0"], config_dirs=[conf])
 
 
 def test_a_user_reward_must_derive_from_the_projects_and_a_missing_class_is_named(user_package, tmp_path):

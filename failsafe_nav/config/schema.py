@@ -456,11 +456,27 @@ SCHEMAS = {
 }
 
 
+# groups built by instantiate whose schema nodes accept keys beyond their fields, so that an option
+# inheriting a project option (``defaults: [failsafe]``) can add its own class's arguments; every key
+# is then checked against the class's arguments at start-up (validate.check_unknown_keys)
+OPEN_GROUPS = ("map", "localiser", "reward")
+
+
+def _stored(group: str, node: type):
+    if group not in OPEN_GROUPS:
+        return node
+    from omegaconf import OmegaConf
+
+    structured = OmegaConf.structured(node)
+    OmegaConf.set_struct(structured, False)
+    return structured
+
+
 def register_schema(group: str, name: str, node: type) -> None:
     """Register ``node`` as ``schema/<group>/<name>``: how a plugin adds a new option's schema (its YAML
     option then lists ``/schema/<group>/<name>@_here_`` first in its defaults)."""
     SCHEMAS.setdefault(group, {})[name] = node
-    ConfigStore.instance().store(group=f"schema/{group}", name=name, node=node)
+    ConfigStore.instance().store(group=f"schema/{group}", name=name, node=_stored(group, node))
 
 
 def register_all() -> None:
@@ -468,7 +484,7 @@ def register_all() -> None:
     cs.store(name="config_schema", node=Config)
     for group, options in SCHEMAS.items():
         for name, node in options.items():
-            cs.store(group=f"schema/{group}", name=name, node=node)
+            cs.store(group=f"schema/{group}", name=name, node=_stored(group, node))
 
 
 register_all()

@@ -77,6 +77,53 @@ def _extensible_nodes(cfg: DictConfig):
                         yield group, f"eval.{field_name}.{name}", options, name
 
 
+HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
+# groups whose options are built by instantiate (their keys are the class's arguments); an agent is
+# built from its whole node instead, so its keys are its schema's
+INSTANTIATED_GROUPS = ("map", "localiser", "reward")
+
+
+def constructor_arguments(cls: type) -> set[str] | None:
+    """The keyword arguments ``cls(...)`` accepts, following ``**kwargs`` up the MRO; None when an
+    ``__init__`` takes ``**kwargs`` that no base's ``__init__`` names (anything goes)."""
+    import inspect
+
+    names: set[str] = set()
+    for base in cls.__mro__:
+        init = base.__dict__.get("__init__")
+        if init is None:
+            continue
+        if base is object:
+            return names if not names else None  # **kwargs that reach object: swallowed by the class
+        parameters = inspect.signature(init).parameters.values()
+        names.update(p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+        names.discard("self")
+        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
+            return names
+    return None
+
+
+def check_unknown_keys(cfg: DictConfig) -> None:
+    """Every key of a map, localiser or reward option is an argument of its class: a misspelt key
+    fails here in one line, also in options that inherit a project option (``defaults: [failsafe]``)
+    and add their class's own arguments, whose schema nodes therefore accept new keys."""
+    for group, key, parent, name in _extensible_nodes(cfg):
+        node = parent[name]
+        if group not in INSTANTIATED_GROUPS or "_target_" not in node:
+            continue
+        cls = import_class(node._target_, key)
+        accepted = constructor_arguments(cls) if isinstance(cls, type) else None
+        if accepted is None:
+            continue
+        unknown = [k for k in node if k not in accepted and k not in HYDRA_KEYS]
+        if unknown:
+            raise ConfigError(
+                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes {', '.join(sorted(accepted))}): "
+                "check the spelling, or add the argument to the class"
+            )
+        OmegaConf.set_struct(node, True)
+
+
 def apply_class_schemas(cfg: DictConfig) -> None:
     """Type every map, localiser and reward option that came without a schema (see
     :func:`_typed_by_class`), in place."""
@@ -195,6 +242,7 @@ def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
     apply_class_schemas(cfg)
+    check_unknown_keys(cfg)
     _check_node(cfg, "")
     if cfg.train.frames_per_batch % cfg.env.num_envs:
         raise ConfigError(
