@@ -219,3 +219,93 @@ def test_a_users_own_agent_from_its_own_package_trains_evaluates_and_resumes(tmp
     policy = load_policy(run_dir, env=make_env(cfg, num_envs=2))
     assert type(policy).__name__ == "TensorDictSequential"
     assert OmegaConf.select(cfg, "agent.lr") == 0.05
+
+
+def drqn_overrides(tmp_path, *extra):
+    """A tiny DRQN run: 6 batches of 8 envs x 32 steps, two 16-step sequences per env and batch."""
+    return [
+        "agent=drqn",
+        "train.total_frames=1536",
+        "train.frames_per_batch=256",
+        "env.num_envs=8",
+        "agent.hidden_size=16",
+        "agent.batch_size=4",
+        "agent.buffer_size=2048",
+        "agent.init_random_frames=512",
+        "agent.updates_per_batch=2",
+        "train.validation_episodes=8",
+        "train.validation_every_frames=768",
+        "train.checkpoint_every_frames=768",
+        "train.progress_bar=false",
+        "eval.episodes=8",
+        "eval.trace_episodes=1",
+        "recorder=none",
+        f"hydra.run.dir={tmp_path}",
+        *extra,
+    ]
+
+
+@pytest.fixture(scope="module")
+def drqn_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("drqn")
+    trainer = Trainer(load_config(drqn_overrides(run_dir)), run_dir)
+    return run_dir, trainer, trainer.train()
+
+
+def test_drqn_stores_sequences_whose_hidden_state_is_carried_and_reset_per_episode(drqn_run):
+    run_dir, trainer, summary = drqn_run
+    assert [type(t).__name__ for t in trainer.env.transform][-2:] == ["InitTracker", "TensorDictPrimer"]
+    assert summary["train_frames"] == 1536 and len(trainer.agent.buffer) == 1536 // 16
+    stored = trainer.agent.buffer.storage[: len(trainer.agent.buffer)]
+    assert stored.shape == (96, 16)
+    h, next_h, start = stored["recurrent_state_h"], stored["next", "recurrent_state_h"], stored["is_init"].squeeze(-1)
+    assert bool((h[start] == 0).all())  # a new episode starts from the zero state
+    carried = ~start[:, 1:]
+    assert torch.equal(h[:, 1:][carried], next_h[:, :-1][carried])  # and carries it otherwise
+    assert float(h[~start].abs().sum()) > 0
+    assert load_checkpoint(run_dir)["agent_class"] == "failsafe_nav.agents.DRQNAgent"
+
+
+def test_a_drqn_checkpoint_evaluates_with_its_recurrent_state_in_the_chain(drqn_run):
+    run_dir, trainer, _ = drqn_run
+    env = make_env(trainer.cfg, num_envs=3, seed=4)
+    policy = load_policy(run_dir, env=env)
+    td = env.rollout(6, policy, break_when_any_done=False)
+    assert td["next", "recurrent_state_h"].shape == (3, 6, 1, 16)
+    assert not torch.equal(td["next", "recurrent_state_h"][:, 0], td["next", "recurrent_state_h"][:, 5])
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["episodes"] == 8
+
+
+def test_drqn_resumes_bit_exact_after_sigterm(tmp_path, drqn_run):
+    _, straight, straight_summary = drqn_run
+    cfg = load_config(drqn_overrides(tmp_path))
+    first = Trainer(cfg, tmp_path)
+    learn = first.agent.learn
+
+    def learn_then_stop(data, frames):
+        out = learn(data, frames)
+        if frames == 1024 and not first.stop_requested:  # between checkpoints, after learning started
+            first.request_stop(signal.SIGTERM)
+        return out
+
+    first.agent.learn = learn_then_stop
+    with pytest.raises(TrainingInterrupted, match="SIGTERM at 1024 frames"):
+        first.train()
+    resumed = Trainer(cfg, tmp_path, resume=load_checkpoint(tmp_path))
+    summary = resumed.train()
+    for name, weight in straight.agent.loss.state_dict().items():
+        assert torch.equal(resumed.agent.loss.state_dict()[name], weight), name
+    size = len(straight.agent.buffer)
+    assert torch.equal(
+        resumed.agent.buffer.storage[:size]["observation"], straight.agent.buffer.storage[:size]["observation"]
+    )
+    for key in ("success_rate", "mean_return", "selected_frames", "train_episodes"):
+        assert summary[key] == straight_summary[key], key
+
+
+def test_drqn_sequences_must_fit_the_episodes_and_the_batches():
+    with pytest.raises(ConfigError, match=r"agent.sequence_length=300 is longer than env.max_steps=200"):
+        load_config(["agent=drqn", "agent.sequence_length=300", "train.frames_per_batch=9600"])
+    with pytest.raises(ConfigError, match=r"agent.sequence_length=12 does not divide the 32 steps per env"):
+        load_config(["agent=drqn", "agent.sequence_length=12"])

@@ -82,12 +82,15 @@ class DQNAgent(Agent):
         else:
             self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.hard_update_interval)
         self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
-        self.buffer = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(config.buffer_size, device=self.device), batch_size=config.batch_size
-        )
-        n_steps = config.n_steps
+        self.buffer = self._make_buffer(config)
+        n_steps = config.get("n_steps", 1)
         self.multi_step = MultiStep(gamma=config.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
         self.replay_keys = REPLAY_KEYS + (("steps_to_next_obs",) if self.multi_step is not None else ())
+
+    def _make_buffer(self, config: DictConfig) -> TensorDictReplayBuffer:
+        return TensorDictReplayBuffer(
+            storage=LazyTensorStorage(config.buffer_size, device=self.device), batch_size=config.batch_size
+        )
 
     @classmethod
     def make_actor(cls, config, observation_size, action_spec, device) -> QValueActor:
@@ -129,14 +132,22 @@ class DQNAgent(Agent):
     def scalars(self) -> dict[str, float]:
         return {"epsilon": float(self.exploration.eps)}
 
-    def state_dict(self, finished: bool = False) -> dict:
+    def _state_of_buffer(self) -> dict:
         from failsafe_nav.agents.replay import replay_state
 
+        return replay_state(self.buffer)
+
+    def _load_buffer(self, state: dict) -> None:
+        from failsafe_nav.agents.replay import load_replay_state
+
+        load_replay_state(self.buffer, state)
+
+    def state_dict(self, finished: bool = False) -> dict:
         return {
             "loss": self.loss.state_dict(),
             "optimiser": self.optimiser.state_dict(),
             "exploration": self.exploration.state_dict(),
-            "replay": replay_state(self.buffer) if self._keeps_replay(finished) else None,
+            "replay": self._state_of_buffer() if self._keeps_replay(finished) else None,
         }
 
     def _keeps_replay(self, finished: bool) -> bool:
@@ -144,13 +155,11 @@ class DQNAgent(Agent):
         return self.config.checkpoint_replay_buffer and (not finished or self.config.keep_replay_buffer)
 
     def load_state_dict(self, state: dict) -> None:
-        from failsafe_nav.agents.replay import load_replay_state
-
         self.loss.load_state_dict(state["loss"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.exploration.load_state_dict(state["exploration"])
         if state.get("replay") is not None:
-            load_replay_state(self.buffer, state["replay"])
+            self._load_buffer(state["replay"])
         else:
             log.warning(
                 "the checkpoint holds no replay buffer (agent.keep_replay_buffer / agent.checkpoint_replay_buffer "

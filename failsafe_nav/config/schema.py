@@ -289,14 +289,10 @@ class BeliefRewardConfig(RewardConfig):
 
 
 @dataclass
-class DQNConfig:
-    """The paper's DQN (agents/dqn.py): double DQN, n-step returns, an epsilon-greedy policy."""
+class QLearningConfig:
+    """What DQN and its recurrent variant share: targets, exploration, replay and updates."""
 
-    _target_: str = "failsafe_nav.agents.DQNAgent"
-    name: str = "dqn"
-    hidden_sizes: list[int] = checked([512, 512], non_empty())
     double_dqn: bool = True
-    dueling: bool = False
     gamma: float = checked(0.99, probability())
     lr: float = checked(1e-4, positive())
     batch_size: int = checked(128, at_least(1))
@@ -310,12 +306,35 @@ class DQNConfig:
     eps_anneal_frames: int = checked(250_000, at_least(1))
     grad_clip: float = checked(10.0, positive())
     reward_scale: float = checked(0.01, positive())  # applied to sampled rewards before the loss
-    n_steps: int = checked(3, at_least(1))  # n-step returns (TorchRL MultiStep); 1 = plain DQN
     init_random_frames: int = checked(10_000, at_least(0))  # uniformly random actions before learning starts
     updates_per_batch: int = checked(8, at_least(0))  # gradient steps per collector batch
     checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer while training: resume loses nothing
     # a finished run's latest.pt keeps it too (hundreds of MB; then training it longer stays exact)
     keep_replay_buffer: bool = False
+
+
+@dataclass
+class DQNConfig(QLearningConfig):
+    """The paper's DQN (agents/dqn.py): double DQN, n-step returns, an epsilon-greedy policy."""
+
+    _target_: str = "failsafe_nav.agents.DQNAgent"
+    name: str = "dqn"
+    hidden_sizes: list[int] = checked([512, 512], non_empty())
+    dueling: bool = False
+    n_steps: int = checked(3, at_least(1))  # n-step returns (TorchRL MultiStep); 1 = plain DQN
+
+
+@dataclass
+class DRQNConfig(QLearningConfig):
+    """Recurrent DQN (agents/drqn.py): encoder -> LSTM/GRU -> Q head, trained on stored sequences."""
+
+    _target_: str = "failsafe_nav.agents.DRQNAgent"
+    name: str = "drqn"
+    hidden_size: int = checked(256, at_least(1))  # encoder, cell and head width
+    cell: str = checked("lstm", one_of("lstm", "gru"))
+    sequence_length: int = checked(16, at_least(1))  # steps per stored sequence (<= env.max_steps)
+    batch_size: int = checked(32, at_least(1))  # sequences per gradient step
+    buffer_size: int = checked(200_000, at_least(1))  # steps
 
 
 @dataclass
@@ -448,7 +467,7 @@ SCHEMAS = {
         "ekf_slam": EKFSLAMConfig,
     },
     "reward": {"failsafe": RewardConfig, "belief": BeliefRewardConfig},
-    "agent": {"dqn": DQNConfig, "ppo": PPOConfig, "coastal_planner": CoastalPlannerConfig},
+    "agent": {"dqn": DQNConfig, "drqn": DRQNConfig, "ppo": PPOConfig, "coastal_planner": CoastalPlannerConfig},
     "train": {"default": TrainConfig},
     "logger": {"default": LoggerConfig},
     "eval": {"default": EvalConfig},
