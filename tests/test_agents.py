@@ -26,19 +26,13 @@ from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 from tests.helpers import quiet_overrides
 
 
-def ppo_overrides(tmp_path, *extra):
-    """A tiny PPO run: 4 batches of 8 envs x 64 steps."""
+def tiny_run(tmp_path, every: int, *extra):
+    """Overrides of a tiny run of 8 envs, validated and checkpointed every ``every`` frames."""
     return [
-        "agent=ppo",
-        "train.total_frames=2048",
-        "train.frames_per_batch=512",
         "env.num_envs=8",
-        "agent.hidden_sizes=[32,32]",
-        "agent.minibatch_size=128",
-        "agent.epochs=2",
         "train.validation_episodes=8",
-        "train.validation_every_frames=1024",
-        "train.checkpoint_every_frames=1024",
+        f"train.validation_every_frames={every}",
+        f"train.checkpoint_every_frames={every}",
         "train.progress_bar=false",
         "train.log_every_batches=1",
         "eval.episodes=8",
@@ -49,11 +43,30 @@ def ppo_overrides(tmp_path, *extra):
     ]
 
 
+def ppo_overrides(tmp_path, *extra):
+    """A tiny PPO run: 4 batches of 8 envs x 64 steps."""
+    return tiny_run(
+        tmp_path,
+        1024,
+        "agent=ppo",
+        "train.total_frames=2048",
+        "train.frames_per_batch=512",
+        "agent.hidden_sizes=[32,32]",
+        "agent.minibatch_size=128",
+        "agent.epochs=2",
+        *extra,
+    )
+
+
+def trained(tmp_path_factory, name: str, overrides):
+    run_dir = tmp_path_factory.mktemp(name)
+    trainer = Trainer(load_config(overrides(run_dir)), run_dir)
+    return run_dir, trainer, trainer.train()
+
+
 @pytest.fixture(scope="module")
 def ppo_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("ppo")
-    trainer = Trainer(load_config(ppo_overrides(run_dir)), run_dir)
-    return run_dir, trainer, trainer.train()
+    return trained(tmp_path_factory, "ppo", ppo_overrides)
 
 
 def test_ppo_trains_through_the_generic_loop_and_its_checkpoint_names_the_agent(ppo_run):
@@ -82,27 +95,38 @@ def test_a_ppo_checkpoint_loads_as_its_greedy_actor_with_the_trained_weights(ppo
         assert torch.equal(weight, best["actor"][name]), name
 
 
-def test_ppo_resumes_bit_exact_after_sigterm(tmp_path, ppo_run):
-    _, straight, straight_summary = ppo_run
-    cfg = load_config(ppo_overrides(tmp_path))
-    first = Trainer(cfg, tmp_path)
+def interrupted_and_resumed(cfg, run_dir, stop_at: int):
+    """A run of ``cfg`` stopped by SIGTERM once ``stop_at`` frames are learnt from, then resumed
+    from its checkpoint: (the resumed trainer, its summary)."""
+    first = Trainer(cfg, run_dir)
     learn = first.agent.learn
 
     def learn_then_stop(data, frames):
         out = learn(data, frames)
-        if frames == 1536 and not first.stop_requested:  # between checkpoints
+        if frames == stop_at and not first.stop_requested:
             first.request_stop(signal.SIGTERM)
         return out
 
     first.agent.learn = learn_then_stop
-    with pytest.raises(TrainingInterrupted, match="SIGTERM at 1536 frames"):
+    with pytest.raises(TrainingInterrupted, match=f"SIGTERM at {stop_at} frames"):
         first.train()
-    resumed = Trainer(cfg, tmp_path, resume=load_checkpoint(tmp_path))
-    summary = resumed.train()
+    resumed = Trainer(cfg, run_dir, resume=load_checkpoint(run_dir))
+    return resumed, resumed.train()
+
+
+def assert_same_run(resumed, summary, straight, straight_summary):
     for name, weight in straight.agent.loss.state_dict().items():
         assert torch.equal(resumed.agent.loss.state_dict()[name], weight), name
     for key in ("success_rate", "mean_return", "selected_frames", "train_episodes"):
         assert summary[key] == straight_summary[key], key
+
+
+def test_ppo_resumes_bit_exact_after_sigterm(tmp_path, ppo_run):
+    _, straight, straight_summary = ppo_run
+    resumed, summary = interrupted_and_resumed(
+        load_config(ppo_overrides(tmp_path)), tmp_path, 1536
+    )  # between checkpoints
+    assert_same_run(resumed, summary, straight, straight_summary)
 
 
 def test_a_checkpoint_of_one_agent_is_refused_for_another_naming_both(ppo_run):
@@ -223,33 +247,24 @@ def test_a_users_own_agent_from_its_own_package_trains_evaluates_and_resumes(tmp
 
 def drqn_overrides(tmp_path, *extra):
     """A tiny DRQN run: 6 batches of 8 envs x 32 steps, two 16-step sequences per env and batch."""
-    return [
+    return tiny_run(
+        tmp_path,
+        768,
         "agent=drqn",
         "train.total_frames=1536",
         "train.frames_per_batch=256",
-        "env.num_envs=8",
         "agent.hidden_size=16",
         "agent.batch_size=4",
         "agent.buffer_size=2048",
         "agent.init_random_frames=512",
         "agent.updates_per_batch=2",
-        "train.validation_episodes=8",
-        "train.validation_every_frames=768",
-        "train.checkpoint_every_frames=768",
-        "train.progress_bar=false",
-        "eval.episodes=8",
-        "eval.trace_episodes=1",
-        "recorder=none",
-        f"hydra.run.dir={tmp_path}",
         *extra,
-    ]
+    )
 
 
 @pytest.fixture(scope="module")
 def drqn_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("drqn")
-    trainer = Trainer(load_config(drqn_overrides(run_dir)), run_dir)
-    return run_dir, trainer, trainer.train()
+    return trained(tmp_path_factory, "drqn", drqn_overrides)
 
 
 def test_drqn_stores_sequences_whose_hidden_state_is_carried_and_reset_per_episode(drqn_run):
@@ -279,29 +294,12 @@ def test_a_drqn_checkpoint_evaluates_with_its_recurrent_state_in_the_chain(drqn_
 
 def test_drqn_resumes_bit_exact_after_sigterm(tmp_path, drqn_run):
     _, straight, straight_summary = drqn_run
-    cfg = load_config(drqn_overrides(tmp_path))
-    first = Trainer(cfg, tmp_path)
-    learn = first.agent.learn
-
-    def learn_then_stop(data, frames):
-        out = learn(data, frames)
-        if frames == 1024 and not first.stop_requested:  # between checkpoints, after learning started
-            first.request_stop(signal.SIGTERM)
-        return out
-
-    first.agent.learn = learn_then_stop
-    with pytest.raises(TrainingInterrupted, match="SIGTERM at 1024 frames"):
-        first.train()
-    resumed = Trainer(cfg, tmp_path, resume=load_checkpoint(tmp_path))
-    summary = resumed.train()
-    for name, weight in straight.agent.loss.state_dict().items():
-        assert torch.equal(resumed.agent.loss.state_dict()[name], weight), name
+    resumed, summary = interrupted_and_resumed(load_config(drqn_overrides(tmp_path)), tmp_path, 1024)
+    assert_same_run(resumed, summary, straight, straight_summary)
     size = len(straight.agent.buffer)
     assert torch.equal(
         resumed.agent.buffer.storage[:size]["observation"], straight.agent.buffer.storage[:size]["observation"]
     )
-    for key in ("success_rate", "mean_return", "selected_frames", "train_episodes"):
-        assert summary[key] == straight_summary[key], key
 
 
 def test_drqn_sequences_must_fit_the_episodes_and_the_batches():
