@@ -121,7 +121,7 @@ def particle_update_figures(
 
 def reference_particle_update_us(particles: int, steps: int, slots: int = 40, visible_per_env: int = 5) -> float:
     """The same figure for the per-particle NumPy reference, one env."""
-    from failsafe_nav.localisation.reference import ReferenceFastSLAM
+    from failsafe_nav.testing.reference import ReferenceFastSLAM
 
     gen = torch.Generator().manual_seed(0)
     ref = ReferenceFastSLAM(
@@ -318,7 +318,7 @@ def main(argv=None) -> dict:
     if args.only in (None, "host_reads"):
         figures["host_reads_per_step"] = host_read_figures()
     if args.only in (None, "accuracy"):
-        from failsafe_nav.localisation.scripted_loop import loop_accuracy
+        from failsafe_nav.testing.scenes import loop_accuracy
 
         errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
         figures["scripted_loop_500_steps_32_robots"] = {

@@ -103,7 +103,7 @@ def self_check(device: torch.device, smoke: bool) -> dict:
     from tensordict import TensorDict
 
     from failsafe_nav.localisation import EKFSLAMLocaliser, ParticleFilterLocaliser
-    from failsafe_nav.localisation.scripted_loop import LoopScene, loop_landmarks
+    from failsafe_nav.testing.scenes import LoopScene, loop_landmarks
 
     steps, particles = (10, 20) if smoke else (200, 100)
     results: dict = {}

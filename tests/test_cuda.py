@@ -37,7 +37,7 @@ def test_localiser_on_cuda_matches_cpu(localiser):
     from tensordict import TensorDict
 
     from failsafe_nav.localisation import EKFSLAMLocaliser, ParticleFilterLocaliser
-    from failsafe_nav.localisation.scripted_loop import LoopScene, loop_landmarks
+    from failsafe_nav.testing.scenes import LoopScene, loop_landmarks
 
     make = (
         (lambda: EKFSLAMLocaliser())

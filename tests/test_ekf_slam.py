@@ -6,8 +6,8 @@ import torch
 from tensordict import TensorDict
 
 from failsafe_nav.localisation import EKFSLAMLocaliser
-from failsafe_nav.localisation.reference import ReferenceEKFSLAM
-from failsafe_nav.localisation.scripted_loop import LongLoopScene, LoopScene, loop_accuracy, loop_landmarks, ring
+from failsafe_nav.testing.reference import ReferenceEKFSLAM
+from failsafe_nav.testing.scenes import LongLoopScene, LoopScene, loop_accuracy, loop_landmarks, ring
 
 DT = 0.25
 MEASURED = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")

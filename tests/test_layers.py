@@ -64,3 +64,17 @@ def test_no_import_cycles_between_subpackages_or_modules():
 
 def test_the_cycle_finder_finds_one():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
+
+
+# tooling that drives the references and scenes on purpose: the benchmarks and the long-run table
+TOOLING = {"failsafe_nav.bench", "failsafe_nav.bench_device", "failsafe_nav.evaluation.long_runs"}
+
+
+def test_the_runtime_never_imports_the_testing_subpackage():
+    offenders = []
+    for path in PACKAGE.rglob("*.py"):
+        module = ".".join(("failsafe_nav", *path.relative_to(PACKAGE).with_suffix("").parts))
+        if unit(module) == "failsafe_nav.testing" or module in TOOLING:
+            continue
+        offenders += [f"{module} -> {target}" for target in imports(path) if unit(target) == "failsafe_nav.testing"]
+    assert offenders == []

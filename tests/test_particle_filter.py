@@ -5,9 +5,9 @@ from tensordict import TensorDict
 
 from failsafe_nav.localisation import ParticleFilterLocaliser
 from failsafe_nav.localisation import fastslam as fs
-from failsafe_nav.localisation.reference import ReferenceFastSLAM
-from failsafe_nav.localisation.scripted_loop import LoopScene, loop_accuracy, ring
 from failsafe_nav.sim.kinematics import unicycle_step
+from failsafe_nav.testing.reference import ReferenceFastSLAM
+from failsafe_nav.testing.scenes import LoopScene, loop_accuracy, ring
 
 DT = 0.25
 

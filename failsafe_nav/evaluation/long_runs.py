@@ -25,7 +25,7 @@ from failsafe_nav.evaluation.episodes import CHI2_2DOF_95, position_nees
 from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
 from failsafe_nav.localisation.map_quality import map_quality
-from failsafe_nav.localisation.scripted_loop import LongLoopScene, ring
+from failsafe_nav.testing.scenes import LongLoopScene, ring
 
 LOOP_RADIUS = 5.0  # m
 
