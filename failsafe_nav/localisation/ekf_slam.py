@@ -184,15 +184,15 @@ def joseph_update(mean, covariance, innovation, cross, S):
     return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
 
 
-def inverse_observation(pose: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor):
+def inverse_observation(pose: torch.Tensor, ranges: torch.Tensor, bearing: torch.Tensor):
     """A landmark's position (..., 2) from ``pose`` (..., 3) and its (range, bearing) (...), and the
     Jacobians of that position w.r.t. the pose (..., 2, 3) and the measurement (..., 2, 2)."""
     angle = pose[..., 2] + bearing
     cos, sin = torch.cos(angle), torch.sin(angle)
-    position = torch.stack([pose[..., 0] + rng * cos, pose[..., 1] + rng * sin], -1)
-    r = rng.clamp_min(fs.MIN_RANGE)  # the bearing's lever arm: a zero range would make it singular
+    position = torch.stack([pose[..., 0] + ranges * cos, pose[..., 1] + ranges * sin], -1)
+    r = ranges.clamp_min(fs.MIN_RANGE)  # the bearing's lever arm: a zero range would make it singular
     zero, one = torch.zeros_like(cos), torch.ones_like(cos)
-    G_pose = torch.stack([torch.stack([one, zero, -rng * sin], -1), torch.stack([zero, one, rng * cos], -1)], -2)
+    G_pose = torch.stack([torch.stack([one, zero, -ranges * sin], -1), torch.stack([zero, one, ranges * cos], -1)], -2)
     G_measurement = torch.stack([torch.stack([cos, -r * sin], -1), torch.stack([sin, r * cos], -1)], -2)
     return position, G_pose, G_measurement
 
@@ -336,7 +336,7 @@ class EKFSLAMLocaliser(Localiser):
     def update(self, tensordict: TensorDictBase) -> None:
         self.step(*(tensordict.get(k) for k in ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")))
 
-    def step(self, odometry, rng, bearing, visible) -> None:
+    def step(self, odometry, ranges, bearing, visible) -> None:
         """Predict, associate, correct with the known landmarks, add the new ones.
 
         One host read per step, of two integers: the most map slots any env uses and the most
@@ -350,7 +350,7 @@ class EKFSLAMLocaliser(Localiser):
         self.predict(odometry, n)
         if k == 0:
             return
-        z, valid, env_slot = self._padded_scan(rng.to(self.state_dtype), bearing.to(self.state_dtype), visible, k)
+        z, valid, env_slot = self._padded_scan(ranges.to(self.state_dtype), bearing.to(self.state_dtype), visible, k)
         if self.first_estimates and self.reanchor_distance > 0:
             self._reanchor(n)
         target, known, new = self._associate(z, valid, env_slot, n)
@@ -394,15 +394,15 @@ class EKFSLAMLocaliser(Localiser):
             covariance[:, 1, 1] += self.position_variance
 
     @staticmethod
-    def _padded_scan(rng, bearing, visible, k: int):
+    def _padded_scan(ranges, bearing, visible, k: int):
         """This scan as (B, K) arrays, ``k`` the most landmarks any env sees, in env-slot order:
         measurements z (B, K, 2), validity (B, K) and env landmark slot (B, K). Each visible reading
         is scattered to its rank among its env's visible ones; the hidden ones to a column K that is
         then dropped (no ``nonzero``, so no host read)."""
         batch, slots = visible.shape
         place = torch.where(visible, torch.cumsum(visible.long(), -1) - 1, k)  # (B, L)
-        z = torch.zeros(batch, k + 1, 2, dtype=rng.dtype, device=rng.device)
-        z.scatter_(1, place[..., None].expand(batch, slots, 2), torch.stack([rng, bearing], -1))
+        z = torch.zeros(batch, k + 1, 2, dtype=ranges.dtype, device=ranges.device)
+        z.scatter_(1, place[..., None].expand(batch, slots, 2), torch.stack([ranges, bearing], -1))
         valid = torch.zeros(batch, k + 1, dtype=torch.bool, device=visible.device).scatter_(1, place, visible)
         env_slot = torch.zeros(batch, k + 1, dtype=torch.long, device=visible.device)
         env_slot.scatter_(1, place, torch.arange(slots, device=visible.device).expand(batch, slots))

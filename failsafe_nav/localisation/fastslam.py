@@ -88,16 +88,16 @@ def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):
 
 
 def initialise_landmark(
-    poses: torch.Tensor, rng: torch.Tensor, bearing: torch.Tensor, range_var: float, bearing_var: float
+    poses: torch.Tensor, ranges: torch.Tensor, bearing: torch.Tensor, range_var: float, bearing_var: float
 ):
     """Inverse measurement model: mean and covariance ``H^-1 R H^-T`` of a landmark first seen at
-    ``rng`` (m), ``bearing`` (rad) from ``poses`` (..., 3), as the five entries (x, y, a, b, c)."""
+    ``ranges`` (m), ``bearing`` (rad) from ``poses`` (..., 3), as the five entries (x, y, a, b, c)."""
     angle = poses[..., 2] + bearing
     cos, sin = torch.cos(angle), torch.sin(angle)
-    r2 = rng.clamp_min(MIN_RANGE) ** 2
+    r2 = ranges.clamp_min(MIN_RANGE) ** 2
     return (
-        poses[..., 0] + rng * cos,
-        poses[..., 1] + rng * sin,
+        poses[..., 0] + ranges * cos,
+        poses[..., 1] + ranges * sin,
         cos * cos * range_var + r2 * sin * sin * bearing_var + COVARIANCE_FLOOR,
         cos * sin * (range_var - r2 * bearing_var),
         sin * sin * range_var + r2 * cos * cos * bearing_var + COVARIANCE_FLOOR,

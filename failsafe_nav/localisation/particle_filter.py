@@ -168,7 +168,7 @@ class ParticleFilterLocaliser(Localiser):
             uniforms,
         )
 
-    def step(self, odometry, rng, bearing, visible, noise, uniforms) -> None:
+    def step(self, odometry, ranges, bearing, visible, noise, uniforms) -> None:
         """One deterministic filter step given its random draws: motion ``noise`` (B, P, 2)
         standard normals and resampling ``uniforms`` (B, P) in [0, 1).
 
@@ -182,17 +182,17 @@ class ParticleFilterLocaliser(Localiser):
         self._scan_count, self._live, self._live_bound = count, live, min(self.num_slots, live + most)
         if self.proposal == "fastslam1":
             self.poses = fs.sample_motion(self.poses, odometry, noise, self.v_std, self.w_std, self.dt)
-            gained = self.measurement_update(rng, bearing, visible)
+            gained = self.measurement_update(ranges, bearing, visible)
         else:
-            gained = self.fastslam2_update(odometry, rng, bearing, visible, noise)
+            gained = self.fastslam2_update(odometry, ranges, bearing, visible, noise)
         self.log_weights = fs.normalise_log_weights(self.log_weights + gained)
         self.resample(uniforms, self._live_bound)
 
-    def _observations(self, rng, bearing, visible):
+    def _observations(self, ranges, bearing, visible):
         """The flat list of the batch's N observations (env-major, slot order within an env):
         env (N,), slot (N,), range and bearing (N, 1), and each one's first sibling in its env."""
         env, slot = visible.nonzero_static(size=self._scan_count).T.contiguous().unbind(0)
-        return env, slot, rng[env, slot][:, None], bearing[env, slot][:, None], torch.searchsorted(env, env)
+        return env, slot, ranges[env, slot][:, None], bearing[env, slot][:, None], torch.searchsorted(env, env)
 
     def _targets(self, env, slot, poses, z_r, z_b, first_of_env):
         """Map slots (N, P) the observations go to, their validity, and the log-likelihood that a
@@ -205,7 +205,7 @@ class ParticleFilterLocaliser(Localiser):
         new_loglik = -0.5 * CHI2_2DOF_99 - 0.5 * math.log(self.range_var * self.bearing_var) - math.log(2 * math.pi)
         return target, valid, new_loglik
 
-    def measurement_update(self, rng: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
+    def measurement_update(self, ranges: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor) -> torch.Tensor:
         """Update the maps with this scan; return each particle's log-likelihood gain (B, P).
 
         Works on the flat list of the N observations of the whole batch, so the cost is N x P
@@ -215,7 +215,7 @@ class ParticleFilterLocaliser(Localiser):
         gained = torch.zeros(batch, p, device=self.poses.device)
         if self._scan_count == 0:
             return gained
-        env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
+        env, slot, z_r, z_b, first_of_env = self._observations(ranges, bearing, visible)
         poses = self.poses[env]  # (N, P, 3)
         target, valid, new_loglik = self._targets(env, slot, poses, z_r, z_b, first_of_env)
         contribution, new = self._update_maps(env, target, valid, poses, z_r, z_b)
@@ -239,7 +239,7 @@ class ParticleFilterLocaliser(Localiser):
         self.landmarks[..., -1, :] = 0.0
         return contribution, new
 
-    def fastslam2_update(self, odometry, rng, bearing, visible, noise) -> torch.Tensor:
+    def fastslam2_update(self, odometry, ranges, bearing, visible, noise) -> torch.Tensor:
         """FastSLAM 2.0: move every particle by control noise drawn from the proposal that includes
         this step's observations of its known landmarks, then update its map; return each
         particle's log weight gain (B, P): the joint marginal likelihood of those observations
@@ -251,7 +251,7 @@ class ParticleFilterLocaliser(Localiser):
         terms = torch.zeros(batch, p, 8, device=self.poses.device)
         observed = self._scan_count > 0
         if observed:
-            env, slot, z_r, z_b, first_of_env = self._observations(rng, bearing, visible)
+            env, slot, z_r, z_b, first_of_env = self._observations(ranges, bearing, visible)
             target, valid, new_loglik = self._targets(env, slot, predicted[env], z_r, z_b, first_of_env)
             particle = torch.arange(p, device=env.device)[None, :]
             stored = self.landmarks[env[:, None], particle, target]  # (N, P, 5)

@@ -24,9 +24,9 @@ class LandmarkMeasurement:
 def true_range_bearing(pose: torch.Tensor, landmarks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Noise-free range (m) and bearing (rad) from ``pose`` (B, 3) to ``landmarks`` (B, L, 2)."""
     delta = landmarks - pose[:, None, :2]
-    rng = torch.linalg.vector_norm(delta, dim=-1)
+    ranges = torch.linalg.vector_norm(delta, dim=-1)
     bearing = wrap_angle(torch.atan2(delta[..., 1], delta[..., 0]) - pose[:, None, 2])
-    return rng, bearing
+    return ranges, bearing
 
 
 def observe_landmarks(
@@ -44,17 +44,17 @@ def observe_landmarks(
     ranges are clamped at 0 and bearings re-wrapped after the noise.
     """
     true_range, bearing = true_range_bearing(pose, landmarks)
-    rng = true_range
-    visible = landmark_mask & (rng <= sensor_range)
+    ranges = true_range
+    visible = landmark_mask & (ranges <= sensor_range)
     if range_std > 0:
-        rng = rng + range_std * torch.randn(rng.shape, generator=generator, device=rng.device)
-        rng = rng.clamp_min(0.0)
+        ranges = ranges + range_std * torch.randn(ranges.shape, generator=generator, device=ranges.device)
+        ranges = ranges.clamp_min(0.0)
     if bearing_std > 0:
         bearing = bearing + bearing_std * torch.randn(bearing.shape, generator=generator, device=bearing.device)
         bearing = wrap_angle(bearing)
-    zero = torch.zeros((), device=rng.device)
+    zero = torch.zeros((), device=ranges.device)
     return LandmarkMeasurement(
-        range=torch.where(visible, rng, zero),
+        range=torch.where(visible, ranges, zero),
         bearing=torch.where(visible, bearing, zero),
         visible=visible,
         true_range=true_range,
