@@ -12,6 +12,7 @@ import csv
 import sys
 from pathlib import Path
 
+from failsafe_nav.config.overrides import override_value
 from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
 from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
 from failsafe_nav.evaluation.markdown import pipe_table
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--reference",
         default="baseline",
-        help="the reference arm: the value of its arm= (or reward=) override (default: baseline)",
+        help="the reference arm: its agent=, arm= or reward= value, or that override (default: baseline)",
     )
     args = parser.parse_args(argv)
     if not args.sweep_dir.is_dir():
@@ -145,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out_dir = args.out or args.sweep_dir / ("report_partial" if found.incomplete else "report")
     try:
-        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode, args.reference)
+        reference = override_value(args.reference) if "=" in args.reference else args.reference
+        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode, reference)
     except IndexError as err:
         print(f"report: {err}", file=sys.stderr)
         return 2

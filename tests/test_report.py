@@ -190,3 +190,21 @@ def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path
     assert c.seeds == {"baseline": 3, "belief_stop": 3, "coastal_planner": 1, "shortest_planner": 1}
     assert c.improvement["coastal_planner"] == (1.0, 1.0, 1.0)
     assert c.improvement["shortest_planner"] == (0.0, 0.0, 0.0)
+
+
+def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path):
+    from failsafe_nav.evaluation import statistics
+    from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run
+
+    def run(agent, seed, success):
+        overrides = [f"agent={agent}", f"seed={seed}", "train.progress_bar=false", "recorder.episodes=1"]
+        return Run(tmp_path / f"{agent}{seed}", overrides, {AS_TRAINED: {"success_rate": success}})
+
+    runs = [run("dqn", s, 0.8) for s in range(3)] + [run("ppo", s, 0.9) for s in range(3)]
+    assert runs[0].arm_overrides == ("agent=dqn",)
+    (comparison,) = statistics.compare(runs, AS_TRAINED, reference="dqn")
+    assert comparison.context == "all runs" and comparison.improvement["ppo"][0] == 1.0
+    (missing,) = statistics.compare(runs, AS_TRAINED, reference="drqn")
+    assert "| ppo | 3 |" in statistics.markdown([missing]) and "n/a (no drqn arm here)" in statistics.markdown(
+        [missing]
+    )

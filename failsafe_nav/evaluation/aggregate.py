@@ -35,7 +35,8 @@ REPORTED = (
     "duplicate_fraction",
     "landmark_error_mean",
 )
-IGNORED_OVERRIDES = ("seed", "experiment")  # what does not make an arm
+# what does not make an arm: the seed, and settings that change what a run shows, not what it learns
+IGNORED_OVERRIDES = ("seed", "experiment", "train.progress_bar", "recorder", "recorder.episodes", "logger")
 
 
 @dataclass

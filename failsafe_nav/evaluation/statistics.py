@@ -125,7 +125,10 @@ def markdown(comparisons: list[Comparison], metric: str = "success_rate") -> str
         for arm in c.iqm:
             iqm, mean = c.iqm[arm], c.mean[arm]
             improvement = c.improvement.get(arm)
-            p = f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}]" if improvement else "reference"
+            if improvement:
+                p = f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}]"
+            else:
+                p = "reference" if arm == c.reference else f"n/a (no {c.reference} arm here)"
             lines.append(
                 f"| {arm} | {c.seeds[arm]} | {100 * iqm[0]:.1f} [{100 * iqm[1]:.1f}, {100 * iqm[2]:.1f}] | "
                 f"{100 * mean[0]:.1f} [{100 * mean[1]:.1f}, {100 * mean[2]:.1f}] | {p} |"
