@@ -22,8 +22,8 @@ hydra:
   help:
     app_name: failsafe-nav-train
     template: |-
-      failsafe-nav-train (python -m failsafe_nav.train): train a DQN navigator that acts on a
-      localiser's pose, then evaluate it on held-out episodes. Outputs go to hydra.run.dir.
+      failsafe-nav-train (python -m failsafe_nav.train): train a navigator (agent=dqn, drqn or ppo)
+      that acts on a localiser's pose, then evaluate it on held-out episodes. Outputs go to hydra.run.dir.
 
       Usage: failsafe-nav-train [group=option ...] [key=value ...]
              failsafe-nav-train -m key=a,b seed=0,1,2   (a sweep; hydra/launcher=joblib runs jobs in parallel)
