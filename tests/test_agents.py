@@ -79,6 +79,8 @@ def test_ppo_trains_through_the_generic_loop_and_its_checkpoint_names_the_agent(
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["episodes"] == 8 and 0.0 <= metrics["success_rate"] <= 1.0
     losses = (run_dir / "logs" / "train" / "scalars" / "train" / "entropy.csv").read_text().splitlines()
+    validation = run_dir / "logs" / "train" / "scalars" / "eval"
+    assert len((validation / "false_goal_rate.csv").read_text().split()) == 2  # validated at 1024 and 2048 frames
     entropy = [float(line.split(",")[1]) for line in losses]
     assert len(entropy) == 4 and all(1.0 < h <= math.log(5) for h in entropy)  # nats over 5 actions, still exploring
 
