@@ -123,6 +123,7 @@ def assert_same_run(resumed, summary, straight, straight_summary):
         assert summary[key] == straight_summary[key], key
 
 
+@pytest.mark.slow
 def test_ppo_resumes_bit_exact_after_sigterm(tmp_path, ppo_run):
     _, straight, straight_summary = ppo_run
     resumed, summary = interrupted_and_resumed(
@@ -294,6 +295,7 @@ def test_a_drqn_checkpoint_evaluates_with_its_recurrent_state_in_the_chain(drqn_
     assert metrics["episodes"] == 8
 
 
+@pytest.mark.slow
 def test_drqn_resumes_bit_exact_after_sigterm(tmp_path, drqn_run):
     _, straight, straight_summary = drqn_run
     resumed, summary = interrupted_and_resumed(load_config(drqn_overrides(tmp_path)), tmp_path, 1024)

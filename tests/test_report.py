@@ -192,6 +192,7 @@ def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path
     assert c.improvement["shortest_planner"] == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.slow
 def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path):
     from failsafe_nav.evaluation import statistics
     from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run
