@@ -1,4 +1,4 @@
-"""``python -m failsafe_nav.train [overrides]``: train a navigator, DQN by default (agent=dqn|drqn|ppo; Hydra entry point).
+"""``python -m failsafe_nav.train [overrides]``: train a navigator (agent=dqn|drqn|ppo; Hydra entry point).
 
 ``resume=RUN_DIR`` continues a run in place; a run whose output dir already holds its own
 checkpoint (a requeued cluster job, the same sweep started again) continues from it

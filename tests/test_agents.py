@@ -281,6 +281,8 @@ def test_drqn_stores_sequences_whose_hidden_state_is_carried_and_reset_per_episo
     carried = ~start[:, 1:]
     assert torch.equal(h[:, 1:][carried], next_h[:, :-1][carried])  # and carries it otherwise
     assert float(h[~start].abs().sum()) > 0
+    next_start = stored["next", "is_init"].squeeze(-1)  # the target's unroll restarts with the next episode
+    assert torch.equal(next_start[:, :-1], start[:, 1:]) and not next_start[:, -1].any() and start[:, 1:].any()
     assert load_checkpoint(run_dir)["agent_class"] == "failsafe_nav.agents.DRQNAgent"
 
 

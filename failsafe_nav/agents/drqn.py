@@ -71,6 +71,11 @@ class DRQNAgent(DQNAgent):
         envs, steps = batch.shape
         length = self.config.sequence_length
         sequences = batch.select(*self.sequence_keys).reshape(envs, steps // length, length).reshape(-1, length)
+        # the target network unrolls the sequence of next observations from the state after the first
+        # step; it must restart where an episode starts inside the sequence, which the collector marks
+        # on the root step (is_init) only: next step t restarts where step t + 1 begins an episode
+        starts = sequences.get("is_init")
+        sequences.set(("next", "is_init"), torch.cat([starts[:, 1:], torch.zeros_like(starts[:, :1])], 1))
         self.buffer.extend(sequences)
 
     def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
