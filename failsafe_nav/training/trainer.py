@@ -59,12 +59,10 @@ class TrainingInterrupted(Exception):
 
 
 def check_transitions(data: TensorDictBase) -> None:
-    """Refuse transitions with NaN or Inf before they reach the replay buffer."""
+    """Refuse transitions with NaN or Inf before the agent stores or learns from them."""
     for key in ("observation", ("next", "observation"), ("next", "reward")):
         if not bool(torch.isfinite(data.get(key)).all()):
-            raise FloatingPointError(
-                f"non-finite {key!r} in a collected batch: refusing to store it in the replay buffer"
-            )
+            raise FloatingPointError(f"non-finite {key!r} in a collected batch: refusing to store it or learn from it")
 
 
 def whole_batches(frames: int, frames_per_batch: int) -> int:
