@@ -89,6 +89,11 @@ class Agent(abc.ABC):
         """Rules of the agent's config that span groups (raise :class:`ConfigError` naming the key)."""
 
 
+def whole_batches(frames: int, frames_per_batch: int) -> int:
+    """``frames`` rounded up to whole collector batches."""
+    return -(-frames // frames_per_batch) * frames_per_batch
+
+
 def agent_target(agent_cfg: DictConfig | dict) -> str:
     return agent_cfg.get("_target_") or DEFAULT_AGENT
 
@@ -132,13 +137,18 @@ def make_agent(cfg: DictConfig, device) -> Agent:
     return cls(cfg.agent, size, action_spec.to(device), device)
 
 
+def env_sizes_of(env) -> tuple[int, int | None]:
+    """The observation size and the action count (None for a non-index action spec) of an env chain."""
+    return env.observation_spec["observation"].shape[-1], getattr(env.action_spec_unbatched, "n", None)
+
+
 def check_fits(agent: Agent, env) -> None:
     """Refuse an agent whose observation size or action count differs from ``env``'s, in one line."""
-    env_size = env.observation_spec["observation"].shape[-1]
-    env_actions = env.action_spec_unbatched
-    if agent.observation_size != env_size or getattr(env_actions, "n", None) != agent.action_spec.n:
+    env_size, env_actions = env_sizes_of(env)
+    if (agent.observation_size, agent.action_spec.n) != (env_size, env_actions):
         raise ConfigError(
             f"agent={agent.config.get('name', '?')} acts on observations of size {agent.observation_size} with "
             f"{agent.action_spec.n} actions; the env chain has {env_size} and "
-            f"{getattr(env_actions, 'n', env_actions)}: check env.n_bins, env.observe_uncertainty and the velocities"
+            f"{env_actions if env_actions is not None else env.action_spec_unbatched}: check env.n_bins, "
+            "env.observe_uncertainty and the velocities"
         )

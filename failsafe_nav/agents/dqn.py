@@ -15,7 +15,7 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
-from failsafe_nav.agents.base import Agent
+from failsafe_nav.agents.base import Agent, whole_batches
 from failsafe_nav.agents.qnet import QNetwork
 from failsafe_nav.config.checks import ConfigError
 
@@ -97,7 +97,7 @@ class DQNAgent(Agent):
         return make_actor(config, observation_size, action_spec, device)
 
     def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict:
-        random_frames = -(-self.config.init_random_frames // frames_per_batch) * frames_per_batch  # whole batches
+        random_frames = whole_batches(self.config.init_random_frames, frames_per_batch)
         return {"init_random_frames": max(random_frames - frames, 0)}
 
     def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:

@@ -19,6 +19,16 @@ from failsafe_nav.config.checks import ConfigError
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
+def network(config: DictConfig, inputs: int, outputs: int) -> MLP:
+    """The policy's and the value's trunk: ``agent.hidden_sizes`` with ``agent.activation``."""
+    return MLP(
+        in_features=inputs,
+        out_features=outputs,
+        num_cells=list(config.hidden_sizes),
+        activation_class=ACTIVATIONS[config.activation],
+    )
+
+
 class PPOAgent(Agent):
     """Clipped PPO (Schulman et al., 2017) with GAE (lambda ``gae_lambda``): every collector batch
     (``env.num_envs`` x ``train.frames_per_batch / env.num_envs`` steps) is learnt from for ``epochs``
@@ -32,12 +42,7 @@ class PPOAgent(Agent):
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)
         self.actor = self.policy = self.make_actor(config, observation_size, action_spec, self.device)
-        value_network = MLP(
-            in_features=observation_size,
-            out_features=1,
-            num_cells=list(config.hidden_sizes),
-            activation_class=ACTIVATIONS[config.activation],
-        )
+        value_network = network(config, observation_size, 1)
         self.critic = ValueOperator(value_network.to(self.device), in_keys=["observation"])
         self.advantage = GAE(gamma=config.gamma, lmbda=config.gae_lambda, value_network=self.critic, average_gae=False)
         self.loss = ClipPPOLoss(
@@ -53,12 +58,7 @@ class PPOAgent(Agent):
 
     @classmethod
     def make_actor(cls, config, observation_size, action_spec, device) -> ProbabilisticActor:
-        logits = MLP(
-            in_features=observation_size,
-            out_features=action_spec.n,
-            num_cells=list(config.hidden_sizes),
-            activation_class=ACTIVATIONS[config.activation],
-        )
+        logits = network(config, observation_size, action_spec.n)
         return ProbabilisticActor(
             TensorDictModule(logits.to(device), in_keys=["observation"], out_keys=["logits"]),
             in_keys=["logits"],

@@ -210,7 +210,8 @@ class Localiser(Transform, abc.ABC):
         )
         return tensordict_reset
 
-    def _declared(self) -> dict[str, object]:
+    def declared_state(self) -> dict[str, object]:
+        """The attributes ``RUNTIME_STATE`` names, by name (None where not yet set)."""
         return {name: getattr(self, name, None) for name in self.RUNTIME_STATE}
 
     def _initialised(self, batch: int) -> bool:
@@ -220,14 +221,14 @@ class Localiser(Transform, abc.ABC):
         A localiser that declares no tensors is judged by the batch it last initialised, so it is
         still re-initialised only in the rows that reset: answering False would put every env back
         at its true pose whenever any env resets, a silent ground-truth leak."""
-        tensors = [value for value in self._declared().values() if isinstance(value, torch.Tensor)]
+        tensors = [value for value in self.declared_state().values() if isinstance(value, torch.Tensor)]
         if tensors:
             return all(value.ndim > 0 and value.shape[0] == batch for value in tensors)
         return getattr(self, "_initialised_batch", None) == batch
 
     def reseed(self, seed: int) -> None:
         """Restart every declared random stream (``torch.Generator`` in ``RUNTIME_STATE``) from ``seed``."""
-        for value in self._declared().values():
+        for value in self.declared_state().values():
             if isinstance(value, torch.Generator):
                 value.manual_seed(int(seed))
 

@@ -131,14 +131,13 @@ def policy_from_checkpoint(state: dict, env=None, device="cpu"):
     """The greedy actor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
     from omegaconf import OmegaConf
 
-    from failsafe_nav.agents.base import env_sizes, learning_agent_class
+    from failsafe_nav.agents.base import env_sizes, env_sizes_of, learning_agent_class
 
     state = upgrade_legacy(state)
     cfg = OmegaConf.create(state["config"])
     observation_size, action_spec = env_sizes(cfg)
     if env is not None:
-        env_obs = env.observation_spec["observation"].shape[-1]
-        env_actions = env.action_spec_unbatched.n
+        env_obs, env_actions = env_sizes_of(env)
         if (env_obs, env_actions) != (observation_size, action_spec.n):
             raise ValueError(
                 f"checkpoint expects observation size {observation_size} and {action_spec.n} actions; "

@@ -70,7 +70,7 @@ def measured_state(cfg: DictConfig, cls: type) -> tuple[str, float, str]:
     env = make_env(cfg, num_envs=1, device="cpu")
     env.reset()
     localiser = next(t for t in env.transform if isinstance(t, Localiser))
-    declared = [getattr(localiser, name, None) for name in localiser.RUNTIME_STATE]
+    declared = localiser.declared_state().values()
     size = float(sum(v.numel() * v.element_size() for v in declared if isinstance(v, torch.Tensor)))
     return cls.__name__, size, "its declared RUNTIME_STATE"
 

@@ -24,7 +24,7 @@ from torchrl.collectors import Collector
 from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
-from failsafe_nav.agents.base import agent_target, check_fits, learning_agent_class, make_agent
+from failsafe_nav.agents.base import agent_target, check_fits, learning_agent_class, make_agent, whole_batches
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.localisation.base import raise_if_nonfinite
@@ -63,11 +63,6 @@ def check_transitions(data: TensorDictBase) -> None:
     for key in ("observation", ("next", "observation"), ("next", "reward")):
         if not bool(torch.isfinite(data.get(key)).all()):
             raise FloatingPointError(f"non-finite {key!r} in a collected batch: refusing to store it or learn from it")
-
-
-def whole_batches(frames: int, frames_per_batch: int) -> int:
-    """``frames`` rounded up to whole collector batches."""
-    return -(-frames // frames_per_batch) * frames_per_batch
 
 
 def episode_stats(data: TensorDictBase) -> dict[str, torch.Tensor]:
