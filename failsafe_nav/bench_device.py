@@ -204,9 +204,9 @@ def env_rates(cfg, batch: int, steps: int, device: torch.device) -> dict[str, fl
     return rates
 
 
-def training_rate(overrides, batch: int, device: torch.device, batches: int) -> float:
+def training_rate(overrides, batch: int, device: torch.device, batches: int, smoke: bool = False) -> float:
     """Frames/s of the (DQN) trainer with ``batch`` envs and 4 B frames per batch, after one batch
-    of random frames (its final evaluation is kept to 2 episodes)."""
+    of random frames (its final evaluation is kept to 2 episodes, of 50 steps at most in a smoke run)."""
     from failsafe_nav.training.trainer import Trainer
 
     frames = 4 * batch
@@ -224,6 +224,7 @@ def training_rate(overrides, batch: int, device: torch.device, batches: int) -> 
             "train.progress_bar=false",
             "train.validation_episodes=2",
             "eval.episodes=2",
+            *(["env.max_steps=50"] if smoke else []),
         ],
         device,
     )
@@ -245,7 +246,7 @@ def measure(device: torch.device, batches, smoke: bool) -> list[dict]:
                 torch.cuda.empty_cache()
                 torch.cuda.reset_peak_memory_stats(device)
             rates = env_rates(cfg, batch, steps, device)
-            rates["training"] = training_rate(overrides, batch, device, batches=1 if smoke else 3)
+            rates["training"] = training_rate(overrides, batch, device, batches=1 if smoke else 3, smoke=smoke)
             peak = torch.cuda.max_memory_allocated(device) / 1e6 if device.type == "cuda" else None
             rows.append({"chain": name, "B": batch, **rates, "peak_mb": peak, "estimated_mb": estimated / 1e6})
     return rows
