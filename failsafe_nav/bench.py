@@ -49,6 +49,56 @@ def chain_rate(cfg, batch: int, steps: int, bare: bool = False) -> float:
     return _rate(step, steps, batch)
 
 
+def chain_over_bare(cfg, batch: int, steps: int, resets: bool, rounds: int = 5) -> dict[str, float]:
+    """The env chain's and the bare simulator's env-steps/s, measured in alternating rounds of
+    ``steps`` steps (so a load that comes and goes hits both alike), best round of each.
+
+    ``resets``: ``step_and_maybe_reset`` with random actions, as a collector steps (about 5% of
+    envs reset every step); else ``env.step`` and ``step_mdp`` only, envs that ended stepping on
+    (the steady state without resets that issue 19's ratio target names)."""
+
+    def stepper(env):
+        gen = torch.Generator().manual_seed(0)
+        state = {"td": env.reset()}
+        actions = env.action_spec_unbatched.n
+
+        def step():
+            td = state["td"].set("action", torch.randint(0, actions, (batch,), generator=gen))
+            if resets:
+                _, state["td"] = env.step_and_maybe_reset(td)
+            else:
+                state["td"] = env._step_mdp(env.step(td))  # the step_mdp that step_and_maybe_reset uses
+
+        step()  # warm-up
+        return step
+
+    chain = stepper(make_env(cfg, num_envs=batch, seed=0))
+    bare = stepper(make_base_env(cfg, num_envs=batch, seed=0))
+    best = {"chain": 0.0, "bare": 0.0}
+    for _ in range(rounds):
+        for name, step in (("chain", chain), ("bare", bare)):
+            start = time.perf_counter()
+            for _ in range(steps):
+                step()
+            best[name] = max(best[name], steps * batch / (time.perf_counter() - start))
+    return {"chain_steps_per_s": best["chain"], "bare_steps_per_s": best["bare"], "ratio": best["chain"] / best["bare"]}
+
+
+def chain_ratio_figures(quick: bool) -> dict:
+    """Issue 19's ratios: the ground-truth chain over the bare simulator at B = 256 and 1024, with
+    and without resets, and every localiser's chain over the bare simulator at B = 256 with resets."""
+    steps = 10 if quick else 30
+    figures = {}
+    for batch in (256, 1024):
+        for resets in (False, True):
+            key = f"ground_truth_B{batch}_{'with' if resets else 'without'}_resets"
+            figures[key] = chain_over_bare(load_config(), batch, steps, resets)
+    for name, overrides in LOCALISER_CHAINS.items():
+        if name != "ground_truth":
+            figures[f"{name}_B256_with_resets"] = chain_over_bare(load_config(overrides), 256, steps, True, rounds=3)
+    return figures
+
+
 def reference_step_rate(batch: int, steps: int, landmarks: int = 40, n_bins: int = 36) -> float:
     """A straightforward per-env NumPy loop: unicycle step, range-bearing scan, binning."""
     rng = np.random.default_rng(0)
@@ -311,6 +361,7 @@ def main(argv=None) -> dict:
             figures[f"chain_ground_truth_steps_per_s_B{batch}"] = chain
             figures[f"bare_sim_steps_per_s_B{batch}"] = bare
             figures[f"chain_ground_truth_vs_reference_B{batch}"] = chain / reference
+        figures["chain_over_bare"] = chain_ratio_figures(args.quick)
     if args.only in (None, "particle_filter"):
         figures["particle_filter"] = particle_filter_figures(args.quick)
     if args.only in (None, "localisers"):

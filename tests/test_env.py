@@ -34,6 +34,26 @@ def test_partial_reset_changes_only_flagged_rows(cfg):
     assert not torch.equal(base.landmarks[~keep], landmarks_before[~keep])
 
 
+def test_a_partial_reset_computes_the_observation_of_its_rows_only_and_gets_the_same_numbers(cfg):
+    env = make_env(cfg, num_envs=6, seed=3)
+    td = env.reset()
+    td = env.step(td.set("action", torch.full((6,), 2)))["next"]
+    stepped = td["observation"].clone()
+    flags = torch.tensor([True, False, False, True, False, False])[:, None]
+    goal, binning = env.transform[1], env.transform[2]
+    binned, call = [], binning._call
+    binning._call = lambda part: binned.append(part.batch_size[0]) or call(part)
+    out = env.reset(td.set("_reset", flags))
+    binning._call = call
+    assert binned == [2]  # the two rows being reset, not the batch
+    keep = ~flags[:, 0]
+    everywhere = binning._call(goal._call(out.clone()))  # the same transforms over every row
+    assert torch.equal(out["observation"], everywhere["observation"])
+    assert torch.equal(out["goal_distance"], everywhere["goal_distance"])
+    assert torch.equal(out["observation"][keep], stepped[keep])  # rows left alone keep their step
+    assert not torch.equal(out["observation"][~keep], stepped[~keep])
+
+
 def test_same_seed_same_episodes_and_noise(cfg):
     def rollout(seed):
         env = make_env(cfg, num_envs=4, seed=seed)

@@ -10,6 +10,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from failsafe_nav.sim.env import reset_rows
+
 MEASUREMENT_KEYS = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
 NUMERIC_INPUTS = ("odometry", "landmark_range", "landmark_bearing")
 
@@ -45,37 +47,37 @@ OUTPUT_CAUSE = "the localiser's own arithmetic produced it (check its noise sett
 class FiniteGuard:
     """Watches tensors for NaN and Inf without reading them back every step.
 
-    :meth:`note` records on the device, per key, the env rows that held a non-finite value the
-    first time any did; :meth:`raise_if_any` (one host read) raises :class:`NonFiniteInputError`
-    naming the first such key, its rows and the cause. Call it where a read happens anyway: at a
-    reset, and before a collected batch reaches the replay buffer."""
+    :meth:`note` adds, on the device, each watched key's per-row sum to a running total: NaN and
+    Inf survive every later sum, so a non-finite total marks the rows of that key that held one
+    since the last check (rows never mix). :meth:`raise_if_any` (one host read) raises
+    :class:`NonFiniteInputError` naming the first such key in watch order, its rows and the cause,
+    and restarts the totals. Call it where a read happens anyway: at a reset, and before a
+    collected batch reaches the replay buffer."""
 
     def __init__(self, where: str, causes: dict[str, str]):
         self.where, self.causes = where, dict(causes)  # key -> cause, in the order keys are reported
-        self.seen: torch.Tensor | None = None  # (keys,) bool
-        self.rows: torch.Tensor | None = None  # (keys, B) bool: the rows at each key's first offence
+        self.totals: torch.Tensor | None = None  # (keys, B): running per-row sums since the last check
 
     def note(self, tensordict: TensorDictBase) -> None:
-        """Record which rows of each watched key hold NaN or Inf (a per-row sum: NaN and Inf
-        survive it), in a handful of batched ops and no read."""
+        """Add each watched key's per-row sum to the totals: two batched ops beyond the sums, no read."""
         batch = tensordict.batch_size[0]
-        sums = torch.stack([tensordict.get(key).reshape(batch, -1).sum(-1).float() for key in self.causes])
-        bad = ~torch.isfinite(sums)  # (keys, B)
-        if self.rows is None or self.rows.shape != bad.shape:
-            self.seen = torch.zeros(len(self.causes), dtype=torch.bool, device=bad.device)
-            self.rows = torch.zeros_like(bad)
-        now = bad.any(-1)
-        self.rows = torch.where((now & ~self.seen)[:, None], bad, self.rows)
-        self.seen = self.seen | now
+        sums = torch.stack([tensordict.get(key).reshape(batch, -1).sum(-1, dtype=torch.float32) for key in self.causes])
+        if self.totals is None or self.totals.shape != sums.shape or self.totals.device != sums.device:
+            self.totals = sums
+        else:
+            self.totals.add_(sums)
 
     def raise_if_any(self) -> None:
-        if self.seen is None or not bool(self.seen.any()):
+        if self.totals is None:
             return
-        i = int(self.seen.nonzero()[0])
+        bad = ~torch.isfinite(self.totals)  # (keys, B)
+        if not bool(bad.any()):
+            self.totals.zero_()  # a bounded total: finite sums cannot grow into a false alarm
+            return
+        i = int(bad.any(-1).nonzero()[0])
         key = list(self.causes)[i]
-        rows = self.rows[i].nonzero().squeeze(-1).tolist()
-        self.seen.zero_()
-        self.rows.zero_()
+        rows = bad[i].nonzero().squeeze(-1).tolist()
+        self.totals = None
         raise NonFiniteInputError(
             f"{self.where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; "
             f"{self.causes[key]}"
@@ -195,11 +197,9 @@ class Localiser(Transform, abc.ABC):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         batch = tensordict_reset.batch_size[0]
-        reset = None if tensordict is None else tensordict.get("_reset", None)
-        if reset is None or not self._initialised(batch):
+        rows = reset_rows(tensordict, batch) if self._initialised(batch) else None
+        if rows is None:
             rows = torch.arange(batch, device=tensordict_reset.device)
-        else:
-            rows = reset.reshape(batch).nonzero().squeeze(-1)
         self.raise_if_nonfinite()  # a reset reads anyway: report what the steps since the last check saw
         check_finite(tensordict_reset, ("pose",), f"{type(self).__name__} reset")
         self.initialise(rows, tensordict_reset.get("pose")[rows], tensordict_reset)

@@ -27,3 +27,10 @@ class GroundTruthLocaliser(Localiser):
             self.out_key: pose.clone(),
             self.covariance_key: torch.zeros(*pose.shape, 3, dtype=pose.dtype, device=pose.device),
         }
+
+    def belief(self, tensordict):
+        """:meth:`outputs` and a zero ``pose_uncertainty``, without deriving it from the zero covariance."""
+        outputs = self.outputs(tensordict)
+        pose = outputs[self.out_key]
+        outputs[self.uncertainty_key] = torch.zeros(pose.shape[0], 1, dtype=pose.dtype, device=pose.device)
+        return outputs

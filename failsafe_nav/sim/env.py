@@ -15,6 +15,13 @@ from failsafe_nav.sim.sensor import add_outliers, observe_landmarks
 from failsafe_nav.sim.start_goal import EndpointRules, sample_endpoints
 
 
+def reset_rows(tensordict: TensorDictBase | None, batch: int) -> torch.Tensor | None:
+    """The env rows (1-D long) a reset starts anew, from the ``_reset`` mask TorchRL passes with a
+    partial reset; None without a mask (every row). One host read (``nonzero``): resets may read."""
+    reset = None if tensordict is None else tensordict.get("_reset", None)
+    return None if reset is None else reset.reshape(batch).nonzero().squeeze(-1)
+
+
 class LandmarkNavEnv(EnvBase):
     """A batch of ``num_envs`` unicycle robots among point landmarks that are also disc obstacles.
 
@@ -216,11 +223,9 @@ class LandmarkNavEnv(EnvBase):
             taken += count
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        reset = None if tensordict is None else tensordict.get("_reset", None)
-        if reset is None or self.last_observation is None:
+        rows = reset_rows(tensordict, self.num_envs) if self.last_observation is not None else None
+        if rows is None:
             rows = torch.arange(self.num_envs, device=self.device)
-        else:
-            rows = reset.reshape(self.num_envs).nonzero().squeeze(-1)
         self._new_episodes(rows)
         n = len(rows)
         fresh = self._observation(rows, torch.zeros(n, 2, device=self.device))

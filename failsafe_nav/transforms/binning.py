@@ -10,19 +10,35 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from failsafe_nav.localisation.base import position_std
+from failsafe_nav.transforms.rows import call_on_reset_rows
 
 
 def bin_landmarks(
-    ranges: torch.Tensor, bearing: torch.Tensor, visible: torch.Tensor, n_bins: int, sensor_range: float
+    ranges: torch.Tensor,
+    bearing: torch.Tensor,
+    visible: torch.Tensor,
+    n_bins: int,
+    sensor_range: float,
+    normalise: bool = False,
+    out: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Nearest range (B, n_bins) in m (``sensor_range`` where a bin is empty) and landmark count
-    (B, n_bins) per bearing bin. Bin ``k`` covers bearings [-pi + k w, -pi + (k + 1) w), w = 2 pi / n_bins."""
+    """Nearest range (B, n_bins) in m (``sensor_range`` where a bin is empty; with ``normalise``
+    in units of ``sensor_range``, so 1 where empty) and landmark count (B, n_bins) per bearing bin.
+    Bin ``k`` covers bearings [-pi + k w, -pi + (k + 1) w), w = 2 pi / n_bins.
+
+    ``out`` (B, 2 n_bins), if given, receives [nearest | counts], and the two returned are views
+    of it (the env chain writes them straight into the observation)."""
     width = 2 * math.pi / n_bins
-    index = ((bearing + math.pi) / width).long().clamp(0, n_bins - 1)
-    far = torch.full((), sensor_range, dtype=ranges.dtype, device=ranges.device)
-    nearest = torch.full((ranges.shape[0], n_bins), sensor_range, dtype=ranges.dtype, device=ranges.device)
-    nearest = nearest.scatter_reduce(1, index, torch.where(visible, ranges.clamp_max(sensor_range), far), "amin")
-    counts = torch.zeros_like(nearest).scatter_add_(1, index, visible.to(ranges.dtype))
+    index = torch.add(bearing, math.pi).div_(width).long().clamp_(0, n_bins - 1)
+    empty = 1.0 if normalise else sensor_range
+    values = torch.where(visible, ranges.clamp_max(sensor_range), sensor_range)
+    if normalise:  # dividing before the minimum gives the same numbers: division by sensor_range is monotone
+        values = values.div_(sensor_range)
+    if out is None:
+        out = torch.empty(ranges.shape[0], 2 * n_bins, dtype=ranges.dtype, device=ranges.device)
+    nearest, counts = out[:, :n_bins], out[:, n_bins:]
+    nearest.fill_(empty).scatter_reduce_(1, index, values, "amin")
+    counts.zero_().scatter_add_(1, index, visible.to(ranges.dtype))
     return nearest, counts
 
 
@@ -76,26 +92,33 @@ class LandmarkBinning(Transform):
         return torch.cat([spread, fraction.to(spread.dtype)], -1)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        nearest, counts = bin_landmarks(
-            next_tensordict.get("landmark_range"),
+        ranges = next_tensordict.get("landmark_range")
+        n = self.n_bins
+        # one buffer written in place, not a concatenation of parts: at B = 1024 each op costs microseconds
+        observation = torch.empty(ranges.shape[0], self.observation_size, dtype=ranges.dtype, device=ranges.device)
+        bin_landmarks(
+            ranges,
             next_tensordict.get("landmark_bearing"),
             next_tensordict.get("landmark_visible"),
-            self.n_bins,
+            n,
             self.sensor_range,
+            self.normalise,
+            out=observation[:, : 2 * n],
         )
         distance, heading = next_tensordict.get("goal_distance"), next_tensordict.get("goal_heading")
         if self.normalise:
-            nearest = nearest / self.sensor_range
-            distance = distance / self.goal_distance_scale
-            heading = heading / math.pi
-        parts = [nearest, counts, distance, heading]
+            torch.div(distance, self.goal_distance_scale, out=observation[:, 2 * n : 2 * n + 1])
+            torch.div(heading, math.pi, out=observation[:, 2 * n + 1 : 2 * n + 2])
+        else:
+            observation[:, 2 * n : 2 * n + 1] = distance
+            observation[:, 2 * n + 1 : 2 * n + 2] = heading
         if self.observe_uncertainty:
-            parts.append(self.uncertainty_entries(next_tensordict))
-        next_tensordict.set("observation", torch.cat(parts, dim=-1))
+            observation[:, 2 * n + 2 :] = self.uncertainty_entries(next_tensordict)
+        next_tensordict.set("observation", observation)
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
+        return call_on_reset_rows(self, tensordict, tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         observation_spec["observation"] = Unbounded(

@@ -127,10 +127,10 @@ class FailsafeReward(Transform):
         lost, reached = self._flags(next_tensordict)
         collision = next_tensordict.get("collision")
         reward = self.shaping(tensordict, next_tensordict)
-        reward = torch.where(reached, torch.full_like(reward, self.r_goal), reward)
-        reward = torch.where(collision, torch.full_like(reward, self.r_collision), reward)
+        # later cases overwrite earlier ones: the case order of the docstring, first case last
+        reward = reward.masked_fill(reached, self.r_goal).masked_fill_(collision, self.r_collision)
         if self.penalise_lost:
-            reward = torch.where(lost, torch.full_like(reward, self.r_lost), reward)
+            reward = reward.masked_fill_(lost, self.r_lost)
 
         ends = collision | reached
         if self.terminate_on_lost:
@@ -159,11 +159,12 @@ class FailsafeReward(Transform):
     ) -> torch.Tensor:
         """Why each episode ended (B, 1) int64, an index into :data:`TERMINATION_CAUSES`: the
         first terminal case that holds in the reward's case order, else ``truncated`` where done."""
-        cause = torch.where(done, TERMINATION_CAUSES.index("truncated"), TERMINATION_CAUSES.index("running"))
-        cause = torch.where(reached, TERMINATION_CAUSES.index("goal_believed"), cause)
-        cause = torch.where(collision, TERMINATION_CAUSES.index("collision"), cause)
+        cause = torch.full_like(done, TERMINATION_CAUSES.index("running"), dtype=torch.long)
+        cause.masked_fill_(done, TERMINATION_CAUSES.index("truncated"))
+        cause.masked_fill_(reached, TERMINATION_CAUSES.index("goal_believed"))
+        cause.masked_fill_(collision, TERMINATION_CAUSES.index("collision"))
         if self.terminate_on_lost:
-            cause = torch.where(lost, TERMINATION_CAUSES.index("lost"), cause)
+            cause.masked_fill_(lost, TERMINATION_CAUSES.index("lost"))
         return cause
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
