@@ -339,13 +339,17 @@ class EKFSLAMLocaliser(Localiser):
     def step(self, odometry, ranges, bearing, visible) -> None:
         """Predict, associate, correct with the known landmarks, add the new ones.
 
-        One host read per step, of two integers: the most map slots any env uses and the most
-        landmarks any env sees now. The first sizes the prediction, association and correction
+        One host read per step, of four integers (:meth:`_step_sizes`): the most map slots any env
+        uses, the most landmarks any env sees now, the most slots any env will use after this step,
+        and whether any env opens one. The first sizes the prediction, association and correction
         (the used prefix: a slot opened this step is still empty until its landmark is added), the
-        sum of both the landmark addition, and the second the padded scan; everything else is
-        masked tensor work, run whether or not an env has anything to do."""
+        second the padded scan, the third the landmark addition, which the fourth skips when no env
+        opens a slot (on a CPU most of the cost of a step without new landmarks). With known
+        association the last two are exact (a visible landmark without a slot opens one); with
+        nearest association they are bounds from the first two. Everything else is masked tensor
+        work, run whether or not an env has anything to do."""
         odometry = odometry.to(self.state_dtype)
-        used, k = torch.stack([self.slots_used.max(), visible.sum(-1).max()]).tolist() if len(visible) else (0, 0)
+        used, k, after, opens = self._step_sizes(visible) if len(visible) else (0, 0, 0, 0)
         n = self.map_start + 2 * used
         self.predict(odometry, n)
         if k == 0:
@@ -356,7 +360,18 @@ class EKFSLAMLocaliser(Localiser):
         target, known, new = self._associate(z, valid, env_slot, n)
         if used:  # else no env knows a landmark yet (from the value already read)
             self.correct(z, target, known, n)
-        self.add_landmarks(z, target, new, self.map_start + 2 * min(self.num_slots, used + k))
+        if opens:
+            self.add_landmarks(z, target, new, self.map_start + 2 * after)
+
+    def _step_sizes(self, visible) -> list[int]:
+        """The one host read of :meth:`step`: slots used (max over envs), landmarks in view (max),
+        slots used after this step (max; exact for known association, else an upper bound), and
+        whether any env may open a slot (exact for known association, else whether any sees one)."""
+        in_view = visible.sum(-1)
+        opening = (visible & (self.slot_of < 0)).sum(-1) if self.association == "known" else in_view
+        after = torch.clamp_max(self.slots_used + opening, self.num_slots)
+        opens = (after > self.slots_used).any()
+        return torch.stack([self.slots_used.max(), in_view.max(), after.max(), opens.long()]).tolist()
 
     def predict(self, odometry: torch.Tensor, n: int) -> None:
         """Move the pose by the commanded ``odometry`` (B, 2), times (1 + the estimated bias) where
