@@ -107,3 +107,31 @@ def test_envs_too_large_for_the_gpu_are_refused_before_they_are_built():
         check_device_memory(cfg, "cuda", free=8e9)
     check_device_memory(load_config(["localiser=ekf_slam"]), "cuda", free=8e9)  # the default fits
     check_device_memory(cfg, "cpu")  # the CPU: host memory is check_memory's
+
+
+def test_a_cuda_graph_of_the_policy_on_a_cpu_is_refused_in_one_line(tmp_path):
+    from failsafe_nav.training.trainer import Trainer
+
+    cfg = load_config(["device=cpu", "train.cudagraph_policy=true", "logger=none", "recorder=none"])
+    with pytest.raises(ConfigError, match=r"^train.cudagraph_policy=true needs a CUDA device, not device=cpu$"):
+        Trainer(cfg, tmp_path)
+    assert not (tmp_path / "checkpoints").exists()
+
+
+def test_torchrls_collector_options_reach_the_collector(tmp_path, monkeypatch):
+    import failsafe_nav.training.trainer as trainer_module
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def spy(*args, **kwargs):
+        seen.update(kwargs)
+        raise Stop
+
+    monkeypatch.setattr(trainer_module, "Collector", spy)
+    cfg = load_config(["train.compile_policy=true", "train.no_cuda_sync=true", "logger=none", "recorder=none"])
+    with pytest.raises(Stop):
+        trainer_module.Trainer(cfg, tmp_path).train()
+    assert seen["compile_policy"] is True and seen["no_cuda_sync"] is True and seen["cudagraph_policy"] is None

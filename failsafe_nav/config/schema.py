@@ -397,6 +397,11 @@ class TrainConfig:
     log_every_batches: int = checked(10, at_least(1))
     progress_bar: bool = True
     num_threads: int = checked(1, at_least(0))  # torch threads; 0 keeps torch's default
+    # TorchRL's collector options for a GPU: torch.compile the exploring policy, capture it in a
+    # CUDA graph (a CUDA device only), leave out the collector's CUDA synchronisations
+    compile_policy: bool = False
+    cudagraph_policy: bool = False
+    no_cuda_sync: bool = False
 
 
 @dataclass

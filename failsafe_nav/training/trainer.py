@@ -25,6 +25,7 @@ from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
 from failsafe_nav.agents.base import agent_target, check_fits, learning_agent_class, make_agent, whole_batches
+from failsafe_nav.config.checks import ConfigError
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.localisation.base import raise_if_nonfinite
@@ -103,6 +104,8 @@ class Trainer:
             torch.set_num_threads(cfg.train.num_threads)
         torch.manual_seed(cfg.seed)
         self.device = resolve_device(cfg.device)
+        if cfg.train.cudagraph_policy and self.device.type != "cuda":
+            raise ConfigError(f"train.cudagraph_policy=true needs a CUDA device, not device={cfg.device}")
         check_device_memory(cfg, self.device)
         self.env = make_env(cfg, seed=cfg.seed, device=self.device)
         self.validation_env = make_env(
@@ -289,6 +292,9 @@ class Trainer:
             device=self.device,
             # the agent's env transforms are in the chain already (make_env), for evaluation as well
             auto_register_policy_transforms=False,
+            compile_policy=cfg.compile_policy or None,
+            cudagraph_policy=cfg.cudagraph_policy or None,
+            no_cuda_sync=cfg.no_cuda_sync,
             **self.agent.collector_kwargs(self.frames, cfg.frames_per_batch),
         )
         if self._resume is not None:
