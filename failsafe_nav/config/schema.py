@@ -343,9 +343,9 @@ class PPOConfig:
 
     _target_: str = "failsafe_nav.agents.PPOAgent"
     name: str = "ppo"
-    # of the policy and of the value network; 128-128 ties 256-256 on the validation episodes (seed 0,
-    # 1M frames: best 80% both) in 0.6 of the time, so it is the default (docs/agents.md)
-    hidden_sizes: list[int] = checked([128, 128], non_empty())
+    # of the policy and of the value network; 128-128 ties 256-256 on the ground-truth task's validation
+    # episodes in 0.6 of the time but loses on the main job's (best 3-49% against 52-62% over 3 seeds)
+    hidden_sizes: list[int] = checked([256, 256], non_empty())
     activation: str = checked("tanh", one_of("tanh", "relu"))
     gamma: float = checked(0.99, probability())
     gae_lambda: float = checked(0.95, probability())
