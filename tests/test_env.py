@@ -3,7 +3,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from failsafe_nav import make_env
+from failsafe_nav import load_config, make_env
 from failsafe_nav.pipeline import make_base_env
 
 
@@ -34,18 +34,19 @@ def test_partial_reset_changes_only_flagged_rows(cfg):
     assert not torch.equal(base.landmarks[~keep], landmarks_before[~keep])
 
 
-def test_a_partial_reset_computes_the_observation_of_its_rows_only_and_gets_the_same_numbers(cfg):
-    env = make_env(cfg, num_envs=6, seed=3)
+@pytest.mark.parametrize("overrides", [[], ["localiser=particle_filter", "env.observe_uncertainty=true"]])
+def test_a_partial_reset_computes_the_observation_of_its_rows_only_and_gets_the_same_numbers(overrides):
+    env = make_env(load_config(overrides), num_envs=24, seed=3)
     td = env.reset()
-    td = env.step(td.set("action", torch.full((6,), 2)))["next"]
+    td = env.step(td.set("action", torch.full((24,), 2)))["next"]
     stepped = td["observation"].clone()
-    flags = torch.tensor([True, False, False, True, False, False])[:, None]
+    flags = (torch.arange(24) % 3 == 0)[:, None]
     goal, binning = env.transform[1], env.transform[2]
     binned, call = [], binning._call
     binning._call = lambda part: binned.append(part.batch_size[0]) or call(part)
     out = env.reset(td.set("_reset", flags))
     binning._call = call
-    assert binned == [2]  # the two rows being reset, not the batch
+    assert binned == [8]  # the eight rows being reset, not the batch
     keep = ~flags[:, 0]
     everywhere = binning._call(goal._call(out.clone()))  # the same transforms over every row
     assert torch.equal(out["observation"], everywhere["observation"])

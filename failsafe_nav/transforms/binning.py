@@ -62,6 +62,8 @@ class LandmarkBinning(Transform):
     evaluated under any other.
     """
 
+    optional_in_keys = ("effective_sample_fraction",)  # read where the localiser writes it
+
     def __init__(
         self,
         n_bins: int = 36,

@@ -8,7 +8,6 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from failsafe_nav.sim.kinematics import wrap_angle
-from failsafe_nav.transforms.rows import call_on_reset_rows
 
 
 def relative_goal(pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -35,7 +34,8 @@ class RelativeGoal(Transform):
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return call_on_reset_rows(self, tensordict, tensordict_reset)
+        # every row, not only the reset ones (rows.py): at B <= 1024 gathering them costs more than this
+        return self._call(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         batch, device = observation_spec.shape, observation_spec.device
