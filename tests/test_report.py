@@ -209,3 +209,23 @@ def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path
     assert "| ppo | 3 |" in statistics.markdown([missing]) and "n/a (no drqn arm here)" in statistics.markdown(
         [missing]
     )
+
+
+def test_an_agents_own_options_make_another_agent_arm_compared_with_the_others(tmp_path):
+    from failsafe_nav.evaluation import statistics
+    from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run
+
+    def run(overrides, seed, success):
+        return Run(
+            tmp_path / f"{len(overrides)}{seed}", [*overrides, f"seed={seed}"], {AS_TRAINED: {"success_rate": success}}
+        )
+
+    runs = [run(["agent=dqn"], s, 0.8) for s in range(3)]
+    runs += [run(["agent=ppo"], s, 0.9) for s in range(3)]
+    runs += [run(["agent=ppo", "agent.hidden_sizes=[128,128]"], s, 0.7) for s in range(3)]
+    (comparison,) = statistics.compare(runs, AS_TRAINED, reference="dqn")
+    assert comparison.context == "all runs"
+    assert set(comparison.seeds) == {"dqn", "ppo", "ppo,agent.hidden_sizes=[128,128]"}
+    assert (
+        comparison.improvement["ppo"][0] == 1.0 and comparison.improvement["ppo,agent.hidden_sizes=[128,128]"][0] == 0.0
+    )

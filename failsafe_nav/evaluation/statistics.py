@@ -36,9 +36,14 @@ def split_arm(run: Run) -> tuple[str, str, str]:
         for override in overrides:
             if override_key(override) == key:
                 rest = [o for o in overrides if o != override]
+                value = override_value(override)
                 if key == "agent":
                     rest = without_keys(rest, CONTEXT_FREE_UNDER_AGENT)
-                return key, override_value(override), ",".join(rest) or "all runs"
+                    # the agent's own options (agent.hidden_sizes=...) make another agent arm, not a context
+                    own = [o for o in rest if override_key(o).startswith("agent.")]
+                    rest = [o for o in rest if o not in own]
+                    value = ",".join([value, *own])
+                return key, value, ",".join(rest) or "all runs"
     return "", ",".join(overrides) or "default", "all runs"
 
 
@@ -93,15 +98,16 @@ def compare(
             comparison.iqm[arm] = (float(point[arm][0]), float(interval[arm][0, 0]), float(interval[arm][1, 0]))
             comparison.mean[arm] = (float(point[arm][1]), float(interval[arm][0, 1]), float(interval[arm][1, 1]))
         if reference in scores:
-            pairs = {f"{arm},{reference}": (scores[arm], scores[reference]) for arm in scores if arm != reference}
+            # rliable names a pair "X,Y"; an arm's own name may hold commas, so the pair is looked up, not split
+            named = {f"{arm},{reference}": arm for arm in scores if arm != reference}
+            pairs = {pair: (scores[arm], scores[reference]) for pair, arm in named.items()}
             if pairs:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", FutureWarning)
                     p_point, p_interval = rly.get_interval_estimates(
                         pairs, metrics.probability_of_improvement, reps=reps, random_state=np.random.RandomState(seed)
                     )
-                for pair in pairs:
-                    arm = pair.split(",")[0]
+                for pair, arm in named.items():
                     bounds = np.asarray(p_interval[pair]).reshape(-1)
                     comparison.improvement[arm] = (
                         float(np.asarray(p_point[pair]).reshape(-1)[0]),
@@ -169,13 +175,14 @@ def plot(comparisons: list[Comparison], out_dir: Path, prefix: str) -> list[Path
         plt.close(figure)
         written.append(path)
         if c.improvement:
-            pairs = {f"{arm},{c.reference}": c.improvement[arm][0] for arm in c.improvement}
+            # an arm's name may hold commas (an agent's own options): pairs are joined by " vs "
+            pairs = {f"{arm} vs {c.reference}": c.improvement[arm][0] for arm in c.improvement}
             bounds = {
-                f"{arm},{c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]])
+                f"{arm} vs {c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]])
                 for arm in c.improvement
             }
             figure, ax = plt.subplots(figsize=(4.5, 0.8 + 0.5 * len(pairs)))
-            plot_utils.plot_probability_of_improvement(pairs, bounds, ax=ax)
+            plot_utils.plot_probability_of_improvement(pairs, bounds, pair_separator=" vs ", ax=ax)
             ax.set_title(c.context, fontsize=9)
             path = out_dir / f"{prefix}_improvement_{tag}.png"
             figure.savefig(path, dpi=110, bbox_inches="tight")
