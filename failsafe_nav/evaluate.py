@@ -16,8 +16,8 @@ from hydra import compose
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from failsafe_nav.cli import hydra_main, written_outputs
 from failsafe_nav.config import validate
+from failsafe_nav.config.cli import hydra_main, written_outputs
 from failsafe_nav.config.overrides import override_key, override_root
 from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under

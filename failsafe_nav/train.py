@@ -15,7 +15,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from failsafe_nav.cli import check_writable, hydra_main, written_outputs
+from failsafe_nav.config.cli import check_writable, hydra_main, written_outputs
 from failsafe_nav.evaluation import format_nees, format_rates
 
 

@@ -10,7 +10,7 @@ PACKAGE = Path(failsafe_nav.__file__).parent
 
 
 def unit(module: str) -> str:
-    """A subpackage (``failsafe_nav.localisation``) or a top-level module (``failsafe_nav.cli``)."""
+    """A subpackage (``failsafe_nav.localisation``) or a top-level module (``failsafe_nav.train``)."""
     return ".".join(module.split(".")[:2])
 
 

@@ -12,7 +12,7 @@ import pytest
 from hydra.errors import ConfigCompositionException
 
 from failsafe_nav import ConfigError, load_config, make_env
-from failsafe_nav.cli import map_path_hint
+from failsafe_nav.config.cli import map_path_hint
 from failsafe_nav.sim.maps.file import FileMap, MapFileError, resolve_map_path
 from tests.helpers import quiet_overrides, run_cli
 

@@ -52,9 +52,9 @@ hydra:
     subdir: ${sweep_subdir:${hydra.job.override_dirname}}
   callbacks:
     output_dir_check:
-      _target_: failsafe_nav.callbacks.OutputDirCheck
+      _target_: failsafe_nav.config.callbacks.OutputDirCheck
     sweep_summary:
-      _target_: failsafe_nav.callbacks.SweepSummary
+      _target_: failsafe_nav.config.callbacks.SweepSummary
   job:
     config:
       override_dirname:

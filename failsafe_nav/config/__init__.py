@@ -1,4 +1,7 @@
-"""Configuration: schemas, validation and composition.
+"""Configuration and all the Hydra plumbing: schemas and validation (``schema``, ``validate``,
+``checks``), composition (``load_config``), Hydra's override parser (``overrides``), resolvers and
+help (``resolvers``), the entry-point decorator with its one-line errors (``cli``) and the Hydra
+callbacks (``callbacks``).
 
 The configs ship inside the package (``failsafe_nav/conf``), so a wheel install has them; a user's
 own config dirs join Hydra's search path (``hydra.searchpath=[file://DIR]`` on the command line,

@@ -11,8 +11,8 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, open_dict
 
-from failsafe_nav.cli import ERROR_FILE, EXIT_USAGE, check_writable
 from failsafe_nav.config import ConfigError, validate
+from failsafe_nav.config.cli import ERROR_FILE, EXIT_USAGE, check_writable
 
 
 def failed_jobs(sweep_dir: str | Path) -> dict[Path, str]:
@@ -29,7 +29,7 @@ def _require_writable(folder: str, key: str) -> None:
 
 
 def _validate_before_run(config: DictConfig) -> None:
-    from failsafe_nav.cli import USER_ERRORS
+    from failsafe_nav.config.cli import USER_ERRORS
 
     task_config = copy.deepcopy(config)
     with open_dict(task_config):

@@ -2,10 +2,10 @@
 
 A bad value, a bad map file or a missing checkpoint prints one line naming the key or the file and
 exits with status 2, before any work starts (a single run's config is validated before Hydra
-creates its output dir: :class:`failsafe_nav.callbacks.OutputDirCheck`); ``FAILSAFE_NAV_DEBUG=1``
+creates its output dir: :class:`failsafe_nav.config.callbacks.OutputDirCheck`); ``FAILSAFE_NAV_DEBUG=1``
 shows the traceback too. A crash leaves ``error.txt`` (the traceback) beside the run's log.
 In a multirun the failing job writes its message to ``error.txt`` in its own dir and returns, so
-the other jobs still run; :class:`failsafe_nav.callbacks.SweepSummary` lists the failures at the end
+the other jobs still run; :class:`failsafe_nav.config.callbacks.SweepSummary` lists the failures at the end
 and makes the sweep exit non-zero.
 """
 
