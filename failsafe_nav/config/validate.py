@@ -78,9 +78,6 @@ def _extensible_nodes(cfg: DictConfig):
 
 
 HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
-# groups whose options are built by instantiate (their keys are the class's arguments); an agent is
-# built from its whole node instead, so its keys are its schema's
-INSTANTIATED_GROUPS = ("map", "localiser", "reward")
 
 
 def constructor_arguments(cls: type) -> set[str] | None:
@@ -107,9 +104,13 @@ def check_unknown_keys(cfg: DictConfig) -> None:
     """Every key of a map, localiser or reward option is an argument of its class: a misspelt key
     fails here in one line, also in options that inherit a project option (``defaults: [failsafe]``)
     and add their class's own arguments, whose schema nodes therefore accept new keys."""
+    # the open groups are built by instantiate, so their keys are the class's arguments; an agent
+    # is built from its whole node instead, so its keys are its schema's
+    from failsafe_nav.config.schema import OPEN_GROUPS
+
     for group, key, parent, name in _extensible_nodes(cfg):
         node = parent[name]
-        if group not in INSTANTIATED_GROUPS or "_target_" not in node:
+        if group not in OPEN_GROUPS or "_target_" not in node:
             continue
         cls = import_class(node._target_, key)
         accepted = constructor_arguments(cls) if isinstance(cls, type) else None
