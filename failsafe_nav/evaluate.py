@@ -21,6 +21,7 @@ from failsafe_nav.config.cli import hydra_main, written_outputs
 from failsafe_nav.config.overrides import override_key, override_root
 from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
+from failsafe_nav.evaluation.stop_rules import format_stop_rules
 from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
@@ -107,7 +108,8 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
         f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
         f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
         f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
-        f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})"
+        + (f"{format_stop_rules(summary['stop_rules'])}\n" if "stop_rules" in summary else "")
+        + f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})"
     )
     return summary
 

@@ -17,6 +17,7 @@ from omegaconf import DictConfig
 
 from failsafe_nav.config.cli import check_writable, hydra_main, written_outputs
 from failsafe_nav.evaluation import format_nees, format_rates
+from failsafe_nav.evaluation.stop_rules import format_stop_rules
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
@@ -27,6 +28,8 @@ def format_summary(summary: dict, output_dir: str) -> str:
         f"mean return {summary['mean_return']:.1f}, mean length {summary['mean_length']:.1f} steps, "
         f"SPL {summary['spl']:.3f}, {format_nees(summary)}",
     ]
+    if "stop_rules" in summary:
+        lines.append(format_stop_rules(summary["stop_rules"]))
     for name, under in summary.get("under", {}).items():
         lines.append(
             f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "

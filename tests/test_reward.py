@@ -106,6 +106,10 @@ def _belief_step(
             "goal_distance": torch.tensor(distance)[:, None],
             "pose": torch.zeros(b, 3),
             "goal": torch.stack([torch.tensor(true_gap or distance), torch.zeros(b)], -1),
+            # the believed position: `distance` short of the goal along x (the belief's major axis)
+            "pose_estimate": torch.stack(
+                [torch.tensor(true_gap or distance) - torch.tensor(distance), torch.zeros(b), torch.zeros(b)], -1
+            ),
             "pose_covariance": covariance(sigma_after),
             "terminated": torch.zeros(b, 1, dtype=torch.bool),
             "done": torch.zeros(b, 1, dtype=torch.bool),
@@ -169,11 +173,89 @@ def test_goal_confidence_is_a_conservative_bound_checked_by_monte_carlo():
 
 
 def test_goal_confidence_in_the_reward_and_its_reduction_to_the_papers_test():
-    reward = FailsafeReward(goal_confidence=0.9)
-    out = _belief_step(reward, [0.1] * 3, [0.1, 0.0, 0.1], distance=[0.4, 0.4, 0.2])
-    # 0.5 - 2.146 * 0.1 = 0.285 m: 0.4 m is not sure enough, 0.2 m is; zero spread is the paper's test
-    assert out["reached_goal"][:, 0].tolist() == [False, True, True]
-    assert out["reward"][:, 0].tolist()[1:] == [600.0, 600.0]
+    for test in ("exact", "bound"):
+        reward = FailsafeReward(goal_confidence=0.9, arrival_test=test)
+        out = _belief_step(reward, [0.1] * 3, [0.1, 0.0, 0.1], distance=[0.4, 0.4, 0.2])
+        # bound: 0.5 - 2.146 * 0.1 = 0.285 m; exact: P = 0.84 at 0.4 m (one std inside the edge along the
+        # major axis), 1.0 at 0.2 m: 0.4 m is not sure enough, 0.2 m is; zero spread is the paper's test
+        assert out["reached_goal"][:, 0].tolist() == [False, True, True], test
+        assert out["reward"][:, 0].tolist()[1:] == [600.0, 600.0]
+
+
+def test_the_exact_test_accepts_what_the_belief_says_and_the_bound_does_not():
+    """Issue 25's numbers: an isotropic belief of std 0.36 m at confidence 0.5 gives P >= 0.5 at every
+    believed distance below 0.30 m, while the bound accepts only d < 0.5 - 0.36 * 1.177 = 0.076 m."""
+    from failsafe_nav.transforms import arrival_probability
+
+    def arrives(test, distance, sigma=0.36, confidence=0.5):
+        reward = FailsafeReward(goal_confidence=confidence, arrival_test=test)
+        b = len(distance)
+        goal = torch.zeros(b, 2)
+        td = TensorDict(
+            {
+                "goal_distance": torch.tensor(distance)[:, None],
+                "goal": goal,
+                "pose_estimate": torch.stack([torch.tensor(distance), torch.zeros(b), torch.zeros(b)], -1),
+                "pose_covariance": torch.diag(torch.tensor([sigma**2, sigma**2, 0.01])).expand(b, 3, 3),
+            },
+            [b],
+        )
+        return reward.has_arrived(td)[:, 0].tolist()
+
+    assert arrives("bound", [0.07, 0.08, 0.2, 0.29]) == [True, False, False, False]
+    assert arrives("exact", [0.07, 0.08, 0.2, 0.29, 0.31, 0.6]) == [True, True, True, True, False, False]
+    # the exact crossing of P = 0.5 for sigma 0.36 m lies between 0.29 and 0.31 m
+    p = arrival_probability(torch.tensor([[0.29, 0.0], [0.31, 0.0]]), torch.eye(2).expand(2, 2, 2) * 0.36**2, 0.5)
+    assert p[0] > 0.5 > p[1]
+    # a low confidence never accepts a believed distance beyond the tolerance, a zero confidence is the paper's
+    assert arrives("exact", [0.49, 0.51], sigma=2.0, confidence=0.01) == [True, False]
+    assert arrives("exact", [0.49, 0.51], sigma=2.0, confidence=0.0) == [True, False]
+
+
+def test_a_covariance_that_is_not_positive_semidefinite_never_declares():
+    reward = FailsafeReward(goal_confidence=0.3)
+    td = TensorDict(
+        {
+            "goal_distance": torch.tensor([[0.1], [0.1]]),
+            "goal": torch.zeros(2, 2),
+            "pose_estimate": torch.tensor([[0.1, 0.0, 0.0], [0.1, 0.0, 0.0]]),
+            "pose_covariance": torch.stack([torch.diag(torch.tensor([0.01, -0.01, 0.0])), torch.eye(3) * 0.01]),
+        },
+        [2],
+    )
+    assert reward.has_arrived(td)[:, 0].tolist() == [False, True]
+
+
+def test_unknown_arrival_test_fails_in_one_line():
+    with pytest.raises(ValueError, match="arrival_test must be one of exact, bound, got 'chi2'"):
+        FailsafeReward(arrival_test="chi2")
+
+
+def test_success_is_only_a_declared_arrival_inside_the_radius():
+    """An orbiting robot truncated inside the radius is a timeout; a collision inside it is a collision;
+    a terminal lost inside it is lost; a declared arrival outside is a false goal."""
+    from failsafe_nav.evaluation import OUTCOMES, classify
+
+    reward = FailsafeReward(goal_tolerance=0.5)
+    b = 4
+    now = TensorDict({"goal_distance": torch.full((b, 1), 0.9)}, [b])
+    nxt = TensorDict(
+        {
+            "landmark_visible": torch.tensor([[True] * 4, [True] * 4, [False] * 4, [True] * 4]),
+            "collision": torch.tensor([[False], [True], [False], [False]]),
+            # believed: rows 0-2 outside the radius (no declaration), row 3 inside
+            "goal_distance": torch.tensor([[0.7], [0.7], [0.7], [0.3]]),
+            "pose": torch.zeros(b, 3),
+            # truly: rows 0-2 inside, row 3 outside
+            "goal": torch.tensor([[0.2, 0.0], [0.2, 0.0], [0.2, 0.0], [1.5, 0.0]]),
+            "terminated": torch.zeros(b, 1, dtype=torch.bool),
+            "done": torch.tensor([[True], [False], [False], [False]]),  # row 0: the StepCounter's truncation
+        },
+        [b],
+    )
+    out = reward._step(now, nxt)
+    assert out["success"][:, 0].tolist() == [False, False, False, False]
+    assert [OUTCOMES[i] for i in classify(out).tolist()] == ["timeout", "collision", "lost", "false_goal"]
 
 
 @pytest.mark.parametrize(
@@ -242,7 +324,7 @@ def test_believed_arrival_while_lost_is_a_false_goal_where_lost_is_not_terminal(
     belief_stop = BeliefReward(max_position_std=0.3, goal_confidence=0.5, terminate_on_lost=False, penalise_lost=False)
     # largest std 0.1 m < 0.3 m would not be lost; use a wide belief and a small believed distance
     out = _belief_step(belief_stop, [0.35, 0.35], [0.35, 0.35], distance=[0.0, 0.0], true_gap=[2.0, 0.1])
-    # 0.5 - 1.177 * 0.35 = 0.088 m: believed at 0.0 m is sure enough, and the belief is "lost" wide
+    # believed at 0.0 m under a 0.35 m std: P = 0.82 >= 0.5, sure enough, and the belief is "lost" wide
     assert out["lost"][:, 0].tolist() == [True, True] and out["reached_goal"][:, 0].tolist() == [True, True]
     assert _cause_names(out) == ["goal_believed", "goal_believed"]
     assert [OUTCOMES[i] for i in classify(out).tolist()] == ["false_goal", "success"]

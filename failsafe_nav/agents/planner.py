@@ -45,12 +45,14 @@ def cost_to_go(
     visibility_range: float,
     min_landmarks: int,
     blind_cost: float,
-) -> np.ndarray:
+    with_blind: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Cost-to-go (H, W) to ``goal`` (2,) over a grid of ``resolution`` m cells covering ``bounds``
     (xmin, ymin, xmax, ymax); ``landmarks`` (L, 2) real landmarks only. A cell closer than
     ``clearance`` m to a landmark, or within ``clearance`` of the bounds, is blocked (inf). A
     cell costs 1 per m, plus ``blind_cost`` per m where it sees fewer than ``min_landmarks``
-    landmarks within ``visibility_range`` m. Dijkstra from the goal over the 8-connected grid."""
+    landmarks within ``visibility_range`` m. Dijkstra from the goal over the 8-connected grid.
+    ``with_blind``: also return the blind cells (H, W) bool."""
     xmin, ymin, xmax, ymax = (float(b) for b in bounds)
     width, height = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
     xs = xmin + (np.arange(width) + 0.5) * resolution
@@ -78,13 +80,42 @@ def cost_to_go(
     graph = coo_matrix(
         (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(len(cells), len(cells))
     ).tocsr()
+    blind = (seen < min_landmarks).reshape(height, width)
     free_cells = np.flatnonzero(free)
     if len(free_cells) == 0:
-        return np.full((height, width), np.inf)
+        out = np.full((height, width), np.inf)
+        return (out, blind) if with_blind else out
     goal_cell = free_cells[np.argmin(np.linalg.norm(cells[free_cells] - goal, axis=-1))]
     out = dijkstra(graph, directed=False, indices=int(goal_cell))
     out[~free] = np.inf
-    return out.reshape(height, width)
+    out = out.reshape(height, width)
+    return (out, blind) if with_blind else out
+
+
+def planned_blind_length(field: np.ndarray, blind: np.ndarray, start: tuple[int, int], resolution: float) -> float:
+    """Metres of the planned route that are blind: the steepest descent of the cost-to-go ``field``
+    (H, W) over the 8-neighbourhood from the ``start`` cell (row, column) to the goal (its zero),
+    each move counted blind by the share of its two end cells that are (``blind`` (H, W) bool), as
+    the field's own edge costs are. NaN where the start has no finite cost (no route)."""
+    height, width = field.shape
+    i, j = start
+    if not (0 <= i < height and 0 <= j < width) or not np.isfinite(field[i, j]):
+        return float("nan")
+    total = 0.0
+    for _ in range(height * width):  # a descent visits each cell at most once
+        if field[i, j] == 0.0:
+            break
+        best, step = field[i, j], None
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                a, b = i + di, j + dj
+                if (di or dj) and 0 <= a < height and 0 <= b < width and field[a, b] < best:
+                    best, step = field[a, b], (a, b)
+        if step is None:  # a local minimum off the goal cannot happen on a Dijkstra field; stop safely
+            break
+        total += resolution * np.hypot(step[0] - i, step[1] - j) * 0.5 * (float(blind[i, j]) + float(blind[step]))
+        i, j = step
+    return total
 
 
 class CoastalPlanner(PrivilegedPolicy):
@@ -92,9 +123,13 @@ class CoastalPlanner(PrivilegedPolicy):
 
     Each step it tries every first action followed by every held action for
     ``lookahead_steps - 1`` steps (5 x 5 rollouts of the unicycle from ``pose_estimate``), drops
-    rollouts that enter a blocked cell, and takes the first action of the one that passes the
-    lowest cost-to-go (within 1 m of the goal: the straight distance to it, so that it drives
-    through the believed goal, where a wide belief's stop can fire, rather than beside it).
+    rollouts that enter a blocked cell, and takes the first action of the one with the lowest
+    cost: the cost of the cells it drives through up to a point of it plus the cost-to-go from
+    there, at its best point (a receding horizon on the plan's own costs, so open water crossed on
+    the way is charged and the robot keeps to the planned route; within 1 m of the goal the
+    cost-to-go is the straight distance to it, so that it drives through the believed goal, where a
+    wide belief's stop can fire, rather than beside it). ``planned_blind_length`` (B,) m: the blind
+    metres of each env's planned route (the descent of its cost-to-go from the start).
     Writes ``action`` and ``no_path`` (B, 1): no free route joins start and goal (the episode is
     then counted as its own outcome, ``no_path``).
 
@@ -106,7 +141,8 @@ class CoastalPlanner(PrivilegedPolicy):
         lookahead_steps: steps each rollout looks ahead.
         belief_margin: while following, a rollout point closer than ``clearance + belief_margin *
             sigma`` to a landmark is blocked, sigma the belief's largest position std (m): the
-            obstacles grown by how far off the robot may be.
+            obstacles grown by how far off the robot may be; never grown over the goal (the margin is
+            capped at the goal's own clearance), and dropped when it blocks every rollout.
     """
 
     def __init__(
@@ -140,44 +176,68 @@ class CoastalPlanner(PrivilegedPolicy):
         self.action_table = self.action_table.to(device)
         self.field = torch.full((b, 1, 1), float("inf"), device=device)  # cost-to-go, padded to the largest grid
         self.origin = torch.zeros(b, 2, device=device)
+        self.cell_cost = torch.full((b, 1, 1), float("inf"), device=device)  # per m driven through a cell
         self.planned_goal = torch.full((b, 2), float("nan"), device=device)
         self.no_path = torch.zeros(b, dtype=torch.bool, device=device)
+        self.planned_blind_length = torch.full((b,), float("nan"), device=device)
+        self.margin_cap = torch.zeros(b, 1, device=device)  # m: the belief margin that keeps the goal free
 
     def plan(self, rows: torch.Tensor) -> None:
         """Cost-to-go fields of ``rows`` (1-D long) for their current maps and goals."""
         base = self.base
-        fields = []
+        fields, costs, blind_lengths = [], [], []
         for row in rows.tolist():  # once per episode and env, at its first step: not a hot path
             mask = base.landmark_mask[row].cpu().numpy()
-            field = cost_to_go(
+            bounds = base.bounds[row].cpu().numpy()
+            field, blind = cost_to_go(
                 base.landmarks[row].cpu().numpy()[mask],
-                base.bounds[row].cpu().numpy(),
+                bounds,
                 base.goal[row].cpu().numpy(),
                 self.resolution,
                 self.clearance,
                 self.visibility_range,
                 self.min_landmarks,
                 self.blind_cost,
+                with_blind=True,
             )
             fields.append(field)
-        height = max(self.field.shape[1], *(f.shape[0] for f in fields))
-        width = max(self.field.shape[2], *(f.shape[1] for f in fields))
-        if (height, width) != tuple(self.field.shape[1:]):
-            grown = torch.full((self.field.shape[0], height, width), float("inf"), device=self.field.device)
-            grown[:, : self.field.shape[1], : self.field.shape[2]] = self.field
-            self.field = grown
-        for row, field in zip(rows.tolist(), fields):
-            padded = np.full((height, width), np.inf, dtype=np.float32)
-            padded[: field.shape[0], : field.shape[1]] = field
-            self.field[row] = torch.from_numpy(padded).to(self.field.device)
+            costs.append(np.where(np.isfinite(field), 1.0 + self.blind_cost * blind, np.inf))
+            start = base.pose[row, :2].cpu().numpy()
+            cell = np.floor((start - bounds[:2]) / self.resolution).astype(int)
+            blind_lengths.append(planned_blind_length(field, blind, (cell[1], cell[0]), self.resolution))
+        self.field = self._store(self.field, rows, fields)
+        self.cell_cost = self._store(self.cell_cost, rows, costs)
         self.origin[rows] = base.bounds[rows, :2]
         self.planned_goal[rows] = base.goal[rows]
         start = self.lookup(base.pose[rows, None, :2], rows)[:, 0]
         self.no_path[rows] = ~torch.isfinite(start)
+        self.planned_blind_length[rows] = torch.tensor(blind_lengths, device=start.device, dtype=torch.float32)
+        # the goal's own clearance beyond the planner's, less a cell: a margin up to it never blocks the goal
+        nearest = torch.linalg.vector_norm(base.landmarks[rows] - base.goal[rows, None], dim=-1)
+        nearest = nearest.masked_fill(~base.landmark_mask[rows], torch.inf).amin(-1)
+        self.margin_cap[rows, 0] = (nearest - self.clearance - self.resolution).clamp_min(0.0)
 
-    def lookup(self, points: torch.Tensor, rows: torch.Tensor | slice = slice(None)) -> torch.Tensor:
-        """Cost-to-go (B, N) at ``points`` (B, N, 2) of the fields of ``rows``; inf off the grid."""
-        field, origin = self.field[rows], self.origin[rows]
+    @staticmethod
+    def _store(grids: torch.Tensor, rows: torch.Tensor, new: list[np.ndarray]) -> torch.Tensor:
+        """``grids`` (B, H, W) with ``rows`` replaced by ``new`` (padded with inf; grown to the largest)."""
+        height = max(grids.shape[1], *(f.shape[0] for f in new))
+        width = max(grids.shape[2], *(f.shape[1] for f in new))
+        if (height, width) != tuple(grids.shape[1:]):
+            grown = torch.full((grids.shape[0], height, width), float("inf"), device=grids.device)
+            grown[:, : grids.shape[1], : grids.shape[2]] = grids
+            grids = grown
+        for row, grid in zip(rows.tolist(), new):
+            padded = np.full((height, width), np.inf, dtype=np.float32)
+            padded[: grid.shape[0], : grid.shape[1]] = grid
+            grids[row] = torch.from_numpy(padded).to(grids.device)
+        return grids
+
+    def lookup(
+        self, points: torch.Tensor, rows: torch.Tensor | slice = slice(None), grids: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Cost-to-go (B, N) at ``points`` (B, N, 2) of the fields of ``rows`` (or of ``grids``, a
+        field of the same layout such as ``cell_cost``); inf off the grid."""
+        field, origin = (self.field if grids is None else grids)[rows], self.origin[rows]
         cell = ((points - origin[:, None]) / self.resolution).floor().long()
         height, width = field.shape[1:]
         on_grid = (cell[..., 0] >= 0) & (cell[..., 0] < width) & (cell[..., 1] >= 0) & (cell[..., 1] < height)
@@ -199,28 +259,40 @@ class CoastalPlanner(PrivilegedPolicy):
         held = torch.arange(actions, device=pose.device).repeat(actions)
         poses = pose[:, None, :].expand(b, len(first), 3).reshape(-1, 3)
         goal = base.goal[:, None, :]  # (B, 1, 2): the robot knows its goal; only the map is privileged
-        if self.belief_margin > 0:
-            margin = self.belief_margin * position_std(tensordict.get("pose_covariance"))  # (B, 1) m
+        if self.belief_margin > 0:  # the obstacles grown by the belief's spread, never over the goal
+            spread = position_std(tensordict.get("pose_covariance"))  # (B, 1) m
+            margin = torch.minimum(self.belief_margin * spread, self.margin_cap)
         blocked = torch.zeros(b, len(first), dtype=torch.bool, device=pose.device)
+        grown = torch.zeros_like(blocked)  # blocked only by the belief margin
         score = torch.full((b, len(first)), torch.inf, device=pose.device)
+        driven = torch.zeros(b, len(first), device=pose.device)  # cost of the cells passed so far
+        previous = poses[:, :2].reshape(b, -1, 2)
         for step in range(self.lookahead_steps):  # a few fixed steps, batched over envs and rollouts
             command = self.action_table[first if step == 0 else held].repeat(b, 1)
             poses = unicycle_step(poses, command[:, 0], command[:, 1], self.dt)
             points = poses[:, :2].reshape(b, -1, 2)
             value = self.lookup(points)
             blocked |= ~torch.isfinite(value)
-            if self.belief_margin > 0:  # the obstacles grown by the belief's spread: the robot may be that far off
+            if self.belief_margin > 0:
                 nearest = torch.cdist(points, base.landmarks).masked_fill(~base.landmark_mask[:, None], torch.inf)
-                blocked |= nearest.amin(-1) < self.clearance + margin
+                grown |= nearest.amin(-1) < self.clearance + margin
+            # the move's cost: its length at the cost of the cell it leaves (the plan's cost per m)
+            length = torch.linalg.vector_norm(points - previous, dim=-1)
+            driven = driven + length * self.lookup(previous, grids=self.cell_cost).nan_to_num(posinf=1e6)
+            previous = points
             # the last metre: the straight distance to the goal, so a rollout through it beats one beside it
             # (the stop needs the believed distance well under goal_tolerance when the belief is wide)
             gap = torch.linalg.vector_norm(points - goal, dim=-1)
             value = torch.where(gap < APPROACH_RADIUS, torch.minimum(gap, value), value)
-            score = torch.minimum(score, value)  # the best point a rollout passes, not only where it ends
-        score = torch.where(blocked, torch.inf, score)
+            # stop the rollout here: what it drove so far plus the cost-to-go from here
+            score = torch.minimum(score, driven + value)
+        hard = torch.where(blocked, torch.inf, score)
+        score = torch.where(grown, torch.inf, hard)
         best = score.argmin(-1)
-        # everything blocked (the belief sits against an obstacle): take the rollout whose end is least bad
-        best = torch.where(torch.isfinite(score.amin(-1)), best, value.nan_to_num(posinf=1e9).argmin(-1))
+        # the margin blocks every rollout (the belief sits against an obstacle): keep to the hard obstacles;
+        # everything blocked even so: take the rollout whose end is least bad
+        best = torch.where(torch.isfinite(score.amin(-1)), best, hard.argmin(-1))
+        best = torch.where(torch.isfinite(hard.amin(-1)), best, value.nan_to_num(posinf=1e9).argmin(-1))
         tensordict.set("action", first[best])
         tensordict.set("no_path", self.no_path[:, None].clone())
         return tensordict

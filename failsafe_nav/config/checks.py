@@ -58,6 +58,16 @@ def unit_interval_open() -> dict:
     return _check(lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
 
 
+def each_in_unit_interval_open() -> dict:
+    return _check(lambda v: all(0.0 <= float(c) < 1.0 for c in v), "a list of numbers in [0, 1)")
+
+
+def each_probability_positive() -> dict:
+    return _check(
+        lambda v: len(v) > 0 and all(0.0 < float(c) <= 1.0 for c in v), "a non-empty list of numbers in (0, 1]"
+    )
+
+
 def non_empty() -> dict:
     return _check(lambda v: len(v) > 0, "a non-empty list")
 

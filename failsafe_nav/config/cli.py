@@ -121,6 +121,7 @@ SUMMARY_OUTPUTS = (
     "metrics.json",
     "episodes.csv",
     "trajectories.npz",
+    "stop_rules.png",
     "recordings",
     "eval_under",
     "checkpoints",

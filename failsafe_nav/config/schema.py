@@ -17,6 +17,8 @@ from hydra.core.config_store import ConfigStore
 from failsafe_nav.config.checks import (
     at_least,
     checked,
+    each_in_unit_interval_open,
+    each_probability_positive,
     non_empty,
     non_negative,
     one_of,
@@ -269,8 +271,11 @@ class RewardConfig:
     terminate_on_lost: bool = True
     penalise_lost: bool = True
     # believed arrival also needs P(true distance < goal_tolerance) >= goal_confidence under the
-    # Gaussian belief (a conservative bound); 0 = the paper's test
+    # Gaussian belief; 0 = the paper's test
     goal_confidence: float = checked(0.0, unit_interval_open())
+    # how that probability is tested: exact (the full 2x2 covariance, transforms/arrival.py) or bound
+    # (the conservative largest-std bound of the figures before 2026-12)
+    arrival_test: str = checked("exact", one_of("exact", "bound"))
     # belief shaping of the last case (any reward; it reads pose_covariance): reward per m the belief's
     # largest std shrinks, and a cost per step and per m of std above spread_threshold m (0.25 m: the
     # widest belief at which the 50% goal-confidence stop still accepts a believed distance of 0.2 m)
@@ -413,6 +418,13 @@ class EvalConfig:
     episodes: int = checked(100, at_least(1))
     seed: int = 54321  # held-out episodes, distinct from train.validation_seed
     trace_episodes: int = checked(5, at_least(0))  # first episodes kept step by step (trajectories.npz)
+    # every stop rule scored from one rollout with the arrival test off (evaluation/stop_rules.py): the
+    # paper's plain rule and the exact test at each confidence; [] turns the scoring off
+    stop_confidences: list[float] = checked([0.3, 0.5, 0.7, 0.8, 0.9, 0.95], each_in_unit_interval_open())
+    # success is reported at each of these false-goal rates, the confidence chosen on the validation episodes
+    false_goal_budgets: list[float] = checked([0.05, 0.10], each_probability_positive())
+    # those validation episodes (eval.episodes of them): a seed other than eval.seed
+    stop_validation_seed: int = "${train.validation_seed}"  # type: ignore[assignment]
     # extra localisers to evaluate the final policy under, name -> localiser config; fill it with
     # a defaults entry such as ``/localiser@eval.under.particle_filter: particle_filter``
     under: dict[str, Any] = field(default_factory=dict)

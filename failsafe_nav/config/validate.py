@@ -251,6 +251,11 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"env.num_envs={cfg.env.num_envs}: every batch must hold whole env steps"
         )
     check_agent(cfg)
+    if cfg.eval.stop_confidences and cfg.eval.stop_validation_seed == cfg.eval.seed:
+        raise ConfigError(
+            f"eval.stop_validation_seed={cfg.eval.stop_validation_seed} equals eval.seed: the stop rule's "
+            "confidence must be chosen on other episodes than those it is reported on"
+        )
     if cfg.map.get("_target_", "").endswith("FileMap") and not cfg.map.path:
         raise ConfigError("map.path is empty: map=file needs map.path=/path/to/map.yaml")
     check_routes(cfg)

@@ -13,6 +13,7 @@ from failsafe_nav.localisation.base import Localiser, position_std, raise_if_non
 from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
+from failsafe_nav.transforms.arrival import arrival_probability
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
 
 # no_path: an oracle planner found no free route from start to goal (the episode still runs, as the
@@ -97,10 +98,53 @@ def classify(final: TensorDictBase) -> torch.Tensor:
     """Outcome index into :data:`OUTCOMES` (B,) of each episode's last step, from ``success`` and
     the reward's ``termination`` cause.
 
-    success: truly at the goal. collision: hit a landmark or left the bounds. lost: ended by the
-    reward's lost case. false_goal: believed it arrived, truly did not. timeout: ran out of steps.
+    success: declared arrival and was truly within the goal tolerance (the reward's ``success``).
+    collision: hit a landmark or left the bounds. lost: ended by the reward's lost case.
+    false_goal: declared arrival, truly was not there. timeout: ran out of steps without declaring
+    (inside the radius or not: ``inside_at_timeout_rate`` counts the former).
     """
     return outcome_of(final["success"].squeeze(-1), final["termination"].squeeze(-1))
+
+
+def reward_of(env: TransformedEnv) -> FailsafeReward | None:
+    """The env chain's reward transform, None where it has none."""
+    return next((t for t in env.transform if isinstance(t, FailsafeReward)), None)
+
+
+def episode_steps(env: TransformedEnv, policy, seed: int, max_steps: int):
+    """One seeded greedy episode per env row: yields ``(td, now, active)`` each step, ``td`` the
+    step's input and action, ``now`` its ``next`` entry, ``active`` (B,) bool the rows whose episode
+    had not ended before this step; stops when every row's episode has ended or at ``max_steps``.
+    The loop every evaluation shares (:func:`run_episodes`, the stop-rule scoring)."""
+    seed_env(env, seed)
+    td = env.reset()
+    if hasattr(policy, "bind"):  # a privileged (oracle) policy reads the true map of this env
+        policy.bind(env)
+    finished = torch.zeros(env.batch_size[0], dtype=torch.bool, device=td.device)
+    yield td, None, None  # the reset state, before the first step
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(max_steps):
+            td = env.step(policy(td))
+            raise_if_nonfinite(env)  # evaluation reads every step anyway
+            now = td["next"]
+            yield td, now, ~finished
+            finished = finished | now["done"].squeeze(-1)
+            if bool(finished.all()):
+                break
+            td = step_mdp(td)
+
+
+def blind_mask(env: TransformedEnv, position: torch.Tensor, min_landmarks: int) -> torch.Tensor:
+    """(B,) bool: fewer than ``min_landmarks`` real landmarks within the sensor range of the
+    (true) ``position`` (B, 2) m: the robot drives blind there, whatever its sensor returned."""
+    sim = env.base_env
+    near = torch.linalg.vector_norm(sim.landmarks - position[:, None], dim=-1) <= sim.sensor_range
+    return (near & sim.landmark_mask).sum(-1) < min_landmarks
+
+
+def believed_arrival_probability(now: TensorDictBase, tolerance: float) -> torch.Tensor:
+    """(B,): the belief's P(true distance < ``tolerance``) at this step (NaN: covariance not PSD)."""
+    return arrival_probability(now["pose_estimate"][:, :2] - now["goal"], now["pose_covariance"], tolerance)
 
 
 @torch.no_grad()
@@ -114,15 +158,16 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     position_error_mean / _rmse / _max (m, estimate vs truth over the episode's steps),
     heading_error_rmse (rad), position_nees_mean / _median, nees_within_95_fraction (over the
     episode's steps; NaN where the localiser reports no uncertainty), lost_steps,
+    blind_length (m driven with fewer than the reward's ``min_landmarks`` real landmarks within
+    sensor range of the true pose), declared_probability (the belief's P(true distance <
+    goal_tolerance) at the step the robot declared arrival; NaN where it did not declare),
     spread_at_goal (m: the belief's smallest largest-position-std on the steps the robot was truly
     within the reward's goal tolerance; NaN if it never was: what a confidence stop had to work
-    with); and
+    with), planned_blind_length (m, an oracle planner's planned route, where the policy plans); and
     ``position_nees`` (B, T), every step's NEES (NaN after the episode ended).
     """
-    seed_env(env, seed)
-    td = env.reset()
-    if hasattr(policy, "bind"):  # a privileged (oracle) policy reads the true map of this env
-        policy.bind(env)
+    steps_iter = episode_steps(env, policy, seed, max_steps)
+    td, _, _ = next(steps_iter)
     batch = env.batch_size[0]
     device = td.device
 
@@ -131,55 +176,56 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
 
     finished, no_path = zeros(torch.bool), zeros(torch.bool)
     outcome, ret, length, final_gap = zeros(torch.long), zeros(), zeros(), zeros()
-    error_sum, error_sq, error_max, lost_steps, path = zeros(), zeros(), zeros(), zeros(), zeros()
+    error_sum, error_sq, error_max, lost_steps, path, blind = zeros(), zeros(), zeros(), zeros(), zeros(), zeros()
     heading_sq, step_nees = zeros(), []
+    declared_probability = torch.full((batch,), torch.nan, device=device)
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
-    reward = next((t for t in env.transform if isinstance(t, FailsafeReward)), None)
+    reward = reward_of(env)
     tolerance = reward.goal_tolerance if reward is not None else 0.5
+    min_landmarks = reward.min_landmarks if reward is not None else 2
     spread_at_goal = torch.full((batch,), torch.inf, device=device)
     localiser = next((t for t in env.transform if isinstance(t, Localiser)), None)
     own_map = localiser.estimated_landmarks() if localiser is not None else None
     observed = torch.zeros(td["landmark_visible"].shape, dtype=torch.long, device=device)
     if trace is not None:
         trace.start(env, td)
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(max_steps):
-            td = env.step(policy(td))
-            raise_if_nonfinite(env)  # evaluation reads every step anyway
-            if "no_path" in td.keys():
-                no_path |= td["no_path"].squeeze(-1) & ~finished
-            now = td["next"]
-            active = (~finished).float()
-            error = torch.linalg.vector_norm(now["pose_estimate"][:, :2] - now["pose"][:, :2], dim=-1)
-            error_sum += active * error
-            error_sq += active * error.square()
-            error_max = torch.where(finished, error_max, torch.maximum(error_max, error))
-            heading_sq += active * wrap_angle(now["pose_estimate"][:, 2] - now["pose"][:, 2]).square()
-            nees = position_nees(now["pose_estimate"], now["pose"], now["pose_covariance"])
-            step_nees.append(torch.where(finished, torch.nan, nees))
-            lost_steps += active * now["lost"].squeeze(-1).float()
-            path += active * torch.linalg.vector_norm(now["pose"][:, :2] - td["pose"][:, :2], dim=-1)
-            length += active
-            done = now["done"].squeeze(-1) & ~finished
-            outcome = torch.where(done, classify(now), outcome)
-            ret = torch.where(done, now["episode_reward"].squeeze(-1), ret)
-            gap = torch.linalg.vector_norm(now["goal"] - now["pose"][:, :2], dim=-1)
-            final_gap = torch.where(done, gap, final_gap)
-            spread = position_std(now["pose_covariance"])[:, 0]
-            spread_at_goal = torch.where(
-                (gap < tolerance) & ~finished, torch.minimum(spread_at_goal, spread), spread_at_goal
+    for td, now, running in steps_iter:
+        if "no_path" in td.keys():
+            no_path |= td["no_path"].squeeze(-1) & running
+        active = running.float()
+        error = torch.linalg.vector_norm(now["pose_estimate"][:, :2] - now["pose"][:, :2], dim=-1)
+        error_sum += active * error
+        error_sq += active * error.square()
+        error_max = torch.where(finished, error_max, torch.maximum(error_max, error))
+        heading_sq += active * wrap_angle(now["pose_estimate"][:, 2] - now["pose"][:, 2]).square()
+        nees = position_nees(now["pose_estimate"], now["pose"], now["pose_covariance"])
+        step_nees.append(torch.where(finished, torch.nan, nees))
+        lost_steps += active * now["lost"].squeeze(-1).float()
+        step_length = torch.linalg.vector_norm(now["pose"][:, :2] - td["pose"][:, :2], dim=-1)
+        path += active * step_length
+        # a step is blind where it starts blind: the planner charges a cell's cost to the moves out of it
+        blind += active * step_length * blind_mask(env, td["pose"][:, :2], min_landmarks).float()
+        length += active
+        done = now["done"].squeeze(-1) & running
+        outcome = torch.where(done, classify(now), outcome)
+        ret = torch.where(done, now["episode_reward"].squeeze(-1), ret)
+        gap = torch.linalg.vector_norm(now["goal"] - now["pose"][:, :2], dim=-1)
+        final_gap = torch.where(done, gap, final_gap)
+        declared = done & (now["termination"].squeeze(-1) == TERMINATION_CAUSES.index("goal_believed"))
+        if bool(declared.any()):
+            declared_probability = torch.where(
+                declared, believed_arrival_probability(now, tolerance), declared_probability
             )
-            observed += now["landmark_visible"].long() * active.long()[:, None]
-            if own_map is not None:  # the map as it was when the episode ended
-                means, used = localiser.estimated_landmarks()
-                keep = finished[:, None]
-                own_map = (torch.where(keep[..., None], own_map[0], means), torch.where(keep, own_map[1], used))
-            finished |= done
-            if trace is not None:
-                trace.step(now, active.bool())
-            if bool(finished.all()):
-                break
-            td = step_mdp(td)
+        spread = position_std(now["pose_covariance"])[:, 0]
+        spread_at_goal = torch.where((gap < tolerance) & running, torch.minimum(spread_at_goal, spread), spread_at_goal)
+        observed += now["landmark_visible"].long() * active.long()[:, None]
+        if own_map is not None:  # the map as it was when the episode ended
+            means, used = localiser.estimated_landmarks()
+            keep = finished[:, None]
+            own_map = (torch.where(keep[..., None], own_map[0], means), torch.where(keep, own_map[1], used))
+        finished |= done
+        if trace is not None:
+            trace.step(now, running)
     outcome = torch.where(no_path, OUTCOMES.index("no_path"), outcome)
     steps = length.clamp_min(1)
     nees = torch.stack(step_nees, 1) if step_nees else torch.full((batch, 0), torch.nan, device=device)
@@ -206,17 +252,29 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
             counted > 0, (defined & (nees <= CHI2_2DOF_95)).sum(1) / counted.clamp_min(1), undefined
         ),
         "lost_steps": lost_steps,
+        "blind_length": blind,
+        "declared_probability": declared_probability,
         "spread_at_goal": torch.where(torch.isinf(spread_at_goal), torch.nan, spread_at_goal),
         "position_nees": nees,
     }
+    planned = getattr(policy, "planned_blind_length", None)
+    if planned is not None:
+        records["planned_blind_length"] = planned.clone()
     if own_map is not None:
         sim = env.base_env
         records.update(map_quality(*own_map, sim.landmarks, sim.landmark_mask, observed))
     return {key: value.cpu() for key, value in records.items()}
 
 
-def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
-    """Rates of each outcome (with a 95% Wilson interval), localisation error, SPL and return.
+def _nanmean(values: torch.Tensor | None) -> float | None:
+    if values is None or bool(torch.isnan(values).all()):
+        return None
+    return float(values[~torch.isnan(values)].double().mean())
+
+
+def summarise(records: dict[str, torch.Tensor], tolerance: float = 0.5) -> dict[str, float]:
+    """Rates of each outcome (with a 95% Wilson interval), localisation error, SPL and return;
+    ``tolerance`` (m) is the reward's goal tolerance (for ``inside_at_timeout_rate``).
 
     SPL uses the straight start-goal distance as the shortest path (a lower bound where
     obstacles are in the way, so SPL here is an upper bound on the true SPL).
@@ -254,6 +312,21 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
             **(spread_statistics(records["spread_at_goal"]) if "spread_at_goal" in records else {}),
             # the localiser's own map when each episode ended, where it keeps one
             **(summarise_map_quality(records) if "map_slots" in records else {}),
+            # timeouts that ended truly inside the goal radius: arrivals the robot never declared
+            "inside_at_timeout_rate": float(
+                ((records["outcome"] == OUTCOMES.index("timeout")) & (records["final_goal_distance"] < tolerance))
+                .double()
+                .mean()
+            ),
+            # metres driven blind (fewer than min_landmarks landmarks in sensor range of the true pose)
+            **({"blind_length_mean": float(records["blind_length"].mean())} if "blind_length" in records else {}),
+            **(
+                {"planned_blind_length_mean": float(records["planned_blind_length"].mean())}
+                if "planned_blind_length" in records
+                else {}
+            ),
+            # the belief's own arrival probability where it declared (mean over declarations)
+            "declared_probability_mean": _nanmean(records.get("declared_probability")),
             # how far from the goal the robot truly was when it believed it had arrived (m)
             "false_goal_distance_mean": float(records["final_goal_distance"][false_goal].mean())
             if false_goal.any()
@@ -264,12 +337,9 @@ def summarise(records: dict[str, torch.Tensor]) -> dict[str, float]:
 
 
 def spread_statistics(spread_at_goal: torch.Tensor) -> dict[str, float | None]:
-    """Share of episodes truly at the goal at some step, and the median belief spread (m) there."""
+    """The median belief spread (m) on the steps episodes were truly at the goal (None: never)."""
     reached = ~torch.isnan(spread_at_goal)
-    return {
-        "truly_at_goal_fraction": float(reached.double().mean()) if len(reached) else 0.0,
-        "spread_at_goal_median": float(spread_at_goal[reached].median()) if reached.any() else None,
-    }
+    return {"spread_at_goal_median": float(spread_at_goal[reached].median()) if reached.any() else None}
 
 
 def wilson_interval(rate: float, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -286,4 +356,5 @@ def evaluate_policy(
 ) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
     """Summary and per-episode records of one seeded batch of episodes."""
     records = run_episodes(env, policy, seed, max_steps, trace)
-    return summarise(records), records
+    reward = reward_of(env)
+    return summarise(records, reward.goal_tolerance if reward is not None else 0.5), records

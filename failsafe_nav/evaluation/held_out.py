@@ -20,6 +20,7 @@ METRICS = "metrics.json"
 EPISODES = "episodes.csv"
 TRAJECTORIES = "trajectories.npz"
 RECORDINGS = "recordings"
+STOP_RULES_PLOT = "stop_rules.png"  # success against false goals per confidence, and the reliability diagram
 UNDER = (
     "eval_under"  # run_dir/eval_under/<name>/ holds the extra evaluations (other localisers, map_<name>: other maps)
 )
@@ -64,7 +65,10 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
     """``cfg.eval.episodes`` seeded greedy episodes (``cfg.eval.seed``) of ``policy`` in the chain of
     ``cfg``; writes the summary (plus ``extra`` and the config) to ``metrics.json``, one row per
     episode to ``episodes.csv``, the first ``eval.trace_episodes`` step by step to
-    ``trajectories.npz`` and the first ``recorder.episodes`` to ``recordings/episode_<i>.rrd``."""
+    ``trajectories.npz`` and the first ``recorder.episodes`` to ``recordings/episode_<i>.rrd``.
+    With ``eval.stop_confidences`` the summary's ``stop_rules`` holds every stop rule scored on the
+    same episodes (and on ``eval.stop_validation_seed``'s, which choose the confidence of each
+    false-goal budget), drawn in ``stop_rules.png``."""
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     recorder = make_recorder(cfg)
@@ -72,6 +76,16 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
     env = make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.seed, device=device)
     trace = EpisodeTrace(traced) if traced else None
     summary, records = evaluate_policy(env, policy, cfg.eval.seed, cfg.env.max_steps, trace)
+    if cfg.eval.stop_confidences:
+        from failsafe_nav.evaluation.stop_rules import evaluate_stop_rules, plot_stop_rules
+
+        summary["stop_rules"] = evaluate_stop_rules(
+            cfg,
+            policy,
+            env,
+            lambda: make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.stop_validation_seed, device=device),
+        )
+        plot_stop_rules({"this policy": summary["stop_rules"]}, output_dir / STOP_RULES_PLOT)
     summary.update(extra or {})
     config = OmegaConf.to_container(cfg, resolve=True)
     (output_dir / METRICS).write_text(json.dumps({**summary, "config": config}, indent=2))

@@ -1,10 +1,12 @@
 """Observation and reward transforms."""
 
+from failsafe_nav.transforms.arrival import arrival_probability
 from failsafe_nav.transforms.binning import LandmarkBinning, bin_landmarks
 from failsafe_nav.transforms.relative_goal import RelativeGoal, relative_goal
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES, BeliefReward, FailsafeReward, confident_tolerance
 
 __all__ = [
+    "arrival_probability",
     "LandmarkBinning",
     "bin_landmarks",
     "RelativeGoal",

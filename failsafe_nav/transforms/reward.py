@@ -10,12 +10,14 @@ from torchrl.data import Categorical, Composite
 from torchrl.envs.transforms import Transform
 
 from failsafe_nav.localisation.base import position_std
+from failsafe_nav.transforms.arrival import arrival_probability
 
 # Why an episode ended, written by the reward as ``termination`` (B, 1) int64, an index into this
 # tuple: "running" while it goes on. Evaluation, plots and recordings read it instead of
 # re-deriving the cause from the last step's flags (a believed arrival with ``lost`` set under a
 # reward whose lost case is off is a false goal, not lost).
 TERMINATION_CAUSES = ("running", "goal_believed", "collision", "lost", "truncated")
+ARRIVAL_TESTS = ("exact", "bound")  # reward.arrival_test: how goal_confidence is tested (FailsafeReward)
 
 
 def confident_tolerance(goal_tolerance: float, goal_confidence: float, spread: torch.Tensor) -> torch.Tensor:
@@ -27,6 +29,8 @@ def confident_tolerance(goal_tolerance: float, goal_confidence: float, spread: t
     disc, and an isotropic Gaussian of the largest variance puts the least mass in it,
     1 - exp(-(tol - d)^2 / (2 spread^2)) (exact for an isotropic belief centred on the goal).
     Zero spread or zero confidence give back the paper's test, d < goal_tolerance.
+    ``reward.arrival_test=bound``; the default, ``exact``, tests the probability itself
+    (:func:`~failsafe_nav.transforms.arrival.arrival_probability`).
     """
     margin = math.sqrt(-2.0 * math.log1p(-goal_confidence)) if goal_confidence > 0 else 0.0
     return goal_tolerance - margin * spread
@@ -41,14 +45,21 @@ class FailsafeReward(Transform):
     4. ``distance_factor * (d_{t-1} - d_t)`` with d the believed goal distance (m).
 
     Terminates on collision, on believed goal, and on lost when ``terminate_on_lost``. Writes
-    ``lost``, ``reached_goal`` (believed) and ``success``: the episode ended with the *true*
-    distance to the goal within tolerance, so a robot that only believes it arrived is no success.
-    Place it after the StepCounter so ``success`` also sees truncation. ``termination`` (B, 1)
-    says why each episode ended, an index into :data:`TERMINATION_CAUSES` taken in the case
-    order above (lost only where it terminates; ``truncated`` when nothing else ended it).
+    ``lost``, ``reached_goal`` (believed) and ``success``: the robot *declared* arrival (the episode
+    ended by case 3, ``termination`` = ``goal_believed``) and was truly within ``goal_tolerance``
+    of the goal. An episode that ends any other way inside the radius (a timeout, a collision, a
+    terminal lost) is no success: Habitat's rule, success only at the agent's own STOP.
+    ``termination`` (B, 1) says why each episode ended, an index into :data:`TERMINATION_CAUSES`
+    taken in the case order above (lost only where it terminates; ``truncated`` when nothing else
+    ended it). Place it after the StepCounter.
 
-    With ``goal_confidence`` > 0 the believed arrival also asks the belief (``pose_covariance``)
-    for P(true distance < goal_tolerance) >= goal_confidence (see :func:`confident_tolerance`).
+    With ``goal_confidence`` c > 0 the believed arrival also asks the belief (``pose_estimate``,
+    ``pose_covariance``): under ``arrival_test="exact"`` (the default) the Gaussian belief's own
+    P(true distance < goal_tolerance) must be >= c (the full 2x2 position covariance,
+    :func:`~failsafe_nav.transforms.arrival.arrival_probability`); under ``"bound"`` the
+    conservative test of :func:`confident_tolerance` (the project's rule before 2026-12, kept to
+    reproduce old figures). Both also need the believed distance below ``goal_tolerance``, so
+    c = 0 is exactly the paper's rule and a low c never accepts a believed distance beyond it.
     """
 
     def __init__(
@@ -65,9 +76,12 @@ class FailsafeReward(Transform):
         uncertainty_factor: float = 0.0,
         spread_cost: float = 0.0,
         spread_threshold: float = 0.25,
+        arrival_test: str = "exact",
     ):
         if not 0.0 <= goal_confidence < 1.0:
             raise ValueError(f"goal_confidence must be in [0, 1), got {goal_confidence}")
+        if arrival_test not in ARRIVAL_TESTS:
+            raise ValueError(f"arrival_test must be one of {', '.join(ARRIVAL_TESTS)}, got {arrival_test!r}")
         if uncertainty_factor < 0 or spread_cost < 0 or spread_threshold < 0:
             raise ValueError(
                 "uncertainty_factor, spread_cost and spread_threshold must be >= 0, "
@@ -76,12 +90,15 @@ class FailsafeReward(Transform):
         reads_belief = goal_confidence > 0 or uncertainty_factor > 0 or spread_cost > 0
         super().__init__(
             in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"]
-            + (["pose_covariance"] if reads_belief else []),
+            + (["pose_estimate", "pose_covariance"] if reads_belief else []),
             out_keys=["reward", "lost", "reached_goal", "success", "termination"],
         )
         self.uncertainty_factor, self.spread_cost = float(uncertainty_factor), float(spread_cost)
         self.spread_threshold = float(spread_threshold)
-        self.goal_confidence = float(goal_confidence)
+        self.goal_confidence, self.arrival_test = float(goal_confidence), arrival_test
+        # False while an evaluation scores every stop rule from one rollout (evaluation/stop_rules.py):
+        # the robot then never declares, and the episode runs on to its other ending
+        self.declares_arrival = True
         self.r_lost, self.r_collision, self.r_goal = float(r_lost), float(r_collision), float(r_goal)
         self.distance_factor, self.goal_tolerance = float(distance_factor), float(goal_tolerance)
         self.min_landmarks = int(min_landmarks)
@@ -92,13 +109,22 @@ class FailsafeReward(Transform):
         return td.get("landmark_visible").sum(-1, keepdim=True) < self.min_landmarks
 
     def has_arrived(self, td: TensorDictBase) -> torch.Tensor:
-        """(B, 1): the belief says the robot is at the goal (with ``goal_confidence``, surely enough)."""
+        """(B, 1): the robot declares arrival: its believed goal distance is below ``goal_tolerance``
+        and, with ``goal_confidence`` > 0, its belief passes the ``arrival_test``."""
         distance = td.get("goal_distance")
+        inside = distance < self.goal_tolerance
+        if not self.declares_arrival:
+            return torch.zeros_like(inside)
         if self.goal_confidence == 0:
-            return distance < self.goal_tolerance
-        return distance < confident_tolerance(
-            self.goal_tolerance, self.goal_confidence, position_std(td.get("pose_covariance"))
+            return inside
+        if self.arrival_test == "bound":
+            return distance < confident_tolerance(
+                self.goal_tolerance, self.goal_confidence, position_std(td.get("pose_covariance"))
+            )
+        probability = arrival_probability(
+            td.get("pose_estimate")[:, :2] - td.get("goal"), td.get("pose_covariance"), self.goal_tolerance
         )
+        return inside & (probability >= self.goal_confidence)[:, None]  # NaN (not PSD) never passes
 
     def _flags(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         return self.is_lost(td), self.has_arrived(td)
@@ -148,7 +174,9 @@ class FailsafeReward(Transform):
                 "done": done,
                 "lost": lost,
                 "reached_goal": reached,
-                "success": done & (true_gap < self.goal_tolerance),
+                # declared and true: a timeout, collision or lost inside the radius is no success
+                "success": (termination == TERMINATION_CAUSES.index("goal_believed"))
+                & (true_gap < self.goal_tolerance),
                 "termination": termination,
             }
         )

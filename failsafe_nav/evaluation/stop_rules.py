@@ -1,0 +1,330 @@
+"""Every stop rule from one rollout: the success-versus-false-goal trade-off of the arrival test.
+
+Up to a stop rule's first firing the trajectory does not depend on the rule (the policy acts on
+its observation, which holds no confidence), so one rollout with the robot never declaring scores
+them all: a rule's episode ends at the first step where the belief is within ``goal_tolerance``
+and the belief's arrival probability reaches the rule's confidence (and no collision or terminal
+lost holds at that step, which the reward's case order puts first); an episode where it never
+fires ends as the rollout did (collision, lost or timeout). ``tests/test_stop_rules.py`` checks
+the outcomes are those of real runs.
+
+Reported per evaluation: each rule's outcome rates, success at <= 5% and <= 10% false goals (the
+confidence chosen on validation episodes, a seed other than the held-out one), a reliability
+diagram of the declared probability against realised success with its expected calibration error,
+and the ceiling a stop can reach (the true distance at the step the belief was closest to the goal).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Sequence
+
+import torch
+from torchrl.envs import TransformedEnv
+
+from failsafe_nav.evaluation.episodes import (
+    OUTCOMES,
+    believed_arrival_probability,
+    classify,
+    episode_steps,
+    reward_of,
+    wilson_interval,
+)
+
+PLAIN = "plain"  # the paper's rule: declare as soon as the believed distance is below goal_tolerance
+DEFAULT_CONFIDENCES = (0.3, 0.5, 0.7, 0.8, 0.9, 0.95)
+FALSE_GOAL_BUDGETS = (0.05, 0.10)
+RELIABILITY_BINS = 10
+
+
+def rule_names(confidences: Sequence[float]) -> list[str]:
+    """Column names of a scoring: ``plain`` then ``c=0.3`` ... (one per confidence)."""
+    return [PLAIN, *(f"c={c:g}" for c in confidences)]
+
+
+def check_confidences(confidences: Sequence[float], key: str = "eval.stop_confidences") -> list[float]:
+    """The list as floats; ValueError in one line naming ``key`` where a value is outside [0, 1)."""
+    values = [float(c) for c in confidences]
+    bad = [c for c in values if not 0.0 <= c < 1.0]
+    if bad:
+        raise ValueError(f"{key}: every confidence must be in [0, 1), got {bad[0]:g}")
+    return values
+
+
+@contextlib.contextmanager
+def never_declaring(env: TransformedEnv):
+    """The env's reward with its arrival test off while inside: the robot never declares."""
+    reward = reward_of(env)
+    if reward is None:
+        raise ValueError("scoring stop rules needs a FailsafeReward in the env chain")
+    before = reward.declares_arrival
+    reward.declares_arrival = False
+    try:
+        yield reward
+    finally:
+        reward.declares_arrival = before
+
+
+@torch.no_grad()
+def score_stop_rules(
+    env: TransformedEnv, policy, seed: int, max_steps: int, confidences: Sequence[float] = DEFAULT_CONFIDENCES
+) -> dict[str, torch.Tensor]:
+    """One rollout from ``seed`` with the arrival test off, scored under the plain rule and the
+    exact test at each of ``confidences``. Returns, on the CPU:
+
+    - ``outcome`` (B, R) index into OUTCOMES, R = 1 + len(confidences) (:func:`rule_names` order);
+    - ``declared_probability`` (B, R): the belief's arrival probability where the rule declared, else NaN;
+    - ``declared_step`` (B, R): the step it declared (1-based), 0 where it did not;
+    - ``gap_at_closest_belief`` (B,) m: the true goal distance at the step the believed distance was
+      smallest: a stop that fired exactly there would succeed where it is below ``goal_tolerance``;
+    - ``non_psd_declarations`` (B,): steps inside the believed radius whose covariance was not
+      positive semi-definite (no confidence accepts them; counted, never silently accepted);
+    - ``confidences`` (R,), 0 for the plain rule.
+    """
+    thresholds = torch.tensor([0.0, *check_confidences(confidences)])
+    with never_declaring(env) as reward:
+        tolerance = reward.goal_tolerance
+        steps = episode_steps(env, policy, seed, max_steps)
+        td, _, _ = next(steps)
+        b, device = env.batch_size[0], td.device
+        rules = len(thresholds)
+        threshold = thresholds.to(device)
+        decided = torch.zeros(b, rules, dtype=torch.bool, device=device)
+        outcome = torch.zeros(b, rules, dtype=torch.long, device=device)
+        probability_at = torch.full((b, rules), torch.nan, device=device)
+        step_at = torch.zeros(b, rules, dtype=torch.long, device=device)
+        rollout_outcome = torch.zeros(b, dtype=torch.long, device=device)
+        no_path = torch.zeros(b, dtype=torch.bool, device=device)
+        closest = torch.full((b,), torch.inf, device=device)
+        gap_at_closest = torch.full((b,), torch.nan, device=device)
+        non_psd = torch.zeros(b, dtype=torch.long, device=device)
+        step = 0
+        for td, now, running in steps:
+            step += 1
+            if "no_path" in td.keys():
+                no_path |= td["no_path"].squeeze(-1) & running
+            believed = now["goal_distance"].squeeze(-1)
+            gap = torch.linalg.vector_norm(now["goal"] - now["pose"][:, :2], dim=-1)
+            nearer = running & (believed < closest)
+            closest = torch.where(nearer, believed, closest)
+            gap_at_closest = torch.where(nearer, gap, gap_at_closest)
+            inside = believed < tolerance
+            probability = believed_arrival_probability(now, tolerance)
+            non_psd += (running & inside & torch.isnan(probability)).long()
+            # the reward's case order: a collision or a terminal lost at this step wins over arrival
+            overridden = now["collision"].squeeze(-1)
+            if reward.terminate_on_lost:
+                overridden = overridden | now["lost"].squeeze(-1)
+            passes = probability[:, None] >= threshold  # NaN passes no confidence ...
+            passes[:, 0] = True  # ... and the plain rule reads no belief
+            fires = (running & inside & ~overridden)[:, None] & passes & ~decided
+            reached = torch.where(gap < tolerance, OUTCOMES.index("success"), OUTCOMES.index("false_goal"))
+            outcome = torch.where(fires, reached[:, None], outcome)
+            probability_at = torch.where(fires, probability[:, None], probability_at)
+            step_at = torch.where(fires, step, step_at)
+            decided |= fires
+            ended = now["done"].squeeze(-1) & running
+            rollout_outcome = torch.where(ended, classify(now), rollout_outcome)
+    outcome = torch.where(decided, outcome, rollout_outcome[:, None])
+    outcome = torch.where(no_path[:, None], OUTCOMES.index("no_path"), outcome)
+    return {
+        key: value.cpu()
+        for key, value in {
+            "outcome": outcome,
+            "declared_probability": probability_at,
+            "declared_step": step_at,
+            "gap_at_closest_belief": gap_at_closest,
+            "non_psd_declarations": non_psd,
+            "confidences": thresholds,
+        }.items()
+    }
+
+
+def rule_rates(outcome: torch.Tensor) -> dict[str, float]:
+    """Outcome rates of one rule's episodes (B,) with the Wilson interval of success and false goals."""
+    n = len(outcome)
+    rates = {f"{name}_rate": float((outcome == i).double().mean()) for i, name in enumerate(OUTCOMES)}
+    for name in ("success", "false_goal"):
+        rates[f"{name}_rate_ci95"] = list(wilson_interval(rates[f"{name}_rate"], n))
+    return rates
+
+
+def reliability(probability: torch.Tensor, success: torch.Tensor, bins: int = RELIABILITY_BINS) -> dict:
+    """Reliability diagram of declared probabilities against realised success (both (N,), pooled
+    declarations): per equal-width bin on [0, 1] the count, mean declared probability and success
+    rate, and the expected calibration error sum_b n_b / N |success_b - probability_b|."""
+    keep = ~torch.isnan(probability)
+    probability, success = probability[keep].double(), success[keep].double()
+    n = len(probability)
+    index = (probability * bins).long().clamp(0, bins - 1)
+    counts = torch.bincount(index, minlength=bins)
+    mean_p = torch.bincount(index, probability, minlength=bins) / counts.clamp_min(1)
+    rate = torch.bincount(index, success, minlength=bins) / counts.clamp_min(1)
+    ece = float((counts / max(n, 1) * (rate - mean_p).abs()).sum()) if n else None
+    return {
+        "declarations": n,
+        "bin_edges": [i / bins for i in range(bins + 1)],
+        "count": counts.tolist(),
+        "mean_probability": [float(v) if c else None for v, c in zip(mean_p, counts)],
+        "success_rate": [float(v) if c else None for v, c in zip(rate, counts)],
+        "expected_calibration_error": ece,
+    }
+
+
+def operating_point(held_out: dict, validation: dict | None, budget: float) -> dict:
+    """Success at <= ``budget`` false goals: the rule with the highest success among those whose
+    false-goal rate is within the budget on the ``validation`` rules (the held-out ones themselves
+    where there are none, flagged), reported on the held-out rules. None where no rule meets it."""
+    chooser = validation if validation is not None else held_out
+    eligible = [r for r in chooser if chooser[r]["false_goal_rate"] <= budget + 1e-12]
+    point = {"false_goal_budget": budget, "chosen_on": "validation" if validation is not None else "held_out"}
+    if not eligible:
+        return {**point, "rule": None, "success_rate": None, "false_goal_rate": None}
+    # most success; among ties the fewer false goals, then the higher confidence
+    best = max(
+        eligible,
+        key=lambda r: (chooser[r]["success_rate"], -chooser[r]["false_goal_rate"], chooser[r]["confidence"]),
+    )
+    return {
+        **point,
+        "rule": best,
+        "confidence": held_out[best]["confidence"],
+        "success_rate": held_out[best]["success_rate"],
+        "false_goal_rate": held_out[best]["false_goal_rate"],
+        "success_rate_ci95": held_out[best]["success_rate_ci95"],
+        "validation_success_rate": chooser[best]["success_rate"],
+        "validation_false_goal_rate": chooser[best]["false_goal_rate"],
+    }
+
+
+def summarise_stop_rules(
+    scored: dict[str, torch.Tensor],
+    tolerance: float,
+    validation: dict[str, torch.Tensor] | None = None,
+    budgets: Sequence[float] = FALSE_GOAL_BUDGETS,
+) -> dict:
+    """The stop-rule section of an evaluation's metrics: ``rules`` (name -> confidence and rates),
+    ``operating_points`` (one per false-goal budget), ``reliability`` (declarations of the
+    confidence rules pooled), ``stop_ceiling`` (share of episodes whose closest believed approach
+    was truly within ``tolerance``) and ``non_psd_declarations`` (steps, summed)."""
+
+    def rules_of(s: dict[str, torch.Tensor]) -> dict[str, dict]:
+        names = rule_names(s["confidences"][1:].tolist())
+        return {
+            name: {"confidence": float(s["confidences"][i]), **rule_rates(s["outcome"][:, i])}
+            for i, name in enumerate(names)
+        }
+
+    rules = rules_of(scored)
+    chooser = rules_of(validation) if validation is not None else None
+    declared = scored["declared_probability"][:, 1:]
+    success = scored["outcome"][:, 1:] == OUTCOMES.index("success")
+    ceiling = scored["gap_at_closest_belief"]
+    return {
+        "episodes": int(scored["outcome"].shape[0]),
+        "rules": rules,
+        "operating_points": [operating_point(rules, chooser, budget) for budget in budgets],
+        "reliability": reliability(declared.flatten(), success.flatten()),
+        "stop_ceiling": float((ceiling < tolerance).double().mean()),
+        "non_psd_declarations": int(scored["non_psd_declarations"].sum()),
+    }
+
+
+def format_stop_rules(summary: dict) -> str:
+    """Two lines in words: the operating points and the calibration."""
+    points = []
+    for point in summary["operating_points"]:
+        budget = f"<= {point['false_goal_budget']:.0%} false goals"
+        if point["rule"] is None:
+            points.append(f"{budget}: no rule meets it")
+        else:
+            points.append(
+                f"{budget}: success {point['success_rate']:.1%} at {point['rule']} "
+                f"(false goals {point['false_goal_rate']:.1%}, chosen on {point['chosen_on']} episodes)"
+            )
+    ece = summary["reliability"]["expected_calibration_error"]
+    return (
+        "stop rules: " + "; ".join(points) + "\n"
+        f"declared probability: expected calibration error {'n/a' if ece is None else f'{ece:.3f}'} over "
+        f"{summary['reliability']['declarations']} declarations; stop ceiling {summary['stop_ceiling']:.1%}"
+    )
+
+
+def evaluate_stop_rules(cfg, policy, env: TransformedEnv, make_validation_env) -> dict:
+    """The stop-rule section of an evaluation (:func:`summarise_stop_rules`): ``env`` rolled out from
+    ``cfg.eval.seed`` and the env ``make_validation_env()`` from ``cfg.eval.stop_validation_seed``
+    (both never declaring), with the stop the policy was trained with recorded beside it."""
+    confidences = check_confidences(cfg.eval.stop_confidences)
+    held_out = score_stop_rules(env, policy, cfg.eval.seed, cfg.env.max_steps, confidences)
+    validation_env = make_validation_env()
+    try:
+        validation = score_stop_rules(
+            validation_env, policy, cfg.eval.stop_validation_seed, cfg.env.max_steps, confidences
+        )
+    finally:
+        validation_env.close()
+    reward = reward_of(env)
+    summary = summarise_stop_rules(held_out, reward.goal_tolerance, validation, list(cfg.eval.false_goal_budgets))
+    summary["trained_with"] = {"goal_confidence": reward.goal_confidence, "arrival_test": reward.arrival_test}
+    return summary
+
+
+def plot_stop_rules(summaries: dict[str, dict], path) -> None:
+    """One figure: success against false goals per arm (a curve over the confidences, the plain rule
+    marked), and the reliability diagram of each arm's declared probability. ``summaries``: arm label
+    -> :func:`summarise_stop_rules` output."""
+    import textwrap
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (trade, calibration) = plt.subplots(1, 2, figsize=(11, 4.6))
+    for index, (label, summary) in enumerate(summaries.items()):
+        colour = f"C{index % 10}"
+        rules = summary["rules"]
+        names = [name for name in rules if name != PLAIN]
+        trade.plot(
+            [100 * rules[n]["false_goal_rate"] for n in names],
+            [100 * rules[n]["success_rate"] for n in names],
+            "o-",
+            color=colour,
+            label=textwrap.shorten(label, 60),
+        )
+        for name in names:
+            trade.annotate(
+                f"{rules[name]['confidence']:g}",
+                (100 * rules[name]["false_goal_rate"], 100 * rules[name]["success_rate"]),
+                fontsize=7,
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
+        if PLAIN in rules:
+            trade.plot(100 * rules[PLAIN]["false_goal_rate"], 100 * rules[PLAIN]["success_rate"], "s", color=colour)
+        bins = summary["reliability"]
+        kept = [i for i, c in enumerate(bins["count"]) if c]
+        ece = bins["expected_calibration_error"]
+        calibration.plot(
+            [bins["mean_probability"][i] for i in kept],
+            [bins["success_rate"][i] for i in kept],
+            "o-",
+            color=colour,
+            label=f"ECE {ece:.3f}" if ece is not None else "no declarations",
+        )
+    for budget in FALSE_GOAL_BUDGETS:
+        trade.axvline(100 * budget, color="0.6", lw=0.8, ls="--")
+    trade.set_xlabel("false goals (% of episodes)")
+    trade.set_ylabel("declared success (% of episodes)")
+    trade.set_title("Stop rules: exact test per confidence (square: plain rule)", fontsize=9)
+    trade.legend(fontsize=7, loc="lower right")
+    calibration.plot([0, 1], [0, 1], color="0.6", lw=0.8)
+    calibration.set_xlim(0, 1)
+    calibration.set_ylim(0, 1.02)
+    calibration.set_xlabel("declared arrival probability")
+    calibration.set_ylabel("realised success of the declarations")
+    calibration.set_title("Reliability (declarations pooled over the confidences)", fontsize=9)
+    calibration.legend(fontsize=7, loc="upper left")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

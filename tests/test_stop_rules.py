@@ -1,0 +1,129 @@
+"""Every stop rule from one rollout, and what an evaluation reports of them."""
+
+import pytest
+import torch
+from hydra.utils import instantiate
+
+from failsafe_nav.config import load_config
+from failsafe_nav.evaluation import OUTCOMES, run_episodes
+from failsafe_nav.evaluation.episodes import reward_of
+from failsafe_nav.evaluation.stop_rules import (
+    operating_point,
+    reliability,
+    rule_names,
+    score_stop_rules,
+    summarise_stop_rules,
+)
+from failsafe_nav.pipeline import make_env
+
+EPISODES, SEED = 24, 7
+
+
+def _real_run(confidence: float):
+    cfg = load_config(
+        [
+            "agent=coastal_planner",
+            "localiser=ekf_slam",
+            "map=strait",
+            "arm=belief_stop",
+            f"reward.goal_confidence={confidence}",
+        ]
+    )
+    env = make_env(cfg, num_envs=EPISODES, seed=SEED, device="cpu")
+    return env, instantiate(cfg.agent), run_episodes(env, instantiate(cfg.agent), SEED, cfg.env.max_steps), cfg
+
+
+@pytest.mark.slow
+def test_one_rollout_scores_each_rule_as_a_real_run_at_that_rule_ends():
+    confidences = [0.5, 0.9]
+    env, policy, _, cfg = _real_run(0.5)
+    scored = score_stop_rules(env, policy, SEED, cfg.env.max_steps, confidences)
+    assert rule_names(confidences) == ["plain", "c=0.5", "c=0.9"]
+    for column, confidence in enumerate([0.0, *confidences]):
+        _, _, real, _ = _real_run(confidence)
+        assert scored["outcome"][:, column].tolist() == real["outcome"].tolist(), confidence
+        declared = real["outcome"] == OUTCOMES.index("success")
+        declared |= real["outcome"] == OUTCOMES.index("false_goal")
+        assert (scored["declared_step"][:, column] > 0).tolist() == declared.tolist()
+        assert (scored["declared_step"][declared, column].float() == real["length"][declared]).all()
+        torch.testing.assert_close(
+            scored["declared_probability"][declared, column], real["declared_probability"][declared]
+        )
+    # the rules differ here: the plain rule declares more often than c = 0.9 (this map, these episodes)
+    assert (scored["declared_step"][:, 0] > 0).sum() > (scored["declared_step"][:, 2] > 0).sum()
+    # the reward declares again after the scoring
+    assert reward_of(env).declares_arrival
+
+
+def _scored(outcomes, probabilities, confidences, gaps=None):
+    outcome = torch.tensor([[OUTCOMES.index(o) for o in row] for row in outcomes])
+    return {
+        "outcome": outcome,
+        "declared_probability": torch.tensor(probabilities, dtype=torch.float32),
+        "declared_step": torch.ones_like(outcome),
+        "gap_at_closest_belief": torch.tensor(gaps if gaps is not None else [0.1] * len(outcomes)),
+        "non_psd_declarations": torch.zeros(len(outcomes), dtype=torch.long),
+        "confidences": torch.tensor([0.0, *confidences]),
+    }
+
+
+def test_operating_points_are_chosen_on_validation_and_reported_on_held_out_episodes():
+    nan = float("nan")
+    # 4 episodes, rules plain / c=0.5 / c=0.9
+    held_out = _scored(
+        [
+            ["success", "success", "timeout"],
+            ["false_goal", "false_goal", "timeout"],
+            ["false_goal", "success", "success"],
+            ["success", "success", "success"],
+        ],
+        [[0.4, 0.6, nan], [0.3, 0.55, nan], [0.2, 0.7, 0.95], [0.9, 0.9, 0.92]],
+        [0.5, 0.9],
+        gaps=[0.1, 0.8, 0.2, 0.3],
+    )
+    validation = _scored(
+        [["success", "success", "success"], ["false_goal", "success", "timeout"]] * 2,
+        [[0.6, 0.6, 0.95], [0.2, 0.6, nan]] * 2,
+        [0.5, 0.9],
+    )
+    summary = summarise_stop_rules(held_out, 0.5, validation, budgets=[0.05, 0.5])
+    assert summary["rules"]["plain"]["success_rate"] == 0.5 and summary["rules"]["c=0.5"]["false_goal_rate"] == 0.25
+    tight, loose = summary["operating_points"]
+    # validation: c=0.5 has 100% success and no false goals: chosen for both budgets; reported on held-out
+    assert tight["rule"] == loose["rule"] == "c=0.5" and tight["chosen_on"] == "validation"
+    assert tight["success_rate"] == 0.75 and tight["false_goal_rate"] == 0.25
+    assert summary["stop_ceiling"] == 0.75  # three of four closest approaches truly inside 0.5 m
+    # without validation episodes the held-out ones choose, and say so; a budget nobody meets gives None
+    alone = operating_point(summary["rules"], None, 0.0)
+    assert alone["rule"] == "c=0.9" and alone["chosen_on"] == "held_out" and alone["success_rate"] == 0.5
+    empty = operating_point({"plain": {"false_goal_rate": 0.5, "success_rate": 0.5, "confidence": 0.0}}, None, 0.1)
+    assert empty["rule"] is None
+
+
+def test_reliability_bins_and_expected_calibration_error():
+    probability = torch.tensor([0.05, 0.15, 0.15, 0.95, 0.95, 0.95, 0.95, float("nan")])
+    success = torch.tensor([False, True, False, True, True, True, False, True])
+    out = reliability(probability, success, bins=10)
+    assert out["declarations"] == 7 and out["count"][0] == 1 and out["count"][1] == 2 and out["count"][9] == 4
+    assert out["success_rate"][9] == 0.75 and out["mean_probability"][1] == pytest.approx(0.15)
+    # ECE = (1 |0 - 0.05| + 2 |0.5 - 0.15| + 4 |0.75 - 0.95|) / 7
+    assert out["expected_calibration_error"] == pytest.approx((0.05 + 0.7 + 0.8) / 7)
+    assert reliability(torch.tensor([float("nan")]), torch.tensor([True]))["expected_calibration_error"] is None
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("eval.stop_confidences=[0.3,1.0]", "eval.stop_confidences"),
+        ("eval.stop_confidences=[-0.1]", "eval.stop_confidences"),
+        ("eval.false_goal_budgets=[0.0]", "eval.false_goal_budgets"),
+        ("eval.stop_validation_seed=54321", "eval.stop_validation_seed"),
+        ("reward.arrival_test=chi2", "reward.arrival_test"),
+    ],
+)
+def test_bad_stop_rule_settings_fail_in_one_line_naming_the_key(override, key):
+    from failsafe_nav.config import ConfigError
+
+    with pytest.raises(ConfigError, match=key) as err:
+        load_config([override])
+    assert "\n" not in str(err.value)
