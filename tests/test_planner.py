@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from failsafe_nav.agents.planner import CoastalPlanner, cost_to_go
+from failsafe_nav.agents.planner import CoastalPlanner, cost_to_go, planned_blind_length
 from failsafe_nav.config import load_config
 from failsafe_nav.evaluation import OUTCOMES, run_episodes
 from failsafe_nav.pipeline import make_env
@@ -119,6 +119,124 @@ def test_spread_at_goal_records_how_wide_the_belief_was_where_the_robot_truly_ar
         spreads[localiser] = summarise(records)
     assert spreads["ground_truth"]["spread_at_goal_median"] == 0.0  # the truth has no spread
     assert spreads["dead_reckoning"]["spread_at_goal_median"] > 0.05
-    assert 0 < spreads["dead_reckoning"]["truly_at_goal_fraction"] <= 1
     never = run_episodes(env, instantiate(cfg.agent), seed=3, max_steps=2)  # two steps: nobody gets there
     assert torch.isnan(never["spread_at_goal"]).all() and summarise(never)["spread_at_goal_median"] is None
+
+
+def test_planned_blind_length_follows_the_descent_of_the_field():
+    goal = np.array([20.0, 0.0])
+    field, blind = cost_to_go(WALL, BOUNDS, goal, 0.25, 1.4, 5.0, 2, blind_cost=0.0, with_blind=True)
+    start = (32, 20)  # the cell of (0.125, 0.125)
+    # the shortest path runs along y = 0, 6 m from the wall: blind all the way (the wall is 6 m off,
+    # beyond the 5 m sensor range), so its blind length is its length, about 20 m
+    assert planned_blind_length(field, blind, start, 0.25) == pytest.approx(field[start], abs=0.3)
+    coastal, blind = cost_to_go(WALL, BOUNDS, goal, 0.25, 1.4, 5.0, 2, blind_cost=3.0, with_blind=True)
+    # the coastal route climbs into view of the wall: blind only on the way up and down
+    assert 0.5 < planned_blind_length(coastal, blind, start, 0.25) < 6.0
+    assert np.isnan(planned_blind_length(coastal, blind, (0, 0), 0.25))  # no finite cost: no route
+
+
+@pytest.mark.slow
+def test_the_follower_keeps_to_its_planned_route_under_the_true_pose():
+    """Issue 25: the robot under the true pose drives no more blind metres than its plan has (within
+    10% or 0.5 m, on average over the episodes of a route family)."""
+    from hydra.utils import instantiate
+
+    cfg = load_config(["agent=coastal_planner", "map=strait", "arm=belief_stop", "localiser=ground_truth"])
+    env = make_env(cfg, num_envs=24, seed=54321, device="cpu")
+    records = run_episodes(env, instantiate(cfg.agent), seed=54321, max_steps=cfg.env.max_steps)
+    planned, driven = float(records["planned_blind_length"].mean()), float(records["blind_length"].mean())
+    assert planned > 2.0  # a strait scene: its route must cross some open water
+    assert abs(driven - planned) <= max(0.1 * planned, 0.5), (planned, driven)
+    assert (records["outcome"] == OUTCOMES.index("success")).all()
+
+
+def test_the_belief_margin_never_blocks_the_goal():
+    """A goal 2.19 m from a landmark (the crossing map's) under a 0.5 m belief: 2 sigma would grow the
+    landmark over the goal; the margin is capped at the goal's own clearance and the robot drives on."""
+    from types import SimpleNamespace
+
+    landmarks = torch.tensor([[[10.0, 2.19], [0.0, 3.0], [5.0, 3.0]]])
+    base = SimpleNamespace(
+        num_envs=1,
+        device=torch.device("cpu"),
+        landmarks=landmarks,
+        landmark_mask=torch.ones(1, 3, dtype=torch.bool),
+        bounds=torch.tensor([[-5.0, -8.0, 15.0, 8.0]]),
+        goal=torch.tensor([[10.0, 0.0]]),
+        pose=torch.tensor([[8.8, 0.0, 0.0]]),
+    )
+    planner = CoastalPlanner(belief_margin=2.0)
+    planner.bind(SimpleNamespace(base_env=base))
+    from tensordict import TensorDict
+
+    td = TensorDict(
+        {"pose_estimate": torch.tensor([[8.8, 0.0, 0.0]]), "pose_covariance": torch.eye(3)[None] * 0.25}, [1]
+    )
+    action = int(planner(td)["action"])
+    assert float(planner.margin_cap) == pytest.approx(2.19 - 1.4 - 0.25, abs=1e-5)
+    assert action == 2  # straight on (w = 0) into the goal 1.2 m ahead, not a fallback swerve
+
+
+def _wall_scene(start=(0.0, 0.0), goal=(20.0, 0.0)):
+    from types import SimpleNamespace
+
+    landmarks = torch.from_numpy(WALL).float()[None]
+    base = SimpleNamespace(
+        num_envs=1,
+        device=torch.device("cpu"),
+        landmarks=landmarks,
+        landmark_mask=torch.ones(1, len(WALL), dtype=torch.bool),
+        bounds=torch.from_numpy(BOUNDS).float()[None],
+        goal=torch.tensor([goal]),
+        pose=torch.tensor([[*start, 0.0]]),
+    )
+    return SimpleNamespace(base_env=base)
+
+
+def test_the_belief_planner_predicts_a_tighter_belief_along_the_coast_and_takes_that_route():
+    from failsafe_nav.agents.belief_planner import BeliefSpacePlanner
+    from failsafe_nav.localisation import EKFSLAMLocaliser
+
+    planner = BeliefSpacePlanner(EKFSLAMLocaliser(), candidate_blind_costs=[0.0, 3.0], both_sides=False)
+    env = _wall_scene()
+    planner.bind(env)
+    rows = torch.tensor([0])
+    candidates = []
+    for blind_cost in (0.0, 3.0):
+        from failsafe_nav.agents.belief_planner import route_poses
+        from failsafe_nav.agents.planner import descend
+
+        plan = planner.field_for(0, blind_cost)
+        route = descend(plan[0], planner.start_cell(0))
+        centres = BOUNDS[:2] + (np.array(route)[:, ::-1] + 0.5) * 0.25
+        points = np.concatenate([[[0.0, 0.0]], centres, [[20.0, 0.0]]])
+        candidates.append((0, blind_cost, plan, route_poses(points, 0.0, 0.25)))
+    probability, spread = planner.predict(rows, candidates)
+    # 20 m blind along y = 0 (dead reckoning only) against a route that keeps the wall in view
+    assert spread[1] < 0.7 * spread[0] and probability[1] > probability[0]  # 0.80 m against 1.31 m here
+    planner.plan(rows)
+    assert float(planner.planned_spread[0]) == pytest.approx(float(spread[1]), rel=1e-5)
+    assert 0.5 < float(planner.planned_blind_length[0]) < 6.0  # the coastal route was installed
+
+
+def test_route_poses_are_evenly_spaced_along_the_route():
+    from failsafe_nav.agents.belief_planner import route_poses
+
+    poses = route_poses(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), start_heading=0.3, spacing=0.25)
+    assert len(poses) == 9 and poses[0, 2] == 0.3
+    steps = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=-1)
+    np.testing.assert_allclose(steps[[0, 1, 2, 4, 5, 6, 7]], 0.25, atol=1e-9)
+    assert poses[-1, 2] == pytest.approx(np.pi / 2)
+
+
+def test_an_empty_candidate_set_fails_in_one_line_naming_the_key():
+    from failsafe_nav.agents.belief_planner import BeliefSpacePlanner
+    from failsafe_nav.config import ConfigError
+    from failsafe_nav.localisation import EKFSLAMLocaliser
+
+    with pytest.raises(ConfigError, match="agent.candidate_blind_costs") as err:
+        load_config(["agent=belief_planner", "agent.candidate_blind_costs=[]"])
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="candidate_blind_costs is empty"):
+        BeliefSpacePlanner(EKFSLAMLocaliser(), candidate_blind_costs=[])

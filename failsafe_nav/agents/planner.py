@@ -46,13 +46,15 @@ def cost_to_go(
     min_landmarks: int,
     blind_cost: float,
     with_blind: bool = False,
+    blocked: np.ndarray | None = None,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Cost-to-go (H, W) to ``goal`` (2,) over a grid of ``resolution`` m cells covering ``bounds``
     (xmin, ymin, xmax, ymax); ``landmarks`` (L, 2) real landmarks only. A cell closer than
     ``clearance`` m to a landmark, or within ``clearance`` of the bounds, is blocked (inf). A
     cell costs 1 per m, plus ``blind_cost`` per m where it sees fewer than ``min_landmarks``
     landmarks within ``visibility_range`` m. Dijkstra from the goal over the 8-connected grid.
-    ``with_blind``: also return the blind cells (H, W) bool."""
+    ``with_blind``: also return the blind cells (H, W) bool. ``blocked`` (H, W) bool: more cells to
+    block (the belief-space planner's barriers that force a route to one side)."""
     xmin, ymin, xmax, ymax = (float(b) for b in bounds)
     width, height = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
     xs = xmin + (np.arange(width) + 0.5) * resolution
@@ -66,6 +68,8 @@ def cost_to_go(
     inside = (cells[:, 0] > xmin + clearance) & (cells[:, 0] < xmax - clearance)
     inside &= (cells[:, 1] > ymin + clearance) & (cells[:, 1] < ymax - clearance)
     free = (nearest >= clearance) & inside
+    if blocked is not None:
+        free &= ~blocked.reshape(-1)
     cost = 1.0 + blind_cost * (seen < min_landmarks)
     index = np.arange(height * width).reshape(height, width)
     rows, cols, weights = [], [], []
@@ -92,30 +96,39 @@ def cost_to_go(
     return (out, blind) if with_blind else out
 
 
-def planned_blind_length(field: np.ndarray, blind: np.ndarray, start: tuple[int, int], resolution: float) -> float:
-    """Metres of the planned route that are blind: the steepest descent of the cost-to-go ``field``
-    (H, W) over the 8-neighbourhood from the ``start`` cell (row, column) to the goal (its zero),
-    each move counted blind by the share of its two end cells that are (``blind`` (H, W) bool), as
-    the field's own edge costs are. NaN where the start has no finite cost (no route)."""
+def descend(field: np.ndarray, start: tuple[int, int]) -> list[tuple[int, int]]:
+    """The planned route: the cells (row, column) of the steepest descent of the cost-to-go
+    ``field`` (H, W) over the 8-neighbourhood from ``start`` to the goal (its zero); [] where the
+    start has no finite cost (no route)."""
     height, width = field.shape
     i, j = start
     if not (0 <= i < height and 0 <= j < width) or not np.isfinite(field[i, j]):
-        return float("nan")
-    total = 0.0
+        return []
+    route = [(i, j)]
     for _ in range(height * width):  # a descent visits each cell at most once
         if field[i, j] == 0.0:
             break
-        best, step = field[i, j], None
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                a, b = i + di, j + dj
-                if (di or dj) and 0 <= a < height and 0 <= b < width and field[a, b] < best:
-                    best, step = field[a, b], (a, b)
-        if step is None:  # a local minimum off the goal cannot happen on a Dijkstra field; stop safely
+        window = field[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2]
+        di, dj = np.unravel_index(np.argmin(window), window.shape)
+        a, b = max(i - 1, 0) + di, max(j - 1, 0) + dj
+        if field[a, b] >= field[i, j]:  # a local minimum off the goal cannot happen on a Dijkstra field
             break
-        total += resolution * np.hypot(step[0] - i, step[1] - j) * 0.5 * (float(blind[i, j]) + float(blind[step]))
-        i, j = step
-    return total
+        i, j = a, b
+        route.append((i, j))
+    return route
+
+
+def planned_blind_length(field: np.ndarray, blind: np.ndarray, start: tuple[int, int], resolution: float) -> float:
+    """Metres of the planned route (:func:`descend` from ``start``) that are blind, each move counted
+    blind by the share of its two end cells that are (``blind`` (H, W) bool), as the field's own
+    edge costs are. NaN where there is no route."""
+    route = descend(field, start)
+    if not route:
+        return float("nan")
+    cells = np.array(route)
+    steps = resolution * np.hypot(*np.diff(cells, axis=0).T)
+    seen = blind[cells[:, 0], cells[:, 1]].astype(float)
+    return float((steps * 0.5 * (seen[:-1] + seen[1:])).sum())
 
 
 class CoastalPlanner(PrivilegedPolicy):
@@ -184,27 +197,42 @@ class CoastalPlanner(PrivilegedPolicy):
 
     def plan(self, rows: torch.Tensor) -> None:
         """Cost-to-go fields of ``rows`` (1-D long) for their current maps and goals."""
+        plans = [self.field_for(row, self.blind_cost) for row in rows.tolist()]  # once per episode: not hot
+        self.install(rows, plans, [self.blind_cost] * len(plans))
+
+    def field_for(self, row: int, blind_cost: float, blocked: np.ndarray | None = None):
+        """(cost-to-go, blind cells) of env ``row``'s true map and goal at ``blind_cost``."""
         base = self.base
-        fields, costs, blind_lengths = [], [], []
-        for row in rows.tolist():  # once per episode and env, at its first step: not a hot path
-            mask = base.landmark_mask[row].cpu().numpy()
-            bounds = base.bounds[row].cpu().numpy()
-            field, blind = cost_to_go(
-                base.landmarks[row].cpu().numpy()[mask],
-                bounds,
-                base.goal[row].cpu().numpy(),
-                self.resolution,
-                self.clearance,
-                self.visibility_range,
-                self.min_landmarks,
-                self.blind_cost,
-                with_blind=True,
-            )
-            fields.append(field)
-            costs.append(np.where(np.isfinite(field), 1.0 + self.blind_cost * blind, np.inf))
-            start = base.pose[row, :2].cpu().numpy()
-            cell = np.floor((start - bounds[:2]) / self.resolution).astype(int)
-            blind_lengths.append(planned_blind_length(field, blind, (cell[1], cell[0]), self.resolution))
+        mask = base.landmark_mask[row].cpu().numpy()
+        return cost_to_go(
+            base.landmarks[row].cpu().numpy()[mask],
+            base.bounds[row].cpu().numpy(),
+            base.goal[row].cpu().numpy(),
+            self.resolution,
+            self.clearance,
+            self.visibility_range,
+            self.min_landmarks,
+            blind_cost,
+            with_blind=True,
+            blocked=blocked,
+        )
+
+    def start_cell(self, row: int) -> tuple[int, int]:
+        """(row, column) of the grid cell env ``row``'s robot starts in."""
+        start = self.base.pose[row, :2].cpu().numpy()
+        cell = np.floor((start - self.base.bounds[row, :2].cpu().numpy()) / self.resolution).astype(int)
+        return int(cell[1]), int(cell[0])
+
+    def install(self, rows: torch.Tensor, plans: list[tuple[np.ndarray, np.ndarray]], blind_costs: list[float]) -> None:
+        """Follow ``plans`` ((cost-to-go, blind cells) per row of ``rows``, planned at ``blind_costs``)
+        from now on: fields, cell costs, the planned route's blind length, the margin cap, no_path."""
+        base = self.base
+        fields = [field for field, _ in plans]
+        costs = [np.where(np.isfinite(f), 1.0 + c * blind, np.inf) for (f, blind), c in zip(plans, blind_costs)]
+        blind_lengths = [
+            planned_blind_length(f, blind, self.start_cell(row), self.resolution)
+            for (f, blind), row in zip(plans, rows.tolist())
+        ]
         self.field = self._store(self.field, rows, fields)
         self.cell_cost = self._store(self.cell_cost, rows, costs)
         self.origin[rows] = base.bounds[rows, :2]

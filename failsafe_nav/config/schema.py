@@ -392,6 +392,20 @@ class CoastalPlannerConfig:
 
 
 @dataclass
+class BeliefPlannerConfig(CoastalPlannerConfig):
+    """The belief-space planner (agents/belief_planner.py): an oracle, evaluated, never trained."""
+
+    _target_: str = "failsafe_nav.agents.belief_planner.BeliefSpacePlanner"
+    name: str = "belief_planner"
+    predictor: Any = None  # an EKF-SLAM config (the option's defaults: /localiser@predictor: ekf_slam)
+    goal_tolerance: float = "${reward.goal_tolerance}"  # type: ignore[assignment]
+    # blind costs of the candidate coastal plans (each also forced to either side with both_sides)
+    candidate_blind_costs: list[float] = checked([0.0, 1.0, 3.0, 10.0], non_empty())
+    both_sides: bool = True
+    max_route_steps: int = "${env.max_steps}"  # type: ignore[assignment]
+
+
+@dataclass
 class TrainConfig:
     total_frames: int = checked(1_000_000, at_least(1))
     frames_per_batch: int = checked(256, at_least(1))
@@ -486,7 +500,13 @@ SCHEMAS = {
         "ekf_slam": EKFSLAMConfig,
     },
     "reward": {"failsafe": RewardConfig, "belief": BeliefRewardConfig},
-    "agent": {"dqn": DQNConfig, "drqn": DRQNConfig, "ppo": PPOConfig, "coastal_planner": CoastalPlannerConfig},
+    "agent": {
+        "dqn": DQNConfig,
+        "drqn": DRQNConfig,
+        "ppo": PPOConfig,
+        "coastal_planner": CoastalPlannerConfig,
+        "belief_planner": BeliefPlannerConfig,
+    },
     "train": {"default": TrainConfig},
     "logger": {"default": LoggerConfig},
     "eval": {"default": EvalConfig},

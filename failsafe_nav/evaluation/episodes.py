@@ -163,7 +163,9 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     goal_tolerance) at the step the robot declared arrival; NaN where it did not declare),
     spread_at_goal (m: the belief's smallest largest-position-std on the steps the robot was truly
     within the reward's goal tolerance; NaN if it never was: what a confidence stop had to work
-    with), planned_blind_length (m, an oracle planner's planned route, where the policy plans); and
+    with), final_spread (m, the belief's largest position std when the episode ended),
+    planned_blind_length (m, an oracle planner's planned route) and planned_spread (m, the
+    belief-space planner's predicted largest std at the goal), where the policy plans; and
     ``position_nees`` (B, T), every step's NEES (NaN after the episode ended).
     """
     steps_iter = episode_steps(env, policy, seed, max_steps)
@@ -179,6 +181,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     error_sum, error_sq, error_max, lost_steps, path, blind = zeros(), zeros(), zeros(), zeros(), zeros(), zeros()
     heading_sq, step_nees = zeros(), []
     declared_probability = torch.full((batch,), torch.nan, device=device)
+    final_spread = torch.full((batch,), torch.nan, device=device)
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
     reward = reward_of(env)
     tolerance = reward.goal_tolerance if reward is not None else 0.5
@@ -217,6 +220,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
                 declared, believed_arrival_probability(now, tolerance), declared_probability
             )
         spread = position_std(now["pose_covariance"])[:, 0]
+        final_spread = torch.where(done, spread, final_spread)
         spread_at_goal = torch.where((gap < tolerance) & running, torch.minimum(spread_at_goal, spread), spread_at_goal)
         observed += now["landmark_visible"].long() * active.long()[:, None]
         if own_map is not None:  # the map as it was when the episode ended
@@ -257,9 +261,11 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         "spread_at_goal": torch.where(torch.isinf(spread_at_goal), torch.nan, spread_at_goal),
         "position_nees": nees,
     }
-    planned = getattr(policy, "planned_blind_length", None)
-    if planned is not None:
-        records["planned_blind_length"] = planned.clone()
+    records["final_spread"] = final_spread
+    for name in ("planned_blind_length", "planned_spread"):  # what an oracle planner planned, where it plans
+        planned = getattr(policy, name, None)
+        if planned is not None:
+            records[name] = planned.clone()
     if own_map is not None:
         sim = env.base_env
         records.update(map_quality(*own_map, sim.landmarks, sim.landmark_mask, observed))
@@ -270,6 +276,16 @@ def _nanmean(values: torch.Tensor | None) -> float | None:
     if values is None or bool(torch.isnan(values).all()):
         return None
     return float(values[~torch.isnan(values)].double().mean())
+
+
+def _planned_against_realised(records: dict[str, torch.Tensor]) -> dict[str, float | None]:
+    declared = ~torch.isnan(records["declared_probability"]) & ~torch.isnan(records["planned_spread"])
+    if not bool(declared.any()):
+        return {"planned_spread_median": None, "declared_spread_median": None}
+    return {
+        "planned_spread_median": float(records["planned_spread"][declared].median()),
+        "declared_spread_median": float(records["final_spread"][declared].median()),
+    }
 
 
 def summarise(records: dict[str, torch.Tensor], tolerance: float = 0.5) -> dict[str, float]:
@@ -323,6 +339,12 @@ def summarise(records: dict[str, torch.Tensor], tolerance: float = 0.5) -> dict[
             **(
                 {"planned_blind_length_mean": float(records["planned_blind_length"].mean())}
                 if "planned_blind_length" in records
+                else {}
+            ),
+            # predicted (belief-space planner) against realised spread at the goal, median over declarations
+            **(
+                _planned_against_realised(records)
+                if "planned_spread" in records and "declared_probability" in records
                 else {}
             ),
             # the belief's own arrival probability where it declared (mean over declarations)

@@ -1,0 +1,8 @@
+# ORACLE: a belief-space planner on the true map. Candidate coastal routes (several blind costs, each
+# also forced to either side), scored by the covariance an EKF-SLAM with the run's noise would have
+# along them; the robot follows the one with the highest predicted arrival probability at the goal.
+# No training: python -m failsafe_nav.evaluate agent=belief_planner localiser=ekf_slam arm=belief_stop
+defaults:
+  - /schema/agent/belief_planner@_here_
+  - /localiser@predictor: ekf_slam
+  - _self_
