@@ -23,7 +23,10 @@ PERCENT = {
     "lost_step_fraction",
     "spl",
     "nees_within_95_fraction",
-    "truly_at_goal_fraction",
+    "inside_at_timeout_rate",
+    "stop_ceiling",
+    "success_at_5pct_false_goals",
+    "success_at_10pct_false_goals",
     "duplicate_fraction",
 }
 
@@ -53,8 +56,12 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
         "NEES mean",
         "NEES median",
         "NEES <= 5.99 %",
-        "truly at goal %",
+        "inside at timeout %",
         "spread at goal m",
+        "stop ceiling %",
+        "success at <= 5% false goals %",
+        "success at <= 10% false goals %",
+        "ECE",
         "landmarks mapped",
         "duplicates %",
         "landmark error m",
@@ -63,6 +70,26 @@ def markdown_table(rows: list[dict], evaluation: str) -> str:
     return pipe_table(
         headers, ([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)] for row in chosen)
     )
+
+
+def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
+    """Each arm's stop-rule curve (rates averaged over its seeds) and pooled reliability diagram;
+    None where no run of the evaluation scored stop rules."""
+    from collections import defaultdict
+
+    from failsafe_nav.evaluation.aggregate import arm_labels
+    from failsafe_nav.evaluation.stop_rules import plot_stop_rules, pool_stop_rules
+
+    labels = arm_labels(runs)
+    by_arm = defaultdict(list)
+    for run in runs:
+        section = run.evaluations.get(evaluation, {}).get("stop_rules")
+        if section:
+            by_arm[labels[run.arm_overrides]].append(section)
+    if not by_arm:
+        return None
+    plot_stop_rules({arm: pool_stop_rules(sections) for arm, sections in sorted(by_arm.items())}, path)
+    return path
 
 
 def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline") -> list[Path]:
@@ -82,10 +109,14 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: 
         "",
         f"{len(runs)} runs. Each cell: mean ± standard deviation over seeds of each run's held-out "
         "evaluation (rates and SPL in %, localisation RMSE and max error in m, path length in m). "
-        "Outcomes: success (truly at the goal), collision, lost (ended by the reward's lost rule: too few "
-        "landmarks in view, or with reward=belief the belief too wide), "
-        "false goal (believed at the goal, truly not), timeout; lost steps: share of all steps on which "
-        "that rule held.",
+        "Outcomes: success (the robot declared arrival and truly was within the goal tolerance), collision, "
+        "lost (ended by the reward's lost rule: too few landmarks in view, or with reward=belief the belief "
+        "too wide), false goal (declared arrival, truly not there), timeout (never declared; inside at timeout: "
+        "those that ended truly inside the radius); lost steps: share of all steps on which that rule held. "
+        "Stop rules (one rollout with the arrival test off, every confidence scored): success at <= 5% and "
+        "<= 10% false goals with the confidence chosen on validation episodes, ECE: expected calibration "
+        "error of the declared arrival probability, stop ceiling: share of episodes whose closest believed "
+        "approach was truly within the tolerance (n/a: runs evaluated before the stop rules existed).",
         "",
     ]
     for evaluation in evaluations:
@@ -107,6 +138,10 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: 
             for figure in statistics.plot(comparisons, out_dir, prefix):
                 lines += [f"![{figure.stem}]({figure.name})", ""]
                 written.append(figure)
+        figure = plot_arm_stop_rules(runs, evaluation, out_dir / f"stop_rules_{evaluation.replace(' ', '_')}.png")
+        if figure is not None:
+            lines += [f"![stop rules, {evaluation}]({figure.name})", ""]
+            written.append(figure)
         figure = plot_trajectories(
             runs, evaluation, episode, out_dir / f"trajectories_{evaluation.replace(' ', '_')}.png"
         )

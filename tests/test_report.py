@@ -229,3 +229,57 @@ def test_an_agents_own_options_make_another_agent_arm_compared_with_the_others(t
     assert (
         comparison.improvement["ppo"][0] == 1.0 and comparison.improvement["ppo,agent.hidden_sizes=[128,128]"][0] == 0.0
     )
+
+
+def stop_rules_section(plain: float, strict: float, fg_strict: float, ece_bins: tuple[int, int]) -> dict:
+    """A metrics.json stop_rules section: the plain rule and c=0.9, two reliability bins (0.5, 0.9)."""
+    rules = {
+        "plain": {"confidence": 0.0, "success_rate": plain, "false_goal_rate": 0.3},
+        "c=0.9": {"confidence": 0.9, "success_rate": strict, "false_goal_rate": fg_strict},
+    }
+    count = [0] * 10
+    count[5], count[9] = ece_bins
+    return {
+        "rules": rules,
+        "operating_points": [
+            {"false_goal_budget": 0.05, "rule": "c=0.9", "success_rate": strict, "false_goal_rate": fg_strict},
+            {"false_goal_budget": 0.1, "rule": "c=0.9", "success_rate": strict, "false_goal_rate": fg_strict},
+        ],
+        "reliability": {
+            "count": count,
+            "mean_probability": [0.55 if c and i == 5 else 0.92 if c else None for i, c in enumerate(count)],
+            "success_rate": [0.5 if c and i == 5 else 1.0 if c else None for i, c in enumerate(count)],
+            "expected_calibration_error": 0.06,
+            "declarations": sum(count),
+        },
+        "stop_ceiling": 0.8,
+    }
+
+
+def test_reports_show_each_arms_stop_rules_and_operating_points(tmp_path):
+    for seed, strict in enumerate([0.4, 0.6]):
+        for arm, scale in (("belief_stop", 1.0), ("baseline", 0.5)):
+            trained = {**metrics(0.5, 0.1), "stop_rules": stop_rules_section(0.6, scale * strict, 0.02, (10, 30))}
+            write_run(tmp_path, [f"arm={arm}", f"seed={seed}"], trained)
+    assert report([str(tmp_path)]) == 0
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "stop_rules_as_trained.png" in text and (tmp_path / "report" / "stop_rules_as_trained.png").is_file()
+    rows = {row["arm"]: row for row in csv.DictReader((tmp_path / "report" / "report.csv").open())}
+    assert float(rows["arm=belief_stop"]["success_at_5pct_false_goals_mean"]) == pytest.approx(0.5)
+    assert float(rows["arm=baseline"]["success_at_10pct_false_goals_mean"]) == pytest.approx(0.25)
+    assert float(rows["arm=baseline"]["calibration_error_mean"]) == pytest.approx(0.06)
+    assert "50.0 ± 14.1" in text  # success at <= 5% false goals of belief_stop, in %
+
+
+def test_pooling_seeds_averages_the_rules_and_pools_the_reliability_bins():
+    from failsafe_nav.evaluation.stop_rules import pool_stop_rules
+
+    pooled = pool_stop_rules(
+        [stop_rules_section(0.6, 0.4, 0.02, (10, 30)), stop_rules_section(0.8, 0.6, 0.04, (30, 10))]
+    )
+    assert pooled["rules"]["c=0.9"]["success_rate"] == pytest.approx(0.5)
+    assert pooled["rules"]["c=0.9"]["false_goal_rate"] == pytest.approx(0.03)
+    reliability = pooled["reliability"]
+    assert reliability["count"][5] == 40 and reliability["count"][9] == 40 and reliability["declarations"] == 80
+    # both bins: |0.5 - 0.55| and |1.0 - 0.92|, half the declarations each
+    assert reliability["expected_calibration_error"] == pytest.approx(0.5 * 0.05 + 0.5 * 0.08)

@@ -28,8 +28,13 @@ REPORTED = (
     "position_nees_mean",
     "position_nees_median",
     "nees_within_95_fraction",
-    "truly_at_goal_fraction",
+    "inside_at_timeout_rate",
     "spread_at_goal_median",
+    # the stop rules scored from one rollout (metrics.json's stop_rules; n/a in older runs)
+    "stop_ceiling",
+    "success_at_5pct_false_goals",
+    "success_at_10pct_false_goals",
+    "calibration_error",
     # the localiser's own map when the episodes ended (n/a where it keeps none)
     "landmarks_mapped_mean",
     "duplicate_fraction",
@@ -80,14 +85,32 @@ def find_runs(sweep_dir: str | Path) -> SweepRuns:
         overrides = (yaml.safe_load(overrides_file.read_text()) or []) if overrides_file.is_file() else [path.name]
         run = Run(path, list(overrides))
         try:
-            run.evaluations[AS_TRAINED] = json.loads((path / METRICS).read_text())
+            run.evaluations[AS_TRAINED] = with_stop_rule_metrics(json.loads((path / METRICS).read_text()))
             for metrics in sorted((path / UNDER).glob(f"*/{METRICS}")):
-                run.evaluations[metrics.parent.name] = json.loads(metrics.read_text())
+                run.evaluations[metrics.parent.name] = with_stop_rule_metrics(json.loads(metrics.read_text()))
         except json.JSONDecodeError as err:
             incomplete[path] = f"unreadable metrics ({err})"
             continue
         complete.append(run)
     return SweepRuns(complete, incomplete)
+
+
+def with_stop_rule_metrics(metrics: dict) -> dict:
+    """``metrics`` with the headline figures of its ``stop_rules`` section as flat keys: success at
+    <= 5% and <= 10% false goals (None where no rule meets the budget), the expected calibration
+    error of the declared probability and the stop ceiling; untouched where there is no section."""
+    rules = metrics.get("stop_rules")
+    if not rules:
+        return metrics
+    flat = {
+        "stop_ceiling": rules["stop_ceiling"],
+        "calibration_error": rules["reliability"]["expected_calibration_error"],
+    }
+    for point in rules["operating_points"]:
+        budget = round(100 * point["false_goal_budget"])
+        if budget in (5, 10):
+            flat[f"success_at_{budget}pct_false_goals"] = point["success_rate"]
+    return {**metrics, **flat}
 
 
 def arm_labels(runs: list[Run]) -> dict[tuple[str, ...], str]:

@@ -230,6 +230,42 @@ def summarise_stop_rules(
     }
 
 
+def pool_stop_rules(sections: list[dict]) -> dict:
+    """Several seeds' stop-rule sections as one: each rule's rates averaged over the seeds (the rules
+    common to all), the reliability bins pooled (counts added, means weighted by count) and their
+    expected calibration error recomputed, the stop ceiling averaged."""
+    names = [name for name in sections[0]["rules"] if all(name in s["rules"] for s in sections)]
+    rules = {}
+    for name in names:
+        rows = [s["rules"][name] for s in sections]
+        rules[name] = {
+            key: sum(r[key] for r in rows) / len(rows) for key in rows[0] if isinstance(rows[0][key], float | int)
+        }
+    bins = len(sections[0]["reliability"]["count"])
+    counts = [sum(s["reliability"]["count"][i] for s in sections) for i in range(bins)]
+
+    def pooled(key: str, i: int) -> float | None:
+        if not counts[i]:
+            return None
+        return sum((s["reliability"][key][i] or 0.0) * s["reliability"]["count"][i] for s in sections) / counts[i]
+
+    mean_p = [pooled("mean_probability", i) for i in range(bins)]
+    rate = [pooled("success_rate", i) for i in range(bins)]
+    total = sum(counts)
+    ece = sum(c / total * abs(r - p) for c, r, p in zip(counts, rate, mean_p) if c) if total else None
+    return {
+        "rules": rules,
+        "reliability": {
+            "declarations": total,
+            "count": counts,
+            "mean_probability": mean_p,
+            "success_rate": rate,
+            "expected_calibration_error": ece,
+        },
+        "stop_ceiling": sum(s["stop_ceiling"] for s in sections) / len(sections),
+    }
+
+
 def format_stop_rules(summary: dict) -> str:
     """Two lines in words: the operating points and the calibration."""
     points = []
