@@ -89,7 +89,7 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
     elif not cfg.checkpoint:
         raise CheckpointError(
             "checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE "
-            "(or agent=coastal_planner / agent=shortest_planner, the oracle planners, without one)"
+            "(or agent=coastal_planner / shortest_planner / belief_planner, the oracle planners, without one)"
         )
     cfg, inherited = (cfg, []) if oracle else evaluation_config(cfg)
     agent_given = any(override_root(o) == "agent" for o in HydraConfig.get().overrides.task)

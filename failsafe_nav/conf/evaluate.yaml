@@ -16,7 +16,7 @@ hydra:
       Usage: failsafe-nav-evaluate checkpoint=RUN_DIR_OR_FILE [group=option ...] [key=value ...]
         checkpoint=RUN_DIR loads RUN_DIR/checkpoints/best.pt (the selected weights), else latest.pt;
         a .pt file loads that file. The training run's overrides are inherited.
-             failsafe-nav-evaluate agent=coastal_planner|shortest_planner [group=option ...]
+             failsafe-nav-evaluate agent=coastal_planner|shortest_planner|belief_planner [group=option ...]
         an ORACLE planner on the true map, followed from the believed pose: no checkpoint.
 
       Config groups (group=option):
