@@ -64,7 +64,7 @@ def expected_choice(cfg, group: str, option: str, reward_named: bool = False) ->
             assert class_name(cfg.reward) == REWARD_CLASSES[option]
             assert cfg.reward.penalise_lost == cfg.reward.terminate_on_lost == (option in ("failsafe", "belief"))
         assert cfg.env.observe_uncertainty == belief
-        assert cfg.reward.goal_confidence == (0.3 if option == "belief_route" else 0.5 if belief else 0.0)
+        assert cfg.reward.goal_confidence == (0.8 if option == "belief_route" else 0.5 if belief else 0.0)
         if option == "belief_stop":  # set in the arm's body: it holds whatever reward is named
             assert not cfg.reward.terminate_on_lost and not cfg.reward.penalise_lost
     elif group == "noise":

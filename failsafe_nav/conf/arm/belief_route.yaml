@@ -9,6 +9,8 @@ defaults:
   - _self_
 reward:
   uncertainty_factor: 300.0
-  # chosen on validation episodes under the OC-EKF default (0.3 / 0.4 / 0.5: 58.5 / 58.0 / 48.0% at
-  # seed 0): the honest filter's wider belief made 0.5 wait into timeouts (docs/estimators.md)
-  goal_confidence: 0.3
+  # under the exact arrival test (reward.arrival_test=exact), chosen on validation episodes for
+  # success at <= 5% false goals (docs/route_choice.md): trained at 0.8, the default maps' validation
+  # episodes gave 83.0 / 72.5 / 86.5% (seeds 0-2) against 72.5 / 63.5 / 59.5% trained at 0.3, the confidence
+  # chosen under the old bound (0.3 there accepted beliefs the exact test puts at 0.57-0.75)
+  goal_confidence: 0.8
