@@ -50,9 +50,10 @@ def test_every_constructor_default_matches_its_schema(group, name, schema):
     given = constructor_defaults(cls)
     for field_name, value in schema_defaults(schema).items():
         if field_name in given:
-            same = given[field_name] == value or (
-                given[field_name] is None and value in ({}, [])
-            )  # None: "the default ones"
+            default = given[field_name]
+            if isinstance(default, tuple) and isinstance(value, list):  # an immutable default, the schema's list
+                default = list(default)
+            same = default == value or (given[field_name] is None and value in ({}, []))  # None: "the default ones"
             assert same, (
                 f"{group}/{name}: {cls.__name__}({field_name}={given[field_name]!r}) but the schema says {value!r}"
             )
