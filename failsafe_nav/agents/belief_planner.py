@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from failsafe_nav.agents.planner import CoastalPlanner, descend
+from failsafe_nav.agents.planner import CoastalPlanner, descend, grid_centres
 from failsafe_nav.localisation.base import Localiser, position_std
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.sim.sensor import true_range_bearing
@@ -96,11 +96,7 @@ class BeliefSpacePlanner(CoastalPlanner):
         if not self.both_sides:
             return [None]
         base = self.base
-        xmin, ymin, xmax, ymax = base.bounds[row].tolist()
-        width, height = int(np.ceil((xmax - xmin) / self.resolution)), int(np.ceil((ymax - ymin) / self.resolution))
-        xs = xmin + (np.arange(width) + 0.5) * self.resolution
-        ys = ymin + (np.arange(height) + 0.5) * self.resolution
-        cells = np.stack(np.meshgrid(xs, ys), -1)  # (H, W, 2)
+        cells = grid_centres(base.bounds[row].cpu().numpy(), self.resolution)  # (H, W, 2)
         start, goal = base.pose[row, :2].cpu().numpy(), base.goal[row].cpu().numpy()
         line = goal - start
         length = float(np.linalg.norm(line))

@@ -36,6 +36,16 @@ class PrivilegedPolicy:
         raise NotImplementedError
 
 
+def grid_centres(bounds, resolution: float) -> np.ndarray:
+    """(H, W, 2) m: the centres of the ``resolution`` m cells covering ``bounds`` (xmin, ymin, xmax,
+    ymax), row i at y, column j at x: the planners' grid."""
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+    width, height = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
+    xs = xmin + (np.arange(width) + 0.5) * resolution
+    ys = ymin + (np.arange(height) + 0.5) * resolution
+    return np.stack(np.meshgrid(xs, ys), -1)
+
+
 def cost_to_go(
     landmarks: np.ndarray,
     bounds: np.ndarray,
@@ -56,10 +66,9 @@ def cost_to_go(
     ``with_blind``: also return the blind cells (H, W) bool. ``blocked`` (H, W) bool: more cells to
     block (the belief-space planner's barriers that force a route to one side)."""
     xmin, ymin, xmax, ymax = (float(b) for b in bounds)
-    width, height = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
-    xs = xmin + (np.arange(width) + 0.5) * resolution
-    ys = ymin + (np.arange(height) + 0.5) * resolution
-    cells = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)  # row-major: index = i * width + j
+    grid = grid_centres(bounds, resolution)
+    height, width = grid.shape[:2]
+    cells = grid.reshape(-1, 2)  # row-major: index = i * width + j
     if len(landmarks):
         distance = np.linalg.norm(cells[:, None, :] - landmarks[None], axis=-1)
         nearest, seen = distance.min(1), (distance <= visibility_range).sum(1)

@@ -215,10 +215,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         gap = torch.linalg.vector_norm(now["goal"] - now["pose"][:, :2], dim=-1)
         final_gap = torch.where(done, gap, final_gap)
         declared = done & (now["termination"].squeeze(-1) == TERMINATION_CAUSES.index("goal_believed"))
-        if bool(declared.any()):
-            declared_probability = torch.where(
-                declared, believed_arrival_probability(now, tolerance), declared_probability
-            )
+        # computed for every row (no host read to skip the steps where nobody declares)
+        declared_probability = torch.where(declared, believed_arrival_probability(now, tolerance), declared_probability)
         spread = position_std(now["pose_covariance"])[:, 0]
         final_spread = torch.where(done, spread, final_spread)
         spread_at_goal = torch.where((gap < tolerance) & running, torch.minimum(spread_at_goal, spread), spread_at_goal)
