@@ -1,0 +1,63 @@
+"""Behaviour kept through refactors: two seeded runs (DQN under EKF-SLAM, PPO under the true pose)
+give the metrics recorded in ``tests/data/golden_metrics.json`` bit for bit (floats compared exactly).
+
+The record was taken at commit 7ce08a2 (after the declared-arrival work landed, before the config
+house moved). A deliberate change of behaviour rewrites it: ``python -m tests.test_golden --write``,
+and the commit says why.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from failsafe_nav import load_config
+from failsafe_nav.training.trainer import Trainer
+from tests.helpers import quiet_overrides
+
+pytestmark = pytest.mark.slow
+
+GOLDEN = Path(__file__).parent / "data" / "golden_metrics.json"
+# wall-clock figures and where the run was written vary between runs by design
+VARYING = {"train_seconds", "train_frames_per_s", "output_dir"}
+
+RUNS = {
+    "dqn_ekf_slam": ("localiser=ekf_slam", "reward.goal_confidence=0.5"),
+    "ppo_ground_truth": (
+        "agent=ppo",
+        "train.frames_per_batch=512",
+        "agent.minibatch_size=128",
+        "agent.epochs=2",
+        "eval.stop_confidences=[0.5,0.9]",
+    ),
+}
+
+
+def metrics_of(run_dir: Path, overrides) -> dict:
+    extra = list(overrides)
+    base = quiet_overrides(run_dir, "recorder=none", *extra)
+    if "agent=ppo" in extra:  # PPO has no replay buffer or random warm-up
+        base = [o for o in base if not o.startswith(("agent.init_random_frames", "agent.buffer_size", "agent.batch_size"))]
+    Trainer(load_config(base), run_dir).train()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    return {k: v for k, v in metrics.items() if k not in VARYING}
+
+
+@pytest.mark.parametrize("name", sorted(RUNS))
+def test_seeded_run_reproduces_the_recorded_metrics(tmp_path, name):
+    recorded = json.loads(GOLDEN.read_text())[name]
+    measured = metrics_of(tmp_path, RUNS[name])
+    # the resolved config first: a default that drifted shows here by key
+    assert measured.pop("config") == recorded.pop("config")
+    assert measured == recorded
+
+
+if __name__ == "__main__" and "--write" in sys.argv:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        GOLDEN.write_text(
+            json.dumps({name: metrics_of(Path(folder) / name, RUNS[name]) for name in sorted(RUNS)}, indent=1) + "\n"
+        )
+    print(f"wrote {GOLDEN}")
