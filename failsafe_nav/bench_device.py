@@ -28,8 +28,8 @@ import warnings
 
 import torch
 
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.config import load_config
-from failsafe_nav.config.checks import ConfigError
 from failsafe_nav.host_reads import chain_host_reads
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.training.memory import GB, available_bytes, estimate

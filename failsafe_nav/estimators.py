@@ -21,6 +21,7 @@ from failsafe_nav.config import load_config
 from failsafe_nav.config.overrides import override_root
 from failsafe_nav.evaluation.episodes import evaluate_policy
 from failsafe_nav.evaluation.markdown import pipe_table
+from failsafe_nav.localisation.base import CHI2_2DOF_9999
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.training.checkpoint import load_policy
 
@@ -80,7 +81,7 @@ ARMS = {
             "localiser.motion_noise_scale=1",
             "localiser.jacobians=observability_constrained",
             "localiser.reanchor_distance=1.0",
-            "localiser.outlier_gate=18.42",
+            f"localiser.outlier_gate={CHI2_2DOF_9999}",
             "localiser.position_noise_std=0.01",
         ]
         for association in ("known", "nearest")

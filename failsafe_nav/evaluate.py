@@ -14,11 +14,12 @@ from pathlib import Path
 import yaml
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from failsafe_nav.config import validate
+from failsafe_nav.config import ConfigError, validate
 from failsafe_nav.config.cli import hydra_main, written_outputs
-from failsafe_nav.config.overrides import override_key, override_root
+from failsafe_nav.config.overrides import override_key, override_root, override_value
 from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.evaluation.stop_rules import format_stop_rules
@@ -27,21 +28,42 @@ from failsafe_nav.training.checkpoint import CheckpointError
 log = logging.getLogger(__name__)
 
 COMPARED = ("localiser", "map", "reward")
+DEFAULT_AGENT_OPTION = "dqn"  # conf/config.yaml's agent
 NOT_INHERITED = ("hydra", "resume", "checkpoint")  # training overrides an evaluation does not take over
 
 
 def training_overrides(checkpoint: str) -> list[str] | None:
     """The overrides the checkpoint's training run was started with, None outside a Hydra run dir."""
-    path = Path(checkpoint)
-    run_dir = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    saved = run_dir / ".hydra" / "overrides.yaml"
+    saved = run_dir_of(checkpoint) / ".hydra" / "overrides.yaml"
     if not saved.is_file():
         return None
     return [o for o in yaml.safe_load(saved.read_text()) or [] if override_root(o) not in NOT_INHERITED]
 
 
+def run_dir_of(checkpoint: str) -> Path:
+    """The training run dir of a run dir or of a checkpoint file in it (or in its ``checkpoints/``)."""
+    path = Path(checkpoint)
+    return path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
+
+
+def training_searchpath(checkpoint: str) -> list[str]:
+    """The config search path the training run used (its ``.hydra/hydra.yaml``): a user's own
+    options (``hydra.searchpath=[pkg://...]``) are found again without naming them."""
+    saved = run_dir_of(checkpoint) / ".hydra" / "hydra.yaml"
+    if not saved.is_file():
+        return []
+    return list((yaml.safe_load(saved.read_text()) or {}).get("hydra", {}).get("searchpath") or [])
+
+
+def run_agent_option(overrides: list[str]) -> str:
+    """The ``agent`` option a training run's overrides selected (the default one without)."""
+    chosen = [override_value(o) for o in overrides if override_key(o) == "agent"]
+    return chosen[-1] if chosen else DEFAULT_AGENT_OPTION
+
+
 def evaluation_config(cfg: DictConfig) -> tuple[DictConfig, list[str]]:
-    """This command's config recomposed on top of the training run's overrides."""
+    """This command's config recomposed on top of the training run's overrides, with the training
+    run's search path and this command's."""
     inherited = training_overrides(cfg.checkpoint)
     if not inherited:
         if inherited is None:
@@ -49,9 +71,20 @@ def evaluation_config(cfg: DictConfig) -> tuple[DictConfig, list[str]]:
         return cfg, []
     given = list(HydraConfig.get().overrides.task)
     mine = {override_key(o) for o in given}
+    if "agent" in mine and run_agent_option(given) != run_agent_option(inherited):
+        raise CheckpointError(
+            f"agent={run_agent_option(given)} does not match the agent the checkpoint was trained with "
+            f"(agent={run_agent_option(inherited)}, checkpoint={cfg.checkpoint}): drop agent= to evaluate it"
+        )
     inherited = [o for o in inherited if override_key(o) not in mine]
     log.info("training run's overrides taken over: %s", " ".join(inherited))
-    return validate(compose(config_name="evaluate", overrides=[*inherited, *given])), inherited
+    searchpath = list(dict.fromkeys([*training_searchpath(cfg.checkpoint), *HydraConfig.get().searchpath]))
+    extra = [f"hydra.searchpath=[{','.join(searchpath)}]"] if searchpath else []
+    try:
+        composed = compose(config_name="evaluate", overrides=[*inherited, *given, *extra])
+    except HydraException as err:  # an inherited override this command's config cannot take
+        raise ConfigError(f"the training run's config does not compose here: {str(err).splitlines()[0]}") from None
+    return validate(composed), inherited
 
 
 def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:

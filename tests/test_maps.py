@@ -90,21 +90,3 @@ def test_bad_map_files_name_the_file_and_the_problem(tmp_path, content, message)
 def test_missing_map_file_is_a_clear_error(tmp_path):
     with pytest.raises(MapFileError, match="does not exist"):
         FileMap(str(tmp_path / "nope.yaml"))
-
-
-def test_generator_defaults_match_their_config_schemas():
-    import dataclasses
-    import inspect
-
-    from hydra.utils import get_class
-
-    from failsafe_nav.config.schema import SCHEMAS
-
-    for name, schema in SCHEMAS["map"].items():
-        if name in ("mixed", "file"):
-            continue
-        target = get_class(schema._target_)
-        params = inspect.signature(target.__init__).parameters
-        for f in dataclasses.fields(schema):
-            if f.name != "_target_" and not str(f.default).startswith("${"):  # interpolations read env
-                assert params[f.name].default == f.default, f"{name}.{f.name}"

@@ -238,5 +238,5 @@ def test_an_empty_candidate_set_fails_in_one_line_naming_the_key():
     with pytest.raises(ConfigError, match="agent.candidate_blind_costs") as err:
         load_config(["agent=belief_planner", "agent.candidate_blind_costs=[]"])
     assert "\n" not in str(err.value)
-    with pytest.raises(ValueError, match="candidate_blind_costs is empty"):
+    with pytest.raises(ValueError, match=r"^candidate_blind_costs=\[\] is not allowed: expected a non-empty list$"):
         BeliefSpacePlanner(EKFSLAMLocaliser(), candidate_blind_costs=[])

@@ -227,7 +227,7 @@ def test_a_covariance_that_is_not_positive_semidefinite_never_declares():
 
 
 def test_unknown_arrival_test_fails_in_one_line():
-    with pytest.raises(ValueError, match="arrival_test must be one of exact, bound, got 'chi2'"):
+    with pytest.raises(ValueError, match="^arrival_test='chi2' is not allowed: expected one of exact, bound$"):
         FailsafeReward(arrival_test="chi2")
 
 

@@ -19,7 +19,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Categorical
 from torchrl.envs import Transform
 
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError
 
 # what ``agent._target_`` means when a config has none: checkpoints written before agents were
 # selectable by class, and DQN options written without one
@@ -36,6 +36,10 @@ class Agent(abc.ABC):
 
     actor: TensorDictModuleBase
     policy: TensorDictModuleBase
+    # the dataclass that types the agent's ``agent`` node (keys, types, annotated checks), beside the
+    # class: a subclass inherits its parent's, or names its own (a subclass of it) to add options;
+    # None leaves the node untyped
+    config_class: type | None = None
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device: torch.device):
         self.config = config

@@ -18,12 +18,14 @@ prediction for each env's episode (evaluation compares them with the realised sp
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
 from failsafe_nav.agents.planner import CoastalPlanner, descend, grid_centres
+from failsafe_nav.arguments import checked, non_empty
 from failsafe_nav.localisation.base import Localiser, position_std
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.sim.sensor import true_range_bearing
@@ -64,18 +66,17 @@ class BeliefSpacePlanner(CoastalPlanner):
         candidate's cost is followed).
     """
 
+    @checked
     def __init__(
         self,
         predictor: Localiser,
         goal_tolerance: float = 0.5,
-        candidate_blind_costs: Sequence[float] = (0.0, 1.0, 3.0, 10.0),
+        candidate_blind_costs: Annotated[Sequence[float], non_empty()] = (0.0, 1.0, 3.0, 10.0),
         both_sides: bool = True,
         max_route_steps: int = 200,
         name: str = "belief_planner",
         **kwargs,
     ):
-        if len(candidate_blind_costs) == 0:
-            raise ValueError("candidate_blind_costs is empty: the belief planner needs at least one candidate route")
         if not isinstance(predictor, Localiser) or not hasattr(predictor, "step"):
             raise ValueError(f"predictor must be an EKF-SLAM localiser, got {type(predictor).__name__}")
         super().__init__(name=name, **kwargs)

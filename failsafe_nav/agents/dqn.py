@@ -4,6 +4,8 @@ and n-step returns (MultiStep), as in the paper (double DQN and the dueling head
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass, field
+from typing import Annotated
 
 import torch
 from omegaconf import DictConfig
@@ -17,7 +19,7 @@ from torchrl.objectives.utils import TargetNetUpdater
 
 from failsafe_nav.agents.base import Agent, whole_batches
 from failsafe_nav.agents.qnet import QNetwork
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError, at_least, non_empty, one_of, positive, probability
 
 log = logging.getLogger(__name__)
 
@@ -53,10 +55,48 @@ def make_actor(agent_cfg: DictConfig, observation_size: int, action_spec: Catego
     return QValueActor(network.to(device), in_keys=["observation"], spec=action_spec)
 
 
+@dataclass
+class QLearningConfig:
+    """What DQN and its recurrent variant share: targets, exploration, replay and updates."""
+
+    double_dqn: bool = True
+    gamma: Annotated[float, probability()] = 0.99
+    lr: Annotated[float, positive()] = 0.0001
+    batch_size: Annotated[int, at_least(1)] = 128
+    buffer_size: Annotated[int, at_least(1)] = 1000000
+    loss_function: Annotated[str, one_of("l2", "l1", "smooth_l1")] = "smooth_l1"
+    target_update: Annotated[str, one_of("soft", "hard")] = "soft"
+    tau: Annotated[float, probability()] = 0.005  # soft update rate
+    hard_update_interval: Annotated[int, at_least(1)] = 1000  # gradient steps
+    eps_init: Annotated[float, probability()] = 1.0
+    eps_end: Annotated[float, probability()] = 0.05
+    eps_anneal_frames: Annotated[int, at_least(1)] = 250000
+    grad_clip: Annotated[float, positive()] = 10.0
+    reward_scale: Annotated[float, positive()] = 0.01  # applied to sampled rewards before the loss
+    init_random_frames: Annotated[int, at_least(0)] = 10000  # uniformly random actions before learning starts
+    updates_per_batch: Annotated[int, at_least(0)] = 8  # gradient steps per collector batch
+    checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer while training: resume loses nothing
+    # a finished run's latest.pt keeps it too (hundreds of MB; then training it longer stays exact)
+    keep_replay_buffer: bool = False
+
+
+@dataclass
+class DQNConfig(QLearningConfig):
+    """The paper's DQN (agents/dqn.py): double DQN, n-step returns, an epsilon-greedy policy."""
+
+    _target_: str = "failsafe_nav.agents.DQNAgent"
+    name: str = "dqn"
+    hidden_sizes: Annotated[list[int], non_empty()] = field(default_factory=lambda: [512, 512])
+    dueling: bool = False
+    n_steps: Annotated[int, at_least(1)] = 3  # n-step returns (TorchRL MultiStep); 1 = plain DQN
+
+
 class DQNAgent(Agent):
     """The paper's agent: a greedy ``actor``, an epsilon-greedy ``policy``, a replay buffer filled
     with n-step transitions of each batch, and ``updates_per_batch`` gradient steps per batch once
     ``init_random_frames`` frames (collected uniformly at random) are in."""
+
+    config_class = DQNConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)

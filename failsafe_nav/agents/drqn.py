@@ -6,6 +6,9 @@ sequences of the replay buffer with the hidden state stored at their first step 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Annotated
+
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
@@ -15,8 +18,8 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import InitTracker
 from torchrl.modules import MLP, GRUModule, LSTMModule, QValueModule, set_recurrent_mode
 
-from failsafe_nav.agents.dqn import DQNAgent
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.agents.dqn import DQNAgent, QLearningConfig
+from failsafe_nav.arguments import ConfigError, at_least, one_of
 
 CELLS = {"lstm": LSTMModule, "gru": GRUModule}
 
@@ -28,12 +31,27 @@ def recurrent_cell(config: DictConfig, device=None):
     return CELLS[config.cell](input_size=size, hidden_size=size, in_key="embedding", out_key="memory", device=device)
 
 
+@dataclass
+class DRQNConfig(QLearningConfig):
+    """Recurrent DQN (agents/drqn.py): encoder -> LSTM/GRU -> Q head, trained on stored sequences."""
+
+    _target_: str = "failsafe_nav.agents.DRQNAgent"
+    name: str = "drqn"
+    hidden_size: Annotated[int, at_least(1)] = 256  # encoder, cell and head width
+    cell: Annotated[str, one_of("lstm", "gru")] = "lstm"
+    sequence_length: Annotated[int, at_least(1)] = 16  # steps per stored sequence (<= env.max_steps)
+    batch_size: Annotated[int, at_least(1)] = 32  # sequences per gradient step
+    buffer_size: Annotated[int, at_least(1)] = 200000  # steps
+
+
 class DRQNAgent(DQNAgent):
     """DQN over a recurrent Q-network. Each collector batch (envs x steps) is cut into sequences of
     ``sequence_length`` steps per env, stored with the recurrent state they started from; a gradient
     step unrolls the network over ``batch_size`` sampled sequences (``set_recurrent_mode``), with the
     state reset wherever an episode starts inside one (``is_init``). One-step targets: the TorchRL
     DQN loss, double DQN and the target network as in :class:`DQNAgent`."""
+
+    config_class = DRQNConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
 
     def _make_buffer(self, config: DictConfig) -> TensorDictReplayBuffer:
         sequences = max(config.buffer_size // config.sequence_length, 1)

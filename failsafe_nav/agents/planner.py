@@ -12,6 +12,7 @@ fewer than ``min_landmarks`` landmarks ("coastal navigation", Roy, Burgard, Fox 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated
 
 import numpy as np
 import torch
@@ -19,6 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from tensordict import TensorDictBase
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive
 from failsafe_nav.localisation.base import position_std
 from failsafe_nav.sim.kinematics import unicycle_step
 
@@ -167,22 +169,21 @@ class CoastalPlanner(PrivilegedPolicy):
             capped at the goal's own clearance), and dropped when it blocks every rollout.
     """
 
+    @checked
     def __init__(
         self,
         linear_velocities: Sequence[float] = (1.0,),
         angular_velocities: Sequence[float] = (-2.0, -1.0, 0.0, 1.0, 2.0),
         dt: float = 0.25,
-        resolution: float = 0.25,
-        clearance: float = 1.4,
+        resolution: Annotated[float, positive()] = 0.25,
+        clearance: Annotated[float, non_negative()] = 1.4,
         visibility_range: float = 5.0,
         min_landmarks: int = 2,
-        blind_cost: float = 1.0,
-        lookahead_steps: int = 4,
-        belief_margin: float = 2.0,
+        blind_cost: Annotated[float, non_negative()] = 1.0,
+        lookahead_steps: Annotated[int, at_least(1)] = 4,
+        belief_margin: Annotated[float, non_negative()] = 2.0,
         name: str = "coastal_planner",
     ):
-        if lookahead_steps < 1:
-            raise ValueError(f"lookahead_steps must be >= 1, got {lookahead_steps}")
         v = torch.tensor(list(linear_velocities), dtype=torch.float32)
         w = torch.tensor(list(angular_velocities), dtype=torch.float32)
         self.action_table = torch.cartesian_prod(v, w)  # (A, 2), the env's index order

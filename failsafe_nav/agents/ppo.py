@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Annotated
+
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
@@ -14,7 +17,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from failsafe_nav.agents.base import Agent
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
@@ -29,6 +32,30 @@ def network(config: DictConfig, inputs: int, outputs: int) -> MLP:
     )
 
 
+@dataclass
+class PPOConfig:
+    """Clipped PPO with GAE (agents/ppo.py): learns from each on-policy batch, then drops it."""
+
+    _target_: str = "failsafe_nav.agents.PPOAgent"
+    name: str = "ppo"
+    # of the policy and of the value network (the width chosen on validation episodes: docs/agents.md)
+    hidden_sizes: Annotated[list[int], non_empty()] = field(default_factory=lambda: [256, 256])
+    activation: Annotated[str, one_of("tanh", "relu")] = "tanh"
+    gamma: Annotated[float, probability()] = 0.99
+    gae_lambda: Annotated[float, probability()] = 0.95
+    clip_epsilon: Annotated[float, positive()] = 0.2
+    # epochs, minibatch_size and entropy_coeff chosen on validation episodes of the ground-truth task (docs/agents.md)
+    epochs: Annotated[int, at_least(1)] = 10  # passes over each batch
+    minibatch_size: Annotated[int, at_least(1)] = 512  # frames per gradient step (<= train.frames_per_batch)
+    entropy_coeff: Annotated[float, non_negative()] = 0.003
+    critic_coeff: Annotated[float, non_negative()] = 0.5
+    critic_loss: Annotated[str, one_of("l2", "l1", "smooth_l1")] = "smooth_l1"
+    normalize_advantage: bool = True  # per minibatch
+    lr: Annotated[float, positive()] = 0.0003
+    grad_clip: Annotated[float, positive()] = 0.5
+    reward_scale: Annotated[float, positive()] = 0.01  # applied to the batch's rewards before GAE
+
+
 class PPOAgent(Agent):
     """Clipped PPO (Schulman et al., 2017) with GAE (lambda ``gae_lambda``): every collector batch
     (``env.num_envs`` x ``train.frames_per_batch / env.num_envs`` steps) is learnt from for ``epochs``
@@ -38,6 +65,8 @@ class PPOAgent(Agent):
     takes the most probable one in validation and evaluation (deterministic), so one module is both
     :attr:`actor` and :attr:`policy`.
     """
+
+    config_class = PPOConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)

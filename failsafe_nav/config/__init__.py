@@ -1,5 +1,6 @@
-"""Configuration and all the Hydra plumbing: schemas and validation (``schema``, ``validate``,
-``checks``), composition (``load_config``), Hydra's override parser (``overrides``), resolvers and
+"""Configuration and all the Hydra plumbing: the root sections' schemas and their registration
+(``schema``; a component's schema comes from its class, ``failsafe_nav.arguments``), validation
+(``validate``), composition (``load_config``), Hydra's override parser (``overrides``), resolvers and
 help (``resolvers``), the entry-point decorator with its one-line errors (``cli``) and the Hydra
 callbacks (``callbacks``).
 
@@ -15,10 +16,10 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from failsafe_nav.config import schema  # noqa: F401  (registers the schemas)
-from failsafe_nav.config.checks import ConfigError, check_renamed_keys
+from failsafe_nav.arguments import ConfigError
+from failsafe_nav.config.overrides import check_renamed_keys
 from failsafe_nav.config.resolvers import register_resolvers
-from failsafe_nav.config.schema import register_schema
+from failsafe_nav.config.schema import register_all, register_schema
 from failsafe_nav.config.validate import validate
 
 register_resolvers()
@@ -60,6 +61,7 @@ def load_config(
     from hydra import compose, initialize_config_dir
 
     check_renamed_keys(overrides)
+    register_all()
     with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
         cfg = compose(config_name=config_name, overrides=[*overrides, *search_path_override(config_dirs)])
     return validate(cfg)

@@ -24,7 +24,8 @@ from hydra.errors import InstantiationException
 from hydra.types import RunMode
 
 from failsafe_nav.config import ConfigError, validate
-from failsafe_nav.config.checks import check_renamed_keys
+from failsafe_nav.config.overrides import check_renamed_keys
+from failsafe_nav.config.schema import register_all
 from failsafe_nav.sim.maps.file import MapFileError
 
 ERROR_FILE = "error.txt"
@@ -150,12 +151,28 @@ def map_path_hint(args: list[str]) -> str | None:
     from failsafe_nav.config.overrides import override_key
 
     try:
-        keys = {override_key(a) for a in args if not a.startswith("-") and "=" in a}
+        keys = {override_key(a) for a in args if "=" in a}
     except ConfigError:
         return None  # Hydra reports the malformed override itself
     if "map.path" in keys and not keys & set(MAP_SELECTORS):
         return "config error: map.path needs map=file (the default map is generated, it reads no file): add map=file"
     return None
+
+
+def command_line_overrides(argv: list[str]) -> list[str]:
+    """The overrides in ``argv``, read by Hydra's own argument parser: every Hydra flag in both forms
+    (``--cfg job``, ``-c job``, ``--info defaults``, ``-cd DIR``, ``--config-dir=DIR``...) keeps its value.
+    A flag without its value raises :class:`ConfigError` in one line."""
+    from hydra._internal.utils import get_args_parser  # the parser @hydra.main itself uses
+
+    parser = get_args_parser()
+
+    def refuse(message: str):
+        raise ConfigError(f"{message} (see --help)")
+
+    parser.error = refuse  # argparse would print its usage and exit: one line instead
+    args, rest = parser.parse_known_args(argv)
+    return [*args.overrides, *(a for a in rest if not a.startswith("-"))]  # overrides after a flag too
 
 
 def hydra_main(config_name: str):
@@ -167,14 +184,16 @@ def hydra_main(config_name: str):
 
         @functools.wraps(task)
         def main():
-            hint = map_path_hint(sys.argv[1:])
             try:
-                check_renamed_keys(a for a in sys.argv[1:] if not a.startswith("-"))
+                overrides = command_line_overrides(sys.argv[1:])
+                hint = map_path_hint(overrides)
+                check_renamed_keys(overrides)
             except ConfigError as err:
                 hint = f"config error: {err}"
             if hint:
                 print(hint, file=sys.stderr)
                 sys.exit(EXIT_USAGE)
+            register_all()
             return hydra_entry()
 
         return main

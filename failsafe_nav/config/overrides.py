@@ -8,7 +8,7 @@ from collections.abc import Iterable
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
 
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError
 
 _PARSER = OverridesParser.create()
 
@@ -42,3 +42,24 @@ def without_keys(overrides: Iterable[str], keys: Iterable[str]) -> list[str]:
     """``overrides`` except those that set one of ``keys``."""
     keys = set(keys)
     return [o for o in overrides if override_key(o) not in keys]
+
+
+# old key -> new key: an old name on the command line fails with the new one named
+RENAMED_KEYS = {
+    "train.eval_every_frames": "train.validation_every_frames",
+    "train.eval_episodes": "train.validation_episodes",
+    "train.eval_seed": "train.validation_seed",
+    # DQN's own keys moved to its schema when agents became selectable (agent=dqn,ppo)
+    "train.init_random_frames": "agent.init_random_frames",
+    "train.updates_per_batch": "agent.updates_per_batch",
+    "train.checkpoint_replay_buffer": "agent.checkpoint_replay_buffer",
+    "train.keep_replay_buffer": "agent.keep_replay_buffer",
+}
+
+
+def check_renamed_keys(overrides: Iterable[str]) -> None:
+    """Raise :class:`ConfigError` naming the new key for an override that uses a renamed one."""
+    for override in overrides:
+        key = override_key(override)
+        if key in RENAMED_KEYS:
+            raise ConfigError(f"{key} was renamed {RENAMED_KEYS[key]}: use {RENAMED_KEYS[key]}=...")

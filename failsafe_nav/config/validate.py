@@ -8,10 +8,12 @@ import math
 from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError, check_values, schema_of
+from failsafe_nav.config.schema import COMPONENT_GROUPS, ROOT_SECTIONS
 
-# groups whose option may be a class of the user's own, with arguments no schema here knows
-EXTENSIBLE_GROUPS = ("map", "localiser", "reward", "agent")
+# the reward every reward option must extend (its fields drive the endpoint rules and the evaluation)
+REWARD_BASE_PATH = "failsafe_nav.transforms.FailsafeReward"
+HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
 
 
 def import_class(path: str, key: str) -> type:
@@ -25,46 +27,10 @@ def import_class(path: str, key: str) -> type:
         raise ConfigError(f"{key}._target_={path!r} cannot be imported: {cause}") from None
 
 
-def schema_for_class(cls: type, group: str) -> type | None:
-    """The schema of the nearest class in ``cls``'s MRO that a ``group`` option of this project targets."""
-    from failsafe_nav.config.schema import SCHEMAS
-
-    by_class = {}
-    for schema in SCHEMAS.get(group, {}).values():
-        target = getattr(schema, "_target_", None)
-        if isinstance(target, str):
-            by_class.setdefault(import_class(target, group), schema)
-    return next((by_class[base] for base in cls.__mro__ if base in by_class), None)
-
-
-def _typed_by_class(node: DictConfig, group: str, key: str) -> DictConfig:
-    """An untyped option (a user's YAML without a schema) typed by its class's nearest project base:
-    the project's fields get their defaults, types and range checks, the class's own extra
-    arguments stay as they are."""
-    cls = import_class(node._target_, key)
-    schema = schema_for_class(cls, group)
-    if schema is None:
-        if group == "reward":
-            from failsafe_nav.config.schema import RewardConfig
-
-            raise ConfigError(
-                f"{key}._target_={node._target_!r} is not a subclass of {RewardConfig._target_}: "
-                "the endpoint rules and the evaluation read its fields (goal_tolerance, min_landmarks)"
-            )
-        return node
-    base = OmegaConf.structured(schema)
-    OmegaConf.set_struct(base, False)
-    try:
-        typed = OmegaConf.merge(base, node)
-    except OmegaConfBaseException as err:
-        where = f"{key}.{err.key}" if getattr(err, "key", None) else key
-        raise ConfigError(f"{where}: {getattr(err, 'msg', err)}".splitlines()[0]) from None
-    OmegaConf.set_struct(typed, True)
-    return typed
-
-
-def _extensible_nodes(cfg: DictConfig):
-    for group in EXTENSIBLE_GROUPS:
+def component_nodes(cfg: DictConfig):
+    """(group, key, parent, name) of every node built from a class: the four component groups, the
+    localisers of ``eval.under``, the maps of ``eval.maps``, the components of a mixed map."""
+    for group in COMPONENT_GROUPS:
         if isinstance(cfg.get(group), DictConfig):
             yield group, group, cfg, group
     evaluation = cfg.get("eval")
@@ -77,84 +43,83 @@ def _extensible_nodes(cfg: DictConfig):
                         yield group, f"eval.{field_name}.{name}", options, name
 
 
-HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
-
-
-def constructor_arguments(cls: type) -> set[str] | None:
-    """The keyword arguments ``cls(...)`` accepts, following ``**kwargs`` up the MRO; None when an
-    ``__init__`` takes ``**kwargs`` that no base's ``__init__`` names (anything goes)."""
-    import inspect
-
-    names: set[str] = set()
-    for base in cls.__mro__:
-        init = base.__dict__.get("__init__")
-        if init is None:
-            continue
-        if base is object:
-            return names if not names else None  # **kwargs that reach object: swallowed by the class
-        parameters = inspect.signature(init).parameters.values()
-        names.update(p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
-        names.discard("self")
-        if not any(p.kind is p.VAR_KEYWORD for p in parameters):
-            return names
-    return None
-
-
-def check_unknown_keys(cfg: DictConfig) -> None:
-    """Every key of a map, localiser or reward option is an argument of its class: a misspelt key
-    fails here in one line, also in options that inherit a project option (``defaults: [failsafe]``)
-    and add their class's own arguments, whose schema nodes therefore accept new keys."""
-    # the open groups are built by instantiate, so their keys are the class's arguments; an agent
-    # is built from its whole node instead, so its keys are its schema's
-    from failsafe_nav.config.schema import OPEN_GROUPS
-
-    for group, key, parent, name in _extensible_nodes(cfg):
-        node = parent[name]
-        if group not in OPEN_GROUPS or "_target_" not in node:
-            continue
-        cls = import_class(node._target_, key)
-        accepted = constructor_arguments(cls) if isinstance(cls, type) else None
-        if accepted is None:
-            continue
-        unknown = [k for k in node if k not in accepted and k not in HYDRA_KEYS]
-        if unknown:
-            raise ConfigError(
-                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes {', '.join(sorted(accepted))}): "
-                "check the spelling, or add the argument to the class"
-            )
-        OmegaConf.set_struct(node, True)
+def _one_line(err: OmegaConfBaseException, key: str) -> ConfigError:
+    """OmegaConf's error on typing a node by its class's schema, as the project's one line."""
+    where = f"{key}.{err.key}" if getattr(err, "key", None) else key
+    return ConfigError(f"{where}: {getattr(err, 'msg', str(err)).splitlines()[0]}")
 
 
 def apply_class_schemas(cfg: DictConfig) -> None:
-    """Type every map, localiser and reward option that came without a schema (see
-    :func:`_typed_by_class`), in place."""
-    for group, key, parent, name in _extensible_nodes(cfg):
+    """Type every component node by its class's schema (:func:`failsafe_nav.arguments.schema_of`), in
+    place: a misspelt or unknown key, or a value of the wrong type, fails here in one line, also in a
+    user's option that inherits a project option and adds its own class's arguments (the component
+    groups' schema nodes accept new keys, see ``schema.COMPONENT_GROUPS``)."""
+    for group, key, parent, name in component_nodes(cfg):
         node = parent[name]
-        if OmegaConf.get_type(node) is not dict or "_target_" not in node:
+        if "_target_" not in node:
             continue
-        typed = _typed_by_class(node, group, key)
-        if typed is not node:
-            with open_dict(parent):
-                parent[name] = typed
+        cls = import_class(node._target_, key)
+        if group == "reward" and not (isinstance(cls, type) and issubclass(cls, import_class(REWARD_BASE_PATH, key))):
+            raise ConfigError(
+                f"{key}._target_={node._target_!r} is not a subclass of failsafe_nav.transforms.FailsafeReward: "
+                "the endpoint rules and the evaluation read its fields (goal_tolerance, min_landmarks)"
+            )
+        try:
+            schema = schema_of(cls) if isinstance(cls, type) else None
+        except TypeError:  # **kwargs that no base names: anything goes
+            schema = None
+        if schema is None:
+            continue
+        accepted = [f.name for f in dataclasses.fields(schema)]
+        unknown = [k for k in node if k not in accepted and k not in HYDRA_KEYS]
+        if unknown:
+            raise ConfigError(
+                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes "
+                f"{', '.join(sorted(set(accepted) - {'_target_'}))}): check the spelling, or add the argument "
+                "to the class (to its config_class, for a learning agent)"
+            )
+        typed = OmegaConf.structured(schema)
+        try:
+            # from a plain container: a subclass's schema is not a subclass of its parent's schema
+            typed.merge_with(OmegaConf.to_container(node, resolve=False))
+        except OmegaConfBaseException as err:
+            raise _one_line(err, key) from None
+        with open_dict(parent):
+            parent[name] = typed
+
+
+def check_closed_sections(cfg: DictConfig) -> None:
+    """Every key under the root sections (env, train, eval, logger, recorder) is one of their schema's:
+    ``+train.foo=1`` is refused in one line (Hydra's ``+`` adds a key even to a typed node)."""
+
+    def visit(node: DictConfig, path: str) -> None:
+        schema = OmegaConf.get_type(node)
+        if not dataclasses.is_dataclass(schema):
+            return  # a free dict (eval.under, eval.maps): its entries are components, typed by their classes
+        names = [f.name for f in dataclasses.fields(schema)]
+        unknown = [k for k in node if k not in names]
+        if unknown:
+            raise ConfigError(f"{path}.{unknown[0]} is not a key of {path} (it has {', '.join(names)})")
+        for name in names:
+            child = node._get_node(name)
+            if isinstance(child, DictConfig) and not OmegaConf.is_interpolation(node, name):
+                visit(child, f"{path}.{name}")
+
+    for section in ROOT_SECTIONS:
+        if isinstance(cfg.get(section), DictConfig):
+            visit(cfg[section], section)
 
 
 def _check_node(node: DictConfig, path: str) -> None:
+    """The annotated checks of every typed node, the min <= max rule, finite numbers."""
     schema = OmegaConf.get_type(node)
     if dataclasses.is_dataclass(schema):
+        values = {}
         for f in dataclasses.fields(schema):
-            test = f.metadata.get("check")
-            if test is None or f.name not in node:
-                continue
-            value = node[f.name]
-            key = f"{path}.{f.name}" if path else f.name
-            if isinstance(value, ListConfig):
-                value = list(value)
-            try:
-                ok = test(value)
-            except TypeError:
-                ok = False
-            if not ok:
-                raise ConfigError(f"{key}={value!r} is not allowed: expected {f.metadata['allowed']}")
+            if f.name in node and not OmegaConf.is_missing(node, f.name):
+                value = node[f.name]
+                values[f.name] = list(value) if isinstance(value, ListConfig) else value
+        check_values(schema, values, prefix=f"{path}." if path else "")
     for name in node:
         if isinstance(name, str) and name.startswith("min_"):
             other = "max_" + name[4:]
@@ -165,6 +130,8 @@ def _check_node(node: DictConfig, path: str) -> None:
                 )
     for name, child in node.items_ex(resolve=False):
         key = f"{path}.{name}" if path else str(name)
+        if OmegaConf.is_interpolation(node, name):
+            continue  # checked where it points
         if isinstance(child, DictConfig):
             _check_node(child, key)
         elif isinstance(child, ListConfig):
@@ -243,7 +210,7 @@ def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
     apply_class_schemas(cfg)
-    check_unknown_keys(cfg)
+    check_closed_sections(cfg)
     _check_node(cfg, "")
     if cfg.train.frames_per_batch % cfg.env.num_envs:
         raise ConfigError(

@@ -9,7 +9,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-from failsafe_nav.localisation.base import Localiser, position_std, raise_if_nonfinite
+from failsafe_nav.localisation.base import CHI2_2DOF_95, Localiser, position_std, raise_if_nonfinite
 from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
@@ -27,7 +27,6 @@ def outcome_names(outcomes) -> list[str]:
 
 
 OUTCOME_RATES = tuple(f"{outcome}_rate" for outcome in OUTCOMES)  # the summary keys of their shares
-CHI2_2DOF_95 = 5.991  # 95% point of chi-square with 2 dof: an honest filter's NEES stays below it 95% of the time
 SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
 
 

@@ -21,9 +21,10 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from failsafe_nav.evaluation.episodes import CHI2_2DOF_95, position_nees
+from failsafe_nav.evaluation.episodes import position_nees
 from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
+from failsafe_nav.localisation.base import CHI2_2DOF_95, CHI2_2DOF_9999
 from failsafe_nav.localisation.map_quality import map_quality
 from failsafe_nav.testing.scenes import LongLoopScene, ring
 
@@ -62,7 +63,7 @@ ESTIMATORS = {
                 "association": association,
                 "jacobians": name,
                 "reanchor_distance": 0.0 if name == "standard" else 1.0,
-                "outlier_gate": 0.0 if name == "standard" else 18.42,
+                "outlier_gate": 0.0 if name == "standard" else CHI2_2DOF_9999,
                 "odometry_bias_std": 0.0 if name == "standard" else WORLD_BIAS,
                 "position_noise_std": 0.0 if name == "standard" else 0.01,
             },
@@ -77,7 +78,7 @@ ESTIMATORS = {
             "association": "known",
             "jacobians": "observability_constrained",
             "reanchor_distance": 1.0,
-            "outlier_gate": 18.42,
+            "outlier_gate": CHI2_2DOF_9999,
             "odometry_bias_std": 0.03,
             "position_noise_std": 0.01,
         },

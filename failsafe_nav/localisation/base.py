@@ -12,6 +12,13 @@ from torchrl.envs.transforms import Transform
 
 from failsafe_nav.sim.env import reset_rows
 
+# chi-square points with 2 degrees of freedom, the project's one copy: the 95% bound an honest filter's
+# position NEES stays below 95% of the time, the 99% gate of a re-observation, and the 99.99% gate
+# beyond which (from every mapped landmark) EKF-SLAM opens a new landmark
+CHI2_2DOF_95 = 5.991
+CHI2_2DOF_99 = 9.21
+CHI2_2DOF_9999 = 18.42
+
 MEASUREMENT_KEYS = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
 NUMERIC_INPUTS = ("odometry", "landmark_range", "landmark_bearing")
 

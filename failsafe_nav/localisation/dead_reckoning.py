@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import torch
 from tensordict import TensorDictBase
 
+from failsafe_nav.arguments import checked, non_negative, positive
 from failsafe_nav.localisation.base import Localiser
 from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step
 
@@ -31,10 +34,15 @@ class DeadReckoningLocaliser(Localiser):
 
     RUNTIME_STATE = ("estimate", "covariance")
 
-    def __init__(self, dt: float = 0.25, v_std: float = 0.05, w_std: float = 0.05, motion_noise_scale: float = 1.0):
+    @checked
+    def __init__(
+        self,
+        dt: Annotated[float, positive()] = 0.25,
+        v_std: Annotated[float, non_negative()] = 0.05,
+        w_std: Annotated[float, non_negative()] = 0.05,
+        motion_noise_scale: Annotated[float, non_negative()] = 1.0,
+    ):
         super().__init__()
-        if motion_noise_scale < 0:
-            raise ValueError(f"motion_noise_scale must be >= 0, got {motion_noise_scale}")
         self.dt = float(dt)
         self.v_std, self.w_std = float(v_std) * motion_noise_scale, float(w_std) * motion_noise_scale
         self.register_buffer("estimate", torch.zeros(0, 3), persistent=False)

@@ -29,16 +29,16 @@ pose and landmark columns.
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import torch
 from tensordict import TensorDictBase
 
+from failsafe_nav.arguments import at_least, checked, non_negative, one_of
 from failsafe_nav.localisation import fastslam as fs
-from failsafe_nav.localisation.base import Localiser, landmark_slots
+from failsafe_nav.localisation.base import CHI2_2DOF_99, CHI2_2DOF_9999, Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_angle
 
-CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association: a re-observation
-CHI2_2DOF_9999 = 18.42  # beyond it from every mapped landmark, a new one; between the two, ignored
 POSE = 3  # state entries of the pose
 BIAS = 2  # state entries of the relative odometry bias (v, w), where the filter estimates it
 VARIANCE_FLOOR = 1e-10  # m^2, rad^2: a noise-free sensor model would make the innovation covariance singular
@@ -234,6 +234,7 @@ class EKFSLAMLocaliser(Localiser):
 
     RUNTIME_STATE = ("mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped")
 
+    @checked
     def __init__(
         self,
         dt: float = 0.25,
@@ -241,25 +242,17 @@ class EKFSLAMLocaliser(Localiser):
         w_std: float = 0.05,
         range_std: float = 0.05,
         bearing_std: float = 0.02,
-        association: str = "known",
-        max_landmarks: int = 0,
-        motion_noise_scale: float = 1.0,
-        dtype: str = "float64",
-        jacobians: str = "observability_constrained",
-        reanchor_distance: float = 1.0,
-        outlier_gate: float = CHI2_2DOF_9999,
-        odometry_bias_std: float = 0.0,
-        position_noise_std: float = 0.01,
+        association: Annotated[str, one_of("known", "nearest")] = "known",
+        max_landmarks: Annotated[int, at_least(0)] = 0,
+        motion_noise_scale: Annotated[float, non_negative()] = 1.0,
+        dtype: Annotated[str, one_of("float32", "float64")] = "float64",
+        jacobians: Annotated[str, one_of(*JACOBIANS)] = "observability_constrained",
+        reanchor_distance: Annotated[float, non_negative()] = 1.0,
+        outlier_gate: Annotated[float, non_negative()] = CHI2_2DOF_9999,
+        odometry_bias_std: Annotated[float, non_negative()] = 0.0,
+        position_noise_std: Annotated[float, non_negative()] = 0.01,
     ):
         super().__init__()
-        if association not in ("known", "nearest"):
-            raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
-        if jacobians not in JACOBIANS:
-            raise ValueError(f"jacobians must be one of {', '.join(JACOBIANS)}, got {jacobians!r}")
-        if motion_noise_scale < 0:
-            raise ValueError(f"motion_noise_scale must be >= 0, got {motion_noise_scale}")
-        if dtype not in ("float32", "float64"):
-            raise ValueError(f"dtype must be 'float32' or 'float64', got {dtype!r}")
         self.dt = float(dt)
         self.v_std, self.w_std = float(v_std) * motion_noise_scale, float(w_std) * motion_noise_scale
         self.range_var = max(float(range_std) ** 2, VARIANCE_FLOOR)
@@ -267,18 +260,10 @@ class EKFSLAMLocaliser(Localiser):
         self.association, self.max_landmarks = association, int(max_landmarks)
         self.jacobians = jacobians
         self.first_estimates = jacobians != "standard"  # both variants keep first estimates
-        if reanchor_distance < 0:
-            raise ValueError(f"reanchor_distance must be >= 0 (0: never), got {reanchor_distance}")
         self.reanchor_distance = float(reanchor_distance)
-        if outlier_gate < 0:
-            raise ValueError(f"outlier_gate must be >= 0 (0: believe every identified reading), got {outlier_gate}")
         self.outlier_gate = float(outlier_gate)
-        if odometry_bias_std < 0:
-            raise ValueError(f"odometry_bias_std must be >= 0 (0: no bias state), got {odometry_bias_std}")
         self.odometry_bias_std = float(odometry_bias_std)
         self.map_start = POSE + (BIAS if odometry_bias_std > 0 else 0)
-        if position_noise_std < 0:
-            raise ValueError(f"position_noise_std must be >= 0, got {position_noise_std}")
         self.position_variance = float(position_noise_std) ** 2 * self.dt  # m^2 per step
         self.state_dtype = getattr(torch, dtype)
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)

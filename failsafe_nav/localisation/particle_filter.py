@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Annotated
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 
+from failsafe_nav.arguments import at_least, checked, non_negative, one_of, probability
 from failsafe_nav.localisation import fastslam as fs
-from failsafe_nav.localisation.base import Localiser, landmark_slots
+from failsafe_nav.localisation.base import CHI2_2DOF_99, Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import control_jacobian_entries, unicycle_step
-
-CHI2_2DOF_99 = 9.21  # Mahalanobis gate for nearest-neighbour association
-
 
 PROPOSALS = ("fastslam1", "fastslam2")
 
@@ -48,33 +47,28 @@ class ParticleFilterLocaliser(Localiser):
 
     RUNTIME_STATE = ("rng", "poses", "log_weights", "landmarks", "slot_of", "slots_used")
 
+    @checked
     def __init__(
         self,
-        num_particles: int = 100,
+        num_particles: Annotated[int, at_least(1)] = 100,
         dt: float = 0.25,
         v_std: float = 0.05,
         w_std: float = 0.05,
         range_std: float = 0.05,
         bearing_std: float = 0.02,
-        resample_threshold: float = 0.5,
-        resampling: str = "systematic",
-        association: str = "known",
-        max_landmarks: int = 0,
-        initial_position_std: float = 0.0,
-        initial_heading_std: float = 0.0,
+        resample_threshold: Annotated[float, probability()] = 0.5,
+        resampling: Annotated[str, one_of("systematic", "stratified", "multinomial")] = "systematic",
+        association: Annotated[str, one_of("known", "nearest")] = "known",
+        max_landmarks: Annotated[int, at_least(0)] = 0,
+        initial_position_std: Annotated[float, non_negative()] = 0.0,
+        initial_heading_std: Annotated[float, non_negative()] = 0.0,
         seed: int = 0,
         compile: bool = False,
-        proposal: str = "fastslam2",
-        motion_noise_scale: float = 1.25,
+        proposal: Annotated[str, one_of(*PROPOSALS)] = "fastslam2",
+        motion_noise_scale: Annotated[float, non_negative()] = 1.25,
         sync_free: bool | None = None,
     ):
         super().__init__()
-        if association not in ("known", "nearest"):
-            raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
-        if proposal not in PROPOSALS:
-            raise ValueError(f"proposal must be one of {', '.join(PROPOSALS)}, got {proposal!r}")
-        if motion_noise_scale < 0:
-            raise ValueError(f"motion_noise_scale must be >= 0, got {motion_noise_scale}")
         fs.resampling_positions(resampling, torch.zeros(1, 1))  # fail early on a bad scheme name
         self.num_particles, self.dt = int(num_particles), float(dt)
         self.proposal = proposal

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import rerun as rr
 
+from failsafe_nav.localisation.base import CHI2_2DOF_95
 from failsafe_nav.recording.blueprint import default_blueprint
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 
@@ -25,7 +26,6 @@ PARTICLE_COLOUR = (230, 120, 40, 140)
 RAY_COLOUR = (40, 110, 230, 90)
 CROSS_HALF = 0.3  # m, half the arm of an estimated-landmark cross
 ELLIPSE_COLOUR = (220, 40, 40, 160)
-CHI2_2DOF_95 = 5.991
 ELLIPSE_POINTS = 48
 
 

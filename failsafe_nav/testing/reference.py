@@ -13,8 +13,10 @@ import math
 
 import numpy as np
 
-GATE = 9.21  # chi-square 2 dof 99%: a re-observation
-NEW_GATE = 18.42  # 99.99%: EKF-SLAM opens a new landmark only beyond it from every mapped one
+from failsafe_nav.localisation.base import CHI2_2DOF_99, CHI2_2DOF_9999
+
+GATE = CHI2_2DOF_99  # a re-observation
+NEW_GATE = CHI2_2DOF_9999  # EKF-SLAM opens a new landmark only beyond it from every mapped one
 
 
 def _wrap(angle: float) -> float:

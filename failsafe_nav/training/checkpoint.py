@@ -8,7 +8,7 @@ from pathlib import Path
 
 import torch
 
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError
 
 LATEST = "latest.pt"
 BEST = "best.pt"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError
 
 # the update's temporaries (resampling gathers, proposals, Joseph-form products) hold about this
 # many copies of the filter's state at once

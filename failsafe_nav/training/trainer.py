@@ -25,7 +25,7 @@ from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
 from failsafe_nav.agents.base import agent_target, check_fits, learning_agent_class, make_agent, whole_batches
-from failsafe_nav.config.checks import ConfigError
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.localisation.base import raise_if_nonfinite

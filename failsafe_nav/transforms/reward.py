@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Categorical, Composite
 from torchrl.envs.transforms import Transform
 
+from failsafe_nav.arguments import at_least, checked, non_negative, one_of, positive, unit_interval_open
 from failsafe_nav.localisation.base import position_std
 from failsafe_nav.transforms.arrival import arrival_probability
 
@@ -62,31 +64,23 @@ class FailsafeReward(Transform):
     c = 0 is exactly the paper's rule and a low c never accepts a believed distance beyond it.
     """
 
+    @checked
     def __init__(
         self,
         r_lost: float = -300.0,
         r_collision: float = -300.0,
         r_goal: float = 600.0,
-        distance_factor: float = 10.0,
-        goal_tolerance: float = 0.5,
-        min_landmarks: int = 2,
+        distance_factor: Annotated[float, non_negative()] = 10.0,
+        goal_tolerance: Annotated[float, positive()] = 0.5,
+        min_landmarks: Annotated[int, at_least(0)] = 2,
         terminate_on_lost: bool = True,
         penalise_lost: bool = True,
-        goal_confidence: float = 0.0,
-        uncertainty_factor: float = 0.0,
-        spread_cost: float = 0.0,
-        spread_threshold: float = 0.25,
-        arrival_test: str = "exact",
+        goal_confidence: Annotated[float, unit_interval_open()] = 0.0,
+        uncertainty_factor: Annotated[float, non_negative()] = 0.0,
+        spread_cost: Annotated[float, non_negative()] = 0.0,
+        spread_threshold: Annotated[float, non_negative()] = 0.25,
+        arrival_test: Annotated[str, one_of(*ARRIVAL_TESTS)] = "exact",
     ):
-        if not 0.0 <= goal_confidence < 1.0:
-            raise ValueError(f"goal_confidence must be in [0, 1), got {goal_confidence}")
-        if arrival_test not in ARRIVAL_TESTS:
-            raise ValueError(f"arrival_test must be one of {', '.join(ARRIVAL_TESTS)}, got {arrival_test!r}")
-        if uncertainty_factor < 0 or spread_cost < 0 or spread_threshold < 0:
-            raise ValueError(
-                "uncertainty_factor, spread_cost and spread_threshold must be >= 0, "
-                f"got {uncertainty_factor}, {spread_cost}, {spread_threshold}"
-            )
         reads_belief = goal_confidence > 0 or uncertainty_factor > 0 or spread_cost > 0
         super().__init__(
             in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"]
@@ -225,9 +219,8 @@ class BeliefReward(FailsafeReward):
     ``min_landmarks`` stays a field: the start and goal rules read it.
     """
 
-    def __init__(self, *args, max_position_std: float = 0.3, **kwargs):
-        if max_position_std < 0:
-            raise ValueError(f"max_position_std must be >= 0, got {max_position_std}")
+    @checked
+    def __init__(self, *args, max_position_std: Annotated[float, non_negative()] = 0.3, **kwargs):
         super().__init__(*args, **kwargs)
         self.in_keys = [*dict.fromkeys([*self.in_keys, "pose_covariance"])]
         self.max_position_std = float(max_position_std)

@@ -6,3 +6,12 @@ defaults:
   - /schema/agent/belief_planner@_here_
   - /localiser@predictor: ekf_slam
   - _self_
+
+_target_: failsafe_nav.agents.belief_planner.BeliefSpacePlanner
+linear_velocities: ${env.linear_velocities}
+angular_velocities: ${env.angular_velocities}
+dt: ${env.dt}
+visibility_range: ${env.sensor_range}
+min_landmarks: ${reward.min_landmarks}
+goal_tolerance: ${reward.goal_tolerance}
+max_route_steps: ${env.max_steps}

@@ -3,3 +3,10 @@
 defaults:
   - /schema/agent/coastal_planner@_here_
   - _self_
+
+_target_: failsafe_nav.agents.planner.CoastalPlanner
+linear_velocities: ${env.linear_velocities}
+angular_velocities: ${env.angular_velocities}
+dt: ${env.dt}
+visibility_range: ${env.sensor_range}
+min_landmarks: ${reward.min_landmarks}

@@ -2,3 +2,5 @@
 defaults:
   - /schema/agent/dqn@_here_
   - _self_
+
+_target_: failsafe_nav.agents.DQNAgent

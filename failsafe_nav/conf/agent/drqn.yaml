@@ -7,4 +7,5 @@ defaults:
 train:
   frames_per_batch: 1024  # 32 envs x 32 steps
 agent:
+  _target_: failsafe_nav.agents.DRQNAgent
   updates_per_batch: 8  # of 32 sequences x 16 steps each

@@ -5,6 +5,8 @@
 defaults:
   - /schema/agent/ppo@agent
   - _self_
+agent:
+  _target_: failsafe_nav.agents.PPOAgent
 env:
   num_envs: 64
 train:

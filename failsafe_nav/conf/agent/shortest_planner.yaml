@@ -1,6 +1,6 @@
 # ORACLE: the coastal planner without its localisability cost: the shortest collision-free path.
 defaults:
-  - /schema/agent/coastal_planner@_here_
+  - coastal_planner
   - _self_
 
 name: shortest_planner

@@ -4,3 +4,11 @@
 defaults:
   - /schema/localiser/particle_filter@_here_
   - _self_
+
+_target_: failsafe_nav.localisation.ParticleFilterLocaliser
+dt: ${env.dt}
+v_std: ${env.motion_noise.v_std}
+w_std: ${env.motion_noise.w_std}
+range_std: ${env.sensor_noise.range_std}
+bearing_std: ${env.sensor_noise.bearing_std}
+seed: ${seed}

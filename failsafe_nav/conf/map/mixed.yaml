@@ -7,4 +7,6 @@ defaults:
   - /map/corridor@components.corridor
   - _self_
 
+_target_: failsafe_nav.sim.maps.MixedMap
+
 weights: {scatter: 1.0, clusters: 1.0, perimeter: 1.0, corridor: 1.0}

@@ -2,7 +2,7 @@
 # line loses the landmarks for a while (strait, inlet; half their scenes offer a route that keeps
 # landmarks in view). islands stays out: the held-out family, evaluated with eval.maps.
 defaults:
-  - /schema/map/mixed@_here_
+  - mixed
   - /map/scatter@components.scatter
   - /map/clusters@components.clusters
   - /map/perimeter@components.perimeter

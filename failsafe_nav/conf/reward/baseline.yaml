@@ -1,6 +1,6 @@
 # Equation (3) without r_lost: being lost is neither penalised nor terminal.
 defaults:
-  - /schema/reward/failsafe@_here_
+  - failsafe
   - _self_
 
 penalise_lost: false

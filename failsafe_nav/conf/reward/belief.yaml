@@ -3,3 +3,5 @@
 defaults:
   - /schema/reward/belief@_here_
   - _self_
+
+_target_: failsafe_nav.transforms.BeliefReward

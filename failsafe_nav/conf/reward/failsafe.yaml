@@ -2,3 +2,5 @@
 defaults:
   - /schema/reward/failsafe@_here_
   - _self_
+
+_target_: failsafe_nav.transforms.FailsafeReward

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import torch
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, random_counts, square_bounds, uniform
 
 
@@ -18,16 +20,17 @@ class ClustersMap(MapGenerator):
     of ``cluster_std`` m.
     """
 
+    @checked
     def __init__(
         self,
-        size: float = 30.0,
-        min_clusters: int = 3,
-        max_clusters: int = 6,
-        cluster_std: float = 3.0,
-        min_gap: float = 6.0,
-        max_gap: float = 9.0,
-        min_landmarks: int = 15,
-        max_landmarks: int = 30,
+        size: Annotated[float, positive()] = 30.0,
+        min_clusters: Annotated[int, at_least(1)] = 3,
+        max_clusters: Annotated[int, at_least(2)] = 6,
+        cluster_std: Annotated[float, positive()] = 3.0,
+        min_gap: Annotated[float, non_negative()] = 6.0,
+        max_gap: Annotated[float, non_negative()] = 9.0,
+        min_landmarks: Annotated[int, at_least(0)] = 15,
+        max_landmarks: Annotated[int, at_least(1)] = 30,
     ):
         self.size, self.cluster_std = size, cluster_std
         self.min_clusters, self.max_clusters = min_clusters, max_clusters

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import torch
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, uniform
 from failsafe_nav.sim.maps.polyline import distance_to_polyline, points_at, segment_lengths
 
@@ -16,17 +18,18 @@ class CorridorMap(MapGenerator):
     wall, a wall landmark every ``spacing`` m. The straight line from start to goal cuts through
     a wall or out into the open. Bounds: the corridor's bounding box grown by ``margin`` m."""
 
+    @checked
     def __init__(
         self,
-        segments: int = 3,
-        min_length: float = 6.0,
-        max_length: float = 10.0,
-        min_turn: float = 0.5,
-        max_turn: float = 1.4,
-        half_width: float = 3.0,
-        spacing: float = 2.5,
-        margin: float = 5.0,
-        max_landmarks: int = 40,
+        segments: Annotated[int, at_least(1)] = 3,
+        min_length: Annotated[float, positive()] = 6.0,
+        max_length: Annotated[float, positive()] = 10.0,
+        min_turn: Annotated[float, non_negative()] = 0.5,
+        max_turn: Annotated[float, non_negative()] = 1.4,
+        half_width: Annotated[float, positive()] = 3.0,
+        spacing: Annotated[float, positive()] = 2.5,
+        margin: Annotated[float, non_negative()] = 5.0,
+        max_landmarks: Annotated[int, at_least(2)] = 40,
     ):
         self.segments, self.min_length, self.max_length = segments, min_length, max_length
         self.min_turn, self.max_turn = min_turn, max_turn

@@ -3,8 +3,11 @@ and, in some scenes, across its head."""
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import torch
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive, probability
 from failsafe_nav.sim.maps.base import uniform
 from failsafe_nav.sim.maps.scene import Scene, SceneGenerator, along
 
@@ -24,19 +27,20 @@ class InletMap(SceneGenerator):
     an evaluation map). Bounds: the scene's bounding box grown by ``margin`` m.
     """
 
+    @checked
     def __init__(
         self,
-        min_open: float = 2.0,
-        max_open: float = 8.0,
+        min_open: Annotated[float, non_negative()] = 2.0,
+        max_open: Annotated[float, non_negative()] = 8.0,
         sensor_range: float = 5.0,
-        min_depth: float = 8.0,
-        max_depth: float = 12.0,
-        min_spacing: float = 2.0,
-        max_spacing: float = 3.0,
-        jitter: float = 0.3,
-        head_probability: float = 0.5,
-        margin: float = 5.0,
-        max_landmarks: int = 40,
+        min_depth: Annotated[float, positive()] = 8.0,
+        max_depth: Annotated[float, positive()] = 12.0,
+        min_spacing: Annotated[float, positive()] = 2.0,
+        max_spacing: Annotated[float, positive()] = 3.0,
+        jitter: Annotated[float, non_negative()] = 0.3,
+        head_probability: Annotated[float, probability()] = 0.5,
+        margin: Annotated[float, non_negative()] = 5.0,
+        max_landmarks: Annotated[int, at_least(4)] = 40,
     ):
         if min_depth < sensor_range + 2.0:
             raise ValueError(

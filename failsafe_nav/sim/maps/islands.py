@@ -4,9 +4,11 @@ that a robot can hop along, unless one is missing."""
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import torch
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive, probability
 from failsafe_nav.sim.maps.base import random_counts, uniform
 from failsafe_nav.sim.maps.scene import Scene, SceneGenerator, shore
 
@@ -26,20 +28,21 @@ class IslandsMap(SceneGenerator):
     default: the held-out family of the route-choice study.
     """
 
+    @checked
     def __init__(
         self,
-        min_open: float = 2.0,
-        max_open: float = 8.0,
+        min_open: Annotated[float, non_negative()] = 2.0,
+        max_open: Annotated[float, non_negative()] = 8.0,
         sensor_range: float = 5.0,
-        min_shore_landmarks: int = 3,
-        max_shore_landmarks: int = 4,
-        min_hop: float = 3.5,
-        max_hop: float = 5.0,
-        min_offset: float = 6.5,
-        max_offset: float = 8.0,
-        gap_probability: float = 0.4,
-        margin: float = 5.0,
-        max_landmarks: int = 40,
+        min_shore_landmarks: Annotated[int, at_least(2)] = 3,
+        max_shore_landmarks: Annotated[int, at_least(2)] = 4,
+        min_hop: Annotated[float, positive()] = 3.5,
+        max_hop: Annotated[float, positive()] = 5.0,
+        min_offset: Annotated[float, positive()] = 6.5,
+        max_offset: Annotated[float, positive()] = 8.0,
+        gap_probability: Annotated[float, probability()] = 0.4,
+        margin: Annotated[float, non_negative()] = 5.0,
+        max_landmarks: Annotated[int, at_least(4)] = 40,
     ):
         if min_offset < sensor_range + ISLAND_RADIUS + 0.2:
             raise ValueError(

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import torch
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, random_counts, square_bounds, uniform
 from failsafe_nav.sim.maps.polyline import points_at, segment_lengths
 
@@ -15,16 +17,17 @@ class PerimeterMap(MapGenerator):
     ``max_radius`` m from the centre of a ``size`` m square, with a landmark every ``spacing`` m
     (jittered by ``jitter`` m) along its edges. Crossing the interior loses sight of the rim."""
 
+    @checked
     def __init__(
         self,
-        size: float = 30.0,
-        min_vertices: int = 5,
-        max_vertices: int = 8,
-        min_radius: float = 7.0,
-        max_radius: float = 12.0,
-        spacing: float = 3.2,
-        jitter: float = 0.3,
-        max_landmarks: int = 40,
+        size: Annotated[float, positive()] = 30.0,
+        min_vertices: Annotated[int, at_least(3)] = 5,
+        max_vertices: Annotated[int, at_least(3)] = 8,
+        min_radius: Annotated[float, positive()] = 7.0,
+        max_radius: Annotated[float, positive()] = 12.0,
+        spacing: Annotated[float, positive()] = 3.2,
+        jitter: Annotated[float, non_negative()] = 0.3,
+        max_landmarks: Annotated[int, at_least(1)] = 40,
     ):
         self.size, self.spacing, self.jitter = size, spacing, jitter
         self.min_vertices, self.max_vertices = min_vertices, max_vertices

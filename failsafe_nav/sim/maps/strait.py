@@ -3,8 +3,11 @@ bowing out to one side that a robot can follow across."""
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import torch
 
+from failsafe_nav.arguments import at_least, checked, non_negative, positive, probability
 from failsafe_nav.sim.maps.base import random_counts, uniform
 from failsafe_nav.sim.maps.scene import Scene, SceneGenerator, along, shore
 
@@ -23,21 +26,22 @@ class StraitMap(SceneGenerator):
     route avoids the open water. Bounds: the scene's bounding box grown by ``margin`` m.
     """
 
+    @checked
     def __init__(
         self,
-        min_open: float = 2.0,
-        max_open: float = 8.0,
+        min_open: Annotated[float, non_negative()] = 2.0,
+        max_open: Annotated[float, non_negative()] = 8.0,
         sensor_range: float = 5.0,
-        min_shore_landmarks: int = 3,
-        max_shore_landmarks: int = 5,
-        shore_radius: float = 2.5,
-        detour_probability: float = 0.5,
-        min_detour_offset: float = 6.0,
-        max_detour_offset: float = 9.0,
-        min_spacing: float = 2.0,
-        max_spacing: float = 3.0,
-        margin: float = 5.0,
-        max_landmarks: int = 40,
+        min_shore_landmarks: Annotated[int, at_least(2)] = 3,
+        max_shore_landmarks: Annotated[int, at_least(2)] = 5,
+        shore_radius: Annotated[float, positive()] = 2.5,
+        detour_probability: Annotated[float, probability()] = 0.5,
+        min_detour_offset: Annotated[float, positive()] = 6.0,
+        max_detour_offset: Annotated[float, positive()] = 9.0,
+        min_spacing: Annotated[float, positive()] = 2.0,
+        max_spacing: Annotated[float, positive()] = 3.0,
+        margin: Annotated[float, non_negative()] = 5.0,
+        max_landmarks: Annotated[int, at_least(4)] = 40,
     ):
         if min_detour_offset < sensor_range + 1.0:
             raise ValueError(
