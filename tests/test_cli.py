@@ -32,3 +32,56 @@ def test_bad_input_fails_fast_with_one_clear_message(tmp_path, override, expecte
     assert expected in result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "run").exists()  # a failed start leaves no dir behind
+
+
+USER_CONF = {"agent/quiet_dqn.yaml": "defaults:\n  - dqn\n  - _self_\nname: quiet_dqn\nhidden_sizes: [16]\n"}
+
+
+@pytest.fixture
+def user_conf(tmp_path):
+    for name, text in USER_CONF.items():
+        (tmp_path / "conf" / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "conf" / name).write_text(text)
+    return tmp_path / "conf"
+
+
+@pytest.mark.parametrize("module", ["failsafe_nav.train", "failsafe_nav.evaluate"])
+@pytest.mark.parametrize(
+    "flags, expected",
+    [
+        (["--cfg", "job"], "eval:\n"),
+        (["-c", "job"], "eval:\n"),
+        (["--cfg=job"], "eval:\n"),
+        (["--cfg", "job", "--package", "eval"], "# @package eval\nepisodes:"),
+        (["--info", "defaults"], "Defaults List"),
+        (["--help"], "Config groups"),
+        (["--hydra-help"], "Hydra (1.3"),
+        (["agent=quiet_dqn", "-cd", "{user_conf}", "--cfg", "job"], "name: quiet_dqn"),
+        (["agent=quiet_dqn", "--config-dir", "{user_conf}", "-c", "job"], "name: quiet_dqn"),
+    ],
+)
+def test_every_hydra_flag_works_in_both_forms(tmp_path, user_conf, module, flags, expected):
+    flags = [f.format(user_conf=user_conf) for f in flags]
+    # overrides before the flags, as Hydra's parser wants; --hydra-help composes no app config
+    overrides = [] if "--hydra-help" in flags else ["seed=3"]
+    done = run_cli(module, *overrides, *flags, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert expected in done.stdout
+    assert not (tmp_path / "outputs").exists()  # nothing ran
+
+
+@pytest.mark.parametrize("module", ["failsafe_nav.train", "failsafe_nav.evaluate"])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["seed=1", "--cfg"], "config error: argument --cfg/-c: expected one argument (see --help)"),
+        (["-cd"], "config error: argument --config-dir/-cd: expected one argument (see --help)"),
+        (["seed=-1"], "config error: seed=-1 is not allowed: expected an integer >= 0"),
+        (["+train.foo=1"], "config error: train.foo is not a key of train (it has total_frames,"),
+    ],
+)
+def test_a_flag_without_its_value_or_a_bad_root_key_fails_in_one_line(tmp_path, module, args, message):
+    done = run_cli(module, *args, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().startswith(message) and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not (tmp_path / "outputs").exists()

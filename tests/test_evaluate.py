@@ -147,3 +147,48 @@ def test_plots_and_recordings_name_the_outcome_classify_gives():
     episode["success"][-1] = True
     assert episode_outcome(episode) == "success"
     assert episode_outcome({k: v for k, v in episode.items() if k != "termination"}).startswith("unknown")
+
+
+def test_a_run_with_a_users_own_options_evaluates_with_no_extra_flag(tmp_path):
+    """The training run's search path is the evaluation's too; an agent= that does not match the
+    checkpoint is refused in one line, leaving no run dir."""
+    conf = tmp_path / "user_conf"
+    (conf / "agent").mkdir(parents=True)
+    (conf / "reward").mkdir()
+    (conf / "agent" / "small_dqn.yaml").write_text("defaults:\n  - dqn\n  - _self_\nname: small_dqn\n")
+    (conf / "reward" / "eager.yaml").write_text("defaults:\n  - failsafe\n  - _self_\nr_goal: 900.0\n")
+    run = tmp_path / "run"
+    tiny = [
+        "train.total_frames=512",
+        "agent.init_random_frames=256",
+        "env.num_envs=8",
+        "train.validation_episodes=4",
+        "eval.episodes=4",
+        "eval.stop_confidences=[]",
+        "recorder=none",
+        "train.progress_bar=false",
+        "agent.buffer_size=1024",
+        "agent.hidden_sizes=[16]",
+    ]
+    trained = run_cli(
+        "failsafe_nav.train", f"hydra.searchpath=[file://{conf}]", "agent=small_dqn", "reward=eager",
+        *tiny, f"hydra.run.dir={run}", cwd=tmp_path,
+    )  # fmt: skip
+    assert trained.returncode == 0, trained.stderr
+    evaluated = run_cli(
+        "failsafe_nav.evaluate", f"checkpoint={run}", "eval.episodes=4", "recorder=none",
+        f"hydra.run.dir={tmp_path / 'eval'}", cwd=tmp_path,
+    )  # fmt: skip
+    assert evaluated.returncode == 0, evaluated.stderr
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert metrics["config"]["reward"]["r_goal"] == 900.0 and metrics["config"]["agent"]["name"] == "small_dqn"
+    refused = run_cli(
+        "failsafe_nav.evaluate", f"checkpoint={run}", "agent=ppo", f"hydra.run.dir={tmp_path / 'refused'}",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == (
+        f"config error: agent=ppo does not match the agent the checkpoint was trained with "
+        f"(agent=small_dqn, checkpoint={run}): drop agent= to evaluate it"
+    )
+    assert not (tmp_path / "refused").exists()
