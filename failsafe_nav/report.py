@@ -14,8 +14,8 @@ from pathlib import Path
 
 from failsafe_nav.config.overrides import override_value
 from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
-from failsafe_nav.evaluation.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
-from failsafe_nav.evaluation.markdown import pipe_table
+from failsafe_nav.reporting.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
+from failsafe_nav.reporting.markdown import pipe_table
 
 EXIT_INCOMPLETE = 1
 PERCENT = {
@@ -77,8 +77,8 @@ def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
     None where no run of the evaluation scored stop rules."""
     from collections import defaultdict
 
-    from failsafe_nav.evaluation.aggregate import arm_labels
     from failsafe_nav.evaluation.stop_rules import plot_stop_rules, pool_stop_rules
+    from failsafe_nav.reporting.aggregate import arm_labels
 
     labels = arm_labels(runs)
     by_arm = defaultdict(list)
@@ -93,8 +93,8 @@ def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
 
 
 def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline") -> list[Path]:
-    from failsafe_nav.evaluation import statistics
-    from failsafe_nav.evaluation.plots import plot_learning_curves, plot_trajectories
+    from failsafe_nav.reporting import statistics
+    from failsafe_nav.reporting.plots import plot_learning_curves, plot_trajectories
 
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = aggregate(runs)

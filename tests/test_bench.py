@@ -2,7 +2,7 @@
 
 import pytest
 
-from failsafe_nav.bench import chain_over_bare
+from failsafe_nav.tools.bench import chain_over_bare
 
 
 @pytest.mark.parametrize("resets", [False, True])

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from failsafe_nav.arguments import ConfigError
-from failsafe_nav.bench import main as bench
-from failsafe_nav.bench_device import CHAINS, check_fits, config
+from failsafe_nav.tools.bench import main as bench
+from failsafe_nav.tools.bench_device import CHAINS, check_fits, config
 
 
 def test_the_device_command_runs_end_to_end_on_the_cpu_at_a_smoke_size(capsys):

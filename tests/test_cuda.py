@@ -75,7 +75,7 @@ def test_training_steps_on_cuda(tmp_path):
 def test_cuda_sync_debug_mode_agrees_with_the_host_read_bound(localiser, bound):
     """The cross-check of the CPU host-read counter: the synchronisations CUDA itself reports from
     this package's code per steady-state step."""
-    from failsafe_nav.bench_device import cuda_syncs_per_step
+    from failsafe_nav.tools.bench_device import cuda_syncs_per_step
 
     env = make_env(load_config(["device=cuda", f"localiser={localiser}"]), num_envs=64)
     assert cuda_syncs_per_step(env, steps=10) <= bound

@@ -276,8 +276,8 @@ def test_bad_ekf_slam_options_fail_naming_the_key(override, match):
 
 def test_an_evaluation_reports_the_map_of_a_nearest_association_ekf():
     from failsafe_nav import load_config, make_env
-    from failsafe_nav.agents.scripted import GoalSeekingPolicy
     from failsafe_nav.evaluation.episodes import evaluate_policy
+    from failsafe_nav.testing.scripted import GoalSeekingPolicy
 
     cfg = load_config(["localiser=ekf_slam", "localiser.association=nearest"])
     env = make_env(cfg, num_envs=12, seed=3)

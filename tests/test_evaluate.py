@@ -128,8 +128,8 @@ def test_plots_and_recordings_name_the_outcome_classify_gives():
     trajectory plot's title and the recording's last event say false goal, as the tables do."""
     import numpy as np
 
-    from failsafe_nav.evaluation.plots import episode_outcome
     from failsafe_nav.recording.rerun_recorder import events
+    from failsafe_nav.reporting.plots import episode_outcome
     from failsafe_nav.transforms import TERMINATION_CAUSES
 
     goal = TERMINATION_CAUSES.index("goal_believed")

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from failsafe_nav import load_config
-from failsafe_nav.host_reads import chain_host_reads, count_host_reads
+from failsafe_nav.tools.host_reads import chain_host_reads, count_host_reads
 
 
 def reads_on_purpose(x: torch.Tensor, mask: torch.Tensor) -> None:

@@ -66,15 +66,46 @@ def test_the_cycle_finder_finds_one():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
 
 
-# tooling that drives the references and scenes on purpose: the benchmarks and the long-run table
-TOOLING = {"failsafe_nav.bench", "failsafe_nav.bench_device", "failsafe_nav.evaluation.long_runs"}
+# tooling that drives the references and scenes on purpose: the benchmarks, the estimator and
+# long-run tables, and their top-level command shims
+TOOLING = {"failsafe_nav.tools", "failsafe_nav.bench", "failsafe_nav.estimators"}
 
 
 def test_the_runtime_never_imports_the_testing_subpackage():
     offenders = []
     for path in PACKAGE.rglob("*.py"):
         module = ".".join(("failsafe_nav", *path.relative_to(PACKAGE).with_suffix("").parts))
-        if unit(module) == "failsafe_nav.testing" or module in TOOLING:
+        if unit(module) == "failsafe_nav.testing" or unit(module) in TOOLING:
             continue
         offenders += [f"{module} -> {target}" for target in imports(path) if unit(target) == "failsafe_nav.testing"]
     assert offenders == []
+
+
+def module_graph() -> dict[str, set[str]]:
+    """Module -> the package's modules it imports (a package's ``__init__`` counts as the package)."""
+    modules = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = path.relative_to(PACKAGE).with_suffix("").parts
+        parts = parts[:-1] if parts[-1] == "__init__" else parts
+        modules[".".join(("failsafe_nav", *parts))] = path
+    graph: dict[str, set[str]] = {}
+    for module, path in modules.items():
+        for target in imports(path):
+            if target in modules and target != module and not module.startswith(target + "."):
+                graph.setdefault(module, set()).add(target)  # a package's parents run first: not an edge
+    return graph
+
+
+def test_no_import_cycles_between_modules_inside_subpackages_either():
+    assert cycles(module_graph()) == []
+
+
+def test_the_readmes_layout_paragraph_names_every_room():
+    import re
+
+    readme = (PACKAGE.parent / "README.md").read_text()
+    paragraph = readme[readme.index("Package layout (`failsafe_nav/`)") :].split("\n\n")[0]
+    named = set(re.findall(r"`([a-z_]+/|[a-z_]+\.py)`", paragraph)) - {"failsafe_nav/", "maps/"}
+    rooms = {p.name + "/" for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    rooms |= {"conf/"} | {p.name for p in PACKAGE.glob("*.py") if p.name != "__init__.py"}
+    assert named == rooms

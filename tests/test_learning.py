@@ -4,8 +4,8 @@ import pytest
 from torchrl.envs.utils import RandomPolicy
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.agents.scripted import GoalSeekingPolicy
 from failsafe_nav.evaluation import evaluate_policy
+from failsafe_nav.testing.scripted import GoalSeekingPolicy
 
 pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 

@@ -52,8 +52,8 @@ def test_dead_reckoning_partial_reset_restarts_only_flagged_rows():
 
 
 def test_false_goals_end_truly_outside_the_tolerance_and_successes_inside():
-    from failsafe_nav.agents.scripted import GoalSeekingPolicy
     from failsafe_nav.evaluation import OUTCOMES, evaluate_policy
+    from failsafe_nav.testing.scripted import GoalSeekingPolicy
 
     cfg = load_config(["localiser=dead_reckoning", "env.motion_noise.w_std=0.2", "map=scatter"])
     env = make_env(cfg, num_envs=64, seed=0)

@@ -5,8 +5,8 @@ import json
 import pytest
 import torch
 
-from failsafe_nav.evaluation import long_runs
 from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
+from failsafe_nav.tools import long_runs
 
 
 def test_oc_ekf_stays_consistent_where_the_standard_ekf_grows_overconfident():

@@ -237,8 +237,8 @@ def test_compiled_update_matches_eager():
 
 def test_seeded_evaluation_under_the_filter_repeats_exactly():
     from failsafe_nav import load_config, make_env
-    from failsafe_nav.agents.scripted import GoalSeekingPolicy
     from failsafe_nav.evaluation import run_episodes
+    from failsafe_nav.testing.scripted import GoalSeekingPolicy
 
     cfg = load_config(["localiser=particle_filter", "localiser.num_particles=20"])
     env = make_env(cfg, num_envs=6)

@@ -4,12 +4,12 @@ from rerun.chunk import RrdReader
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.agents.scripted import GoalSeekingPolicy
 from failsafe_nav.evaluation import OUTCOMES, evaluate_policy
 from failsafe_nav.evaluation.episodes import outcome_names
-from failsafe_nav.evaluation.trace import EpisodeTrace, load_trace_episode
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.recording import RerunRecorder
+from failsafe_nav.recording.trace import EpisodeTrace, load_trace_episode
+from failsafe_nav.testing.scripted import GoalSeekingPolicy
 
 
 def read_column(path, entity: str, component: str) -> tuple[np.ndarray, list]:

@@ -133,8 +133,8 @@ def test_no_runs_writes_nothing(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
-    from failsafe_nav.evaluation.aggregate import find_runs
-    from failsafe_nav.evaluation.statistics import compare
+    from failsafe_nav.reporting.aggregate import find_runs
+    from failsafe_nav.reporting.statistics import compare
 
     baseline = [0.50, 0.55, 0.60, 0.40, 0.45]
     belief = [0.85, 0.90, 0.80, 0.95, 0.70]  # every seed beats every baseline seed
@@ -174,8 +174,8 @@ def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
 
 @pytest.mark.slow
 def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path):
-    from failsafe_nav.evaluation.aggregate import find_runs
-    from failsafe_nav.evaluation.statistics import compare
+    from failsafe_nav.reporting.aggregate import find_runs
+    from failsafe_nav.reporting.statistics import compare
 
     for noise in ("default", "x3"):
         for arm, values in (("baseline", [0.4, 0.5, 0.45]), ("belief_stop", [0.6, 0.65, 0.7])):
@@ -194,8 +194,8 @@ def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path
 
 @pytest.mark.slow
 def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path):
-    from failsafe_nav.evaluation import statistics
-    from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run
+    from failsafe_nav.reporting import statistics
+    from failsafe_nav.reporting.aggregate import AS_TRAINED, Run
 
     def run(agent, seed, success):
         overrides = [f"agent={agent}", f"seed={seed}", "train.progress_bar=false", "recorder.episodes=1"]
@@ -212,8 +212,8 @@ def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path
 
 
 def test_an_agents_own_options_make_another_agent_arm_compared_with_the_others(tmp_path):
-    from failsafe_nav.evaluation import statistics
-    from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run
+    from failsafe_nav.reporting import statistics
+    from failsafe_nav.reporting.aggregate import AS_TRAINED, Run
 
     def run(overrides, seed, success):
         return Run(

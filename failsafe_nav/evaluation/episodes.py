@@ -9,7 +9,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-from failsafe_nav.localisation.base import CHI2_2DOF_95, Localiser, position_std, raise_if_nonfinite
+from failsafe_nav.localisation.base import CHI2_2DOF_95, Localiser, position_nees, position_std, raise_if_nonfinite
 from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
@@ -27,18 +27,6 @@ def outcome_names(outcomes) -> list[str]:
 
 
 OUTCOME_RATES = tuple(f"{outcome}_rate" for outcome in OUTCOMES)  # the summary keys of their shares
-SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
-
-
-def position_nees(estimate: torch.Tensor, truth: torch.Tensor, covariance: torch.Tensor) -> torch.Tensor:
-    """Normalised estimation error squared ``e^T Sigma^-1 e`` of the position (B,) for estimated
-    and true poses (B, 3) and the believed ``covariance`` (B, 3, 3); NaN where the position
-    block is singular (ground truth reports zeros: NEES has no meaning there)."""
-    e1, e2 = estimate[:, 0] - truth[:, 0], estimate[:, 1] - truth[:, 1]
-    a, b, c = covariance[:, 0, 0].double(), covariance[:, 0, 1].double(), covariance[:, 1, 1].double()
-    det = a * c - b * b
-    nees = (c * e1 * e1 - 2 * b * e1 * e2 + a * e2 * e2) / det
-    return torch.where(det > SINGULAR_DETERMINANT, nees, torch.nan).float()
 
 
 def format_rates(summary: dict) -> str:
@@ -149,7 +137,7 @@ def believed_arrival_probability(now: TensorDictBase, tolerance: float) -> torch
 @torch.no_grad()
 def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None) -> dict[str, torch.Tensor]:
     """One episode per env row from seed ``seed``; per-episode records (B,) on the CPU.
-    ``trace`` (an :class:`~failsafe_nav.evaluation.trace.EpisodeTrace`) records the first rows
+    ``trace`` (an :class:`~failsafe_nav.recording.trace.EpisodeTrace`) records the first rows
     step by step.
 
     Records: outcome (index into OUTCOMES), return, length (steps), path_length (m, true),

@@ -11,8 +11,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from failsafe_nav.evaluation.episodes import OUTCOMES, evaluate_policy, outcome_names
-from failsafe_nav.evaluation.trace import EpisodeTrace
 from failsafe_nav.pipeline import make_env
+from failsafe_nav.recording.trace import EpisodeTrace
 
 log = logging.getLogger(__name__)
 

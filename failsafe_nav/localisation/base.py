@@ -265,3 +265,17 @@ class Localiser(Transform, abc.ABC):
         for key, spec in self.extra_specs().items():
             observation_spec[key] = spec.expand(*batch, *spec.shape).to(device)
         return observation_spec
+
+
+SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
+
+
+def position_nees(estimate: torch.Tensor, truth: torch.Tensor, covariance: torch.Tensor) -> torch.Tensor:
+    """Normalised estimation error squared ``e^T Sigma^-1 e`` of the position (B,) for estimated
+    and true poses (B, 3) and the believed ``covariance`` (B, 3, 3); NaN where the position
+    block is singular (ground truth reports zeros: NEES has no meaning there)."""
+    e1, e2 = estimate[:, 0] - truth[:, 0], estimate[:, 1] - truth[:, 1]
+    a, b, c = covariance[:, 0, 0].double(), covariance[:, 0, 1].double(), covariance[:, 1, 1].double()
+    det = a * c - b * b
+    nees = (c * e1 * e1 - 2 * b * e1 * e2 + a * e2 * e2) / det
+    return torch.where(det > SINGULAR_DETERMINANT, nees, torch.nan).float()

@@ -15,7 +15,7 @@ from failsafe_nav.recording.blueprint import default_blueprint
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 
 if TYPE_CHECKING:  # recording reads evaluation's traces; it never imports evaluation at run time
-    from failsafe_nav.evaluation.trace import EpisodeTrace
+    from failsafe_nav.recording.trace import EpisodeTrace
 
 TRUE_COLOUR = (40, 110, 230)
 ESTIMATE_COLOUR = (220, 40, 40)

@@ -9,8 +9,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from failsafe_nav.evaluation.episodes import position_nees
-from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.localisation.base import Localiser, position_nees
 
 FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated", "termination")
 OPTIONAL_SCALARS = ("pose_uncertainty", "effective_sample_size")

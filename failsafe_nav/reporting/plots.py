@@ -12,10 +12,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from failsafe_nav.evaluation.aggregate import AS_TRAINED, Run, arm_labels  # noqa: E402
 from failsafe_nav.evaluation.episodes import OUTCOMES, outcome_of  # noqa: E402
 from failsafe_nav.evaluation.held_out import TRAJECTORIES, UNDER  # noqa: E402
-from failsafe_nav.evaluation.trace import load_trace_episode  # noqa: E402
+from failsafe_nav.recording.trace import load_trace_episode  # noqa: E402
+from failsafe_nav.reporting.aggregate import AS_TRAINED, Run, arm_labels  # noqa: E402
 
 SCALARS = Path("logs") / "train" / "scalars" / "train"
 

@@ -1,4 +1,4 @@
-"""``python -m failsafe_nav.bench --device cuda``: one command that checks and measures a device.
+"""``python -m failsafe_nav.tools.bench --device cuda``: one command that checks and measures a device.
 
 In one run of a few minutes it
 
@@ -30,8 +30,8 @@ import torch
 
 from failsafe_nav.arguments import ConfigError
 from failsafe_nav.config import load_config
-from failsafe_nav.host_reads import chain_host_reads
 from failsafe_nav.pipeline import make_env
+from failsafe_nav.tools.host_reads import chain_host_reads
 from failsafe_nav.training.memory import GB, available_bytes, estimate
 
 CHAINS = {

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from failsafe_nav.config.overrides import override_key, override_value, without_keys
-from failsafe_nav.evaluation.aggregate import Run
+from failsafe_nav.reporting.aggregate import Run
 
 # the override that names an arm, first found wins: an oracle planner's agent=, else the reward's arm= or reward=
 COMPARED_KEYS = ("agent", "arm", "reward")

@@ -1,6 +1,6 @@
 """Long runs with few landmarks: every estimator on the same scripted loops, in every world.
 
-``python -m failsafe_nav.evaluation.long_runs [--seed 0] [--batch 32] [--steps 400] [--out DIR]``
+``python -m failsafe_nav.tools.long_runs [--seed 0] [--batch 32] [--steps 400] [--out DIR]``
 drives ``--batch`` robots round a 5 m loop for ``--steps`` steps of 0.25 s (100 s by default)
 among one of :data:`LAYOUTS`, at each of :data:`NOISES` (the simulator's odometry noise, told to
 the filters) and in each of :data:`WORLDS` (the ``world`` config group's departures from the
@@ -21,11 +21,10 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from failsafe_nav.evaluation.episodes import position_nees
-from failsafe_nav.evaluation.markdown import pipe_table
 from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
-from failsafe_nav.localisation.base import CHI2_2DOF_95, CHI2_2DOF_9999
+from failsafe_nav.localisation.base import CHI2_2DOF_95, CHI2_2DOF_9999, position_nees
 from failsafe_nav.localisation.map_quality import map_quality
+from failsafe_nav.reporting.markdown import pipe_table
 from failsafe_nav.testing.scenes import LongLoopScene, ring
 
 LOOP_RADIUS = 5.0  # m
