@@ -142,54 +142,16 @@ def _check_node(node: DictConfig, path: str) -> None:
             raise ConfigError(f"{key}={child!r} is not allowed: expected a finite number")
 
 
-def _map_nodes(cfg: DictConfig):
-    """(key, node) of every map generator the config builds: the map, a mix's components, eval.maps."""
-    nodes = [("map", cfg.get("map"))]
-    nodes += [(f"eval.maps.{name}", node) for name, node in (cfg.get("eval", {}).get("maps") or {}).items()]
-    for key, node in nodes:
-        if not isinstance(node, DictConfig):
-            continue
-        yield key, node
-        for name, component in (node.get("components") or {}).items():
-            if isinstance(component, DictConfig):
-                yield f"{key}.components.{name}", component
-
-
-def check_routes(cfg: DictConfig) -> None:
-    """Generators that place start and goal themselves (those with ``longest_route``) must build and
-    their longest intended route must fit the episode: ``env.max_steps * env.dt * max(v)`` m."""
-    from hydra.utils import instantiate
-
-    budget = cfg.env.max_steps * cfg.env.dt * max(cfg.env.linear_velocities)
-    for key, node in _map_nodes(cfg):
-        if "_target_" not in node or not hasattr(import_class(node._target_, key), "longest_route"):
-            continue
-        try:
-            generator = instantiate(node)
-        except Exception as err:  # noqa: BLE001  (Hydra wraps the generator's ValueError)
-            raise ConfigError(f"{key}.{err.__cause__ or err}".splitlines()[0]) from None
-        route = generator.longest_route()
-        if route > budget:
-            raise ConfigError(
-                f"{key}: its longest intended route is {route:.1f} m, more than env.max_steps={cfg.env.max_steps} "
-                f"x env.dt={cfg.env.dt} s x {max(cfg.env.linear_velocities)} m/s = {budget:.1f} m: "
-                f"raise env.max_steps or shorten the scenes ({key}.max_open and the offsets or depths)"
-            )
-
-
-def check_map_capacity(cfg: DictConfig) -> None:
-    """A localiser's own map (``localiser.max_landmarks`` > 0) must hold every landmark the
-    training map can show: fewer slots leave true landmarks unmapped however good the filter."""
-    capacity = cfg.get("localiser", {}).get("max_landmarks", 0) if isinstance(cfg.get("localiser"), DictConfig) else 0
-    if not capacity:
-        return
-    shown = [node.get("max_landmarks") for key, node in _map_nodes(cfg) if key.startswith("map")]
-    shown = [n for n in shown if isinstance(n, int)]
-    if shown and capacity < max(shown):
-        raise ConfigError(
-            f"localiser.max_landmarks={capacity} is below the {max(shown)} landmarks the map can show "
-            f"(map.max_landmarks): raise it, or 0 for one map slot per landmark slot"
-        )
+def check_options(cfg: DictConfig) -> None:
+    """Each map, localiser and reward option's own rules that span groups (the class's
+    ``check_option(node, cfg, key)``: a scene generator's route fits the episode, a map file is
+    named, a localiser's own map holds the map's landmarks)."""
+    for group, key, parent, name in component_nodes(cfg):
+        node = parent[name]
+        if group != "agent" and "_target_" in node:
+            check = getattr(import_class(node._target_, key), "check_option", None)
+            if check is not None:
+                check(node, cfg, key)
 
 
 def check_agent(cfg: DictConfig) -> None:
@@ -223,8 +185,5 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"eval.stop_validation_seed={cfg.eval.stop_validation_seed} equals eval.seed: the stop rule's "
             "confidence must be chosen on other episodes than those it is reported on"
         )
-    if cfg.map.get("_target_", "").endswith("FileMap") and not cfg.map.path:
-        raise ConfigError("map.path is empty: map=file needs map.path=/path/to/map.yaml")
-    check_routes(cfg)
-    check_map_capacity(cfg)
+    check_options(cfg)
     return cfg

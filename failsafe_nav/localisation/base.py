@@ -10,6 +10,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.sim.env import reset_rows
 
 # chi-square points with 2 degrees of freedom, the project's one copy: the 95% bound an honest filter's
@@ -146,6 +147,22 @@ class Localiser(Transform, abc.ABC):
     out_key = "pose_estimate"
     covariance_key = "pose_covariance"
     uncertainty_key = "pose_uncertainty"
+
+    @classmethod
+    def check_option(cls, node, cfg, key: str) -> None:
+        """A localiser's own map (``max_landmarks`` > 0) must hold every landmark the training map
+        can show: fewer slots leave true landmarks unmapped however good the filter."""
+        capacity = node.get("max_landmarks", 0) or 0
+        if key != "localiser" or not capacity:
+            return
+        shown = [cfg.map.get("max_landmarks")]
+        shown += [c.get("max_landmarks") for c in (cfg.map.get("components") or {}).values()]
+        shown = [n for n in shown if isinstance(n, int)]
+        if shown and capacity < max(shown):
+            raise ConfigError(
+                f"localiser.max_landmarks={capacity} is below the {max(shown)} landmarks the map can show "
+                f"(map.max_landmarks): raise it, or 0 for one map slot per landmark slot"
+            )
 
     def __init__(self):
         super().__init__(

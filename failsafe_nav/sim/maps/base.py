@@ -112,3 +112,8 @@ class MapGenerator(abc.ABC):
     @abc.abstractmethod
     def generate(self, n: int, generator: torch.Generator, device: torch.device) -> MapBatch:
         """Return ``n`` maps with exactly ``self.max_landmarks`` slots."""
+
+    @classmethod  # noqa: B027  (optional hook: most generators have no such rule)
+    def check_option(cls, node, cfg, key: str) -> None:
+        """Rules of this option's config ``node`` (at ``key``) that span groups; raise
+        :class:`~failsafe_nav.arguments.ConfigError` naming the key. Called at start-up."""

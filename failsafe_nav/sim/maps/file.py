@@ -9,6 +9,7 @@ from pathlib import Path
 import torch
 import yaml
 
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 
 
@@ -129,7 +130,7 @@ class FileMap(MapGenerator):
             gap = torch.linalg.vector_norm(self.landmarks - point[:2], dim=-1).min().item()
             if gap < landmark_radius:
                 raise MapFileError(
-                    f"{path}: {name} {point[:2].tolist()} is inside an obstacle "
+                    f"{path}: {name} {[float(f'{v:.6g}') for v in point[:2].tolist()]} is inside an obstacle "
                     f"({gap:.2f} m from a landmark, radius {landmark_radius} m)"
                 )
 
@@ -146,3 +147,8 @@ class FileMap(MapGenerator):
             batch.goal = self.goal.to(device).expand(n, 2).clone()
             batch.has_goal[:] = True
         return batch
+
+    @classmethod
+    def check_option(cls, node, cfg, key: str) -> None:
+        if not node.path:
+            raise ConfigError(f"{key}.path is empty: map=file needs {key}.path=/path/to/map.yaml")

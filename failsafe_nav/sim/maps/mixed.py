@@ -38,3 +38,12 @@ class MixedMap(MapGenerator):
             c.generate(len(r), generator, device).pad_to(self.max_landmarks) for c, r in zip(self.components, rows)
         ]
         return MapBatch.scatter(n, rows, parts)
+
+    @classmethod
+    def check_option(cls, node, cfg, key: str) -> None:
+        """Each component's own rules."""
+        from hydra.utils import get_class
+
+        for name, component in (node.get("components") or {}).items():
+            if "_target_" in component:
+                get_class(component._target_).check_option(component, cfg, f"{key}.components.{name}")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, uniform
 from failsafe_nav.sim.maps.polyline import points_at, segment_lengths
 
@@ -139,3 +140,22 @@ class SceneGenerator(MapGenerator):
 
     def generate(self, n, generator, device):
         return place(self.scenes(n, generator, device), generator).to_batch(self.margin)
+
+    @classmethod
+    def check_option(cls, node, cfg, key: str) -> None:
+        """The generator builds, and its longest intended route fits the episode:
+        ``env.max_steps * env.dt * max(v)`` m."""
+        from hydra.utils import instantiate
+
+        budget = cfg.env.max_steps * cfg.env.dt * max(cfg.env.linear_velocities)
+        try:
+            generator = instantiate(node)
+        except Exception as err:  # noqa: BLE001  (Hydra wraps the generator's ValueError)
+            raise ConfigError(f"{key}.{err.__cause__ or err}".splitlines()[0]) from None
+        route = generator.longest_route()
+        if route > budget:
+            raise ConfigError(
+                f"{key}: its longest intended route is {route:.1f} m, more than env.max_steps={cfg.env.max_steps} "
+                f"x env.dt={cfg.env.dt} s x {max(cfg.env.linear_velocities)} m/s = {budget:.1f} m: "
+                f"raise env.max_steps or shorten the scenes ({key}.max_open and the offsets or depths)"
+            )
