@@ -135,3 +135,17 @@ def test_torchrls_collector_options_reach_the_collector(tmp_path, monkeypatch):
     with pytest.raises(Stop):
         trainer_module.Trainer(cfg, tmp_path).train()
     assert seen["compile_policy"] is True and seen["no_cuda_sync"] is True and seen["cudagraph_policy"] is None
+
+
+def test_a_finished_run_started_again_trains_nothing_and_warns_of_no_missing_buffer(finished, caplog):
+    """Its latest.pt holds no replay buffer (a finished run's), which matters only to a run that
+    trains on: the same command again logs 'nothing left to train' and no buffer warning."""
+    import logging
+
+    from failsafe_nav.training.resume import existing_run as state_of
+
+    run_dir, trainer = finished
+    with caplog.at_level(logging.INFO):
+        again = Trainer(trainer.cfg, run_dir, resume=state_of(trainer.cfg, run_dir))
+    assert again.frames == trainer.frames and not again.agent.continues_training
+    assert "replay buffer" not in caplog.text

@@ -20,6 +20,7 @@ pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tie
         ("map=file", "map.path is empty"),
         ("map=file map.path=/no/such/map.yaml", "map file error: map file /no/such/map.yaml does not exist"),
         ("hydra.run.dir=/dev/null/run", "config error: output dir /dev/null/run is not writable"),
+        ("hydra.run.dir=/proc/run", "config error: output dir /proc/run is not writable (/proc: permission denied)"),
         ("resume=/no/such/run", "config error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
     ],
 )

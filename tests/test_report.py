@@ -46,8 +46,10 @@ def write_trace(path, steps: int = 4):
     )
 
 
-def write_run(root, overrides: list[str], trained: dict, under: dict | None = None, finished: bool = True):
-    run = root / ",".join(o.lstrip("+") for o in overrides)
+def write_run(
+    root, overrides: list[str], trained: dict, under: dict | None = None, finished: bool = True, name: str = ""
+):
+    run = root / (name or ",".join(o.lstrip("+") for o in overrides))
     (run / ".hydra").mkdir(parents=True)
     (run / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
     (run / ".hydra" / "config.yaml").write_text("seed: 0\n")
@@ -283,3 +285,37 @@ def test_pooling_seeds_averages_the_rules_and_pools_the_reliability_bins():
     assert reliability["count"][5] == 40 and reliability["count"][9] == 40 and reliability["declarations"] == 80
     # both bins: |0.5 - 0.55| and |1.0 - 0.92|, half the declarations each
     assert reliability["expected_calibration_error"] == pytest.approx(0.5 * 0.05 + 0.5 * 0.08)
+
+
+@pytest.mark.slow
+def test_a_sweep_with_many_shared_overrides_gets_every_plot_under_short_names(tmp_path):
+    """20 overrides every run shares and 6 arms: report.md with every plot, no file name over 100
+    characters, and the shared overrides in no comparison's context."""
+    shared = [f"env.option_{i:02d}={i * 1.25}" for i in range(18)] + ["env.max_steps=200", "train.total_frames=4000"]
+    for k in range(6):
+        for seed in range(3):
+            overrides = [*shared, f"arm=arm_{k}", f"seed={seed}"]
+            trained = metrics(0.3 + 0.1 * k + 0.01 * seed, 0.2)
+            run = write_run(tmp_path / "sweep", overrides, trained, name=f"job{k}_{seed}")
+            assert len(run.name) < 20  # a sweep's own subdir names are short (hashed): this test's too
+    assert report([str(tmp_path / "sweep")]) == 0
+    out = tmp_path / "sweep" / "report"
+    names = [p.name for p in out.iterdir()]
+    assert max(len(n) for n in names) <= 100, max(names, key=len)
+    assert any(n.startswith("rliable_as_trained_intervals_") for n in names)
+    assert any(n.startswith("learning_curves") for n in names) and "report.md" in names
+    from failsafe_nav.reporting.aggregate import find_runs
+    from failsafe_nav.reporting.statistics import compare
+
+    contexts = {c.context for c in compare(find_runs(tmp_path / "sweep").complete, "as trained")}
+    assert contexts and not any("env.option" in c or "train.total_frames" in c for c in contexts)
+
+
+def test_file_tags_are_short_stable_and_distinct():
+    from failsafe_nav.reporting.statistics import MAX_TAG, file_tag
+
+    long_a = ",".join(f"env.option_{i}={i}" for i in range(30))
+    long_b = long_a.replace("option_29=29", "option_29=30")
+    assert file_tag("noise=x3,localiser=ekf_slam") == "noise=x3_localiser=ekf_slam"
+    assert len(file_tag(long_a)) == MAX_TAG and file_tag(long_a) == file_tag(long_a)
+    assert file_tag(long_a) != file_tag(long_b)

@@ -40,6 +40,9 @@ class Agent(abc.ABC):
     # class: a subclass inherits its parent's, or names its own (a subclass of it) to add options;
     # None leaves the node untyped
     config_class: type | None = None
+    # False while a resume has nothing left to train (set before load_state_dict): no warning then
+    # about state the checkpoint left out
+    continues_training: bool = True
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device: torch.device):
         self.config = config

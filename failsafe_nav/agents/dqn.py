@@ -200,7 +200,7 @@ class DQNAgent(Agent):
         self.exploration.load_state_dict(state["exploration"])
         if state.get("replay") is not None:
             self._load_buffer(state["replay"])
-        else:
+        elif self.continues_training:
             log.warning(
                 "the checkpoint holds no replay buffer (agent.keep_replay_buffer / agent.checkpoint_replay_buffer "
                 "were false): the continued run refills it, so it is not the run an uninterrupted one would be"

@@ -36,17 +36,29 @@ USER_ERRORS = (ConfigError, MapFileError)
 
 
 def check_writable(folder: str | Path, key: str = "hydra.run.dir") -> None:
-    """Fail before any work when ``folder`` cannot hold the run's outputs; creates nothing."""
+    """Fail before any work when ``folder`` cannot hold the run's outputs; leaves nothing behind."""
     folder = Path(folder).absolute()
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
     if existing is None or not existing.is_dir():
         raise ConfigError(
             f"output dir {folder} is not writable ({existing} is not a dir): choose another with {key}=..."
         )
-    if not os.access(existing, os.W_OK | os.X_OK):
+    if not os.access(existing, os.W_OK | os.X_OK) or not can_create_in(existing):
         raise ConfigError(
             f"output dir {folder} is not writable ({existing}: permission denied): choose another with {key}=..."
         )
+
+
+def can_create_in(folder: Path) -> bool:
+    """A folder can be made in ``folder`` (tried and removed at once: ``os.access`` says yes to root
+    on file systems that refuse everyone, such as /sys and /proc)."""
+    import tempfile
+
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".failsafe-nav-check-", dir=folder))
+    except OSError:
+        return False
+    return True
 
 
 def write_crash_report(output_dir: str | Path) -> None:

@@ -9,6 +9,7 @@ one evaluation (one task), so the bootstrap is over seeds (Agarwal et al., NeurI
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -29,9 +30,28 @@ BOOTSTRAP_REPS = (
 )
 
 
-def split_arm(run: Run) -> tuple[str, str, str]:
-    """(compared key, its value, the context: the other arm overrides joined) of ``run``."""
-    overrides = list(run.arm_overrides)
+MAX_TAG = 60  # characters of a context in a file name: with its prefix a name stays under 100
+
+
+def file_tag(context: str) -> str:
+    """``context`` as a short, stable file-name part: its safe characters, cut to ``MAX_TAG`` with a
+    hash of the whole when longer (so two long contexts never share a name)."""
+    tag = "".join(ch if ch.isalnum() or ch in "=-" else "_" for ch in context)
+    if len(tag) <= MAX_TAG:
+        return tag
+    return f"{tag[: MAX_TAG - 9]}_{hashlib.sha1(context.encode()).hexdigest()[:8]}"
+
+
+def shared_overrides(runs: list[Run]) -> set[str]:
+    """The arm overrides every run has: no comparison's context (they differ between no runs)."""
+    sets = [set(run.arm_overrides) for run in runs]
+    return set.intersection(*sets) if sets else set()
+
+
+def split_arm(run: Run, shared: set[str] = frozenset()) -> tuple[str, str, str]:
+    """(compared key, its value, the context: the other arm overrides joined, without those all runs
+    share) of ``run``."""
+    overrides = [o for o in run.arm_overrides if o not in shared]
     for key in COMPARED_KEYS:
         for override in overrides:
             if override_key(override) == key:
@@ -74,10 +94,11 @@ def compare(
     from rliable import metrics
 
     grouped: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    shared = shared_overrides(runs)
     for run in runs:
         if evaluation not in run.evaluations:
             continue
-        _, value, context = split_arm(run)
+        _, value, context = split_arm(run, shared)
         grouped[context][value].append(float(run.evaluations[evaluation][metric]))
     out = []
     for context, arms in sorted(grouped.items()):
@@ -156,7 +177,7 @@ def plot(comparisons: list[Comparison], out_dir: Path, prefix: str) -> list[Path
 
     written = []
     for c in comparisons:
-        tag = "".join(ch if ch.isalnum() or ch in "=-" else "_" for ch in c.context)
+        tag = file_tag(c.context)
         arms = list(c.iqm)
         point = {arm: 100 * np.array([c.iqm[arm][0], c.mean[arm][0]]) for arm in arms}
         interval = {

@@ -173,6 +173,10 @@ class Trainer:
 
     def _load_counters(self, state: dict) -> None:
         self.agent.actor.load_state_dict(state["actor"])
+        # a finished run started again trains no further: what its checkpoint left out does not matter
+        self.agent.continues_training = state["frames"] < whole_batches(
+            self.cfg.train.total_frames, self.cfg.train.frames_per_batch
+        )
         self.agent.load_state_dict(state["agent"])
         self.frames, self.episodes, self.updates = state["frames"], state["episodes"], state["updates"]
         extra = state["resume"]
