@@ -109,6 +109,16 @@ def is_oracle(agent: DictConfig) -> bool:
 
 
 def evaluate(cfg: DictConfig, output_dir: str) -> dict:
+    from failsafe_nav.training.run_lock import RunLock
+
+    lock = RunLock(output_dir).acquire()  # one evaluation writes this dir
+    try:
+        return evaluate_into(cfg, output_dir)
+    finally:
+        lock.release()
+
+
+def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
     import torch
 
     from failsafe_nav.pipeline import resolve_device

@@ -8,6 +8,7 @@ checkpoint (a requeued cluster job, the same sweep started again) continues from
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -66,21 +67,29 @@ def update_latest_link(output_dir: str | Path) -> Path | None:
 
 def train(cfg: DictConfig, output_dir: str) -> dict:
     from failsafe_nav.training.resume import existing_run, resume_config
+    from failsafe_nav.training.run_lock import RunLock
     from failsafe_nav.training.trainer import Trainer, TrainingInterrupted
 
     if cfg.resume:
         output_dir = cfg.resume
-        cfg, state = resume_config(cfg, list(HydraConfig.get().overrides.task))
         check_writable(output_dir, "resume")
+        lock = RunLock(output_dir).acquire()  # before reading its checkpoint: no second writer
+        cfg, state = resume_config(cfg, list(HydraConfig.get().overrides.task))
     else:
+        lock = RunLock(output_dir).acquire()
         state = existing_run(cfg, output_dir) if cfg.train.auto_resume else None
     if state is not None:
         print(f"continuing from frame {state['frames']} of {output_dir}", flush=True)
     try:
         summary = Trainer(cfg, output_dir, resume=state).train()
     except TrainingInterrupted as stop:
-        print(stop, file=sys.stderr)
+        print(stop, file=sys.stderr, flush=True)
+        lock.release()
+        if stop.signum == signal.SIGHUP:  # an orphaned sweep worker: no one waits for its result
+            os._exit(128 + stop.signum)
         sys.exit(128 + stop.signum)
+    finally:
+        lock.release()
     print(format_summary(summary, output_dir))
     if HydraConfig.get().mode != RunMode.MULTIRUN and update_latest_link(output_dir):
         print(f"outputs/{LATEST_LINK} -> {output_dir}")

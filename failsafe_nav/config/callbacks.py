@@ -53,6 +53,8 @@ class OutputDirCheck(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         _require_writable(config.hydra.sweep.dir, "hydra.sweep.dir")
+        # the jobs a launcher spawns (joblib) stop when this process dies (Trainer.orphaned)
+        os.environ["FAILSAFE_NAV_SWEEP_PID"] = str(os.getpid())
 
 
 class SweepSummary(Callback):

@@ -99,6 +99,7 @@ def remove_unused_run_dir(output_dir: str | Path) -> None:
     """Delete a single run's dir (and the parents it leaves empty, below the working directory) when
     it holds only what Hydra wrote before the run failed (``.hydra/``, the log): no husks."""
     folder = Path(output_dir).absolute()
+    # a lock file counts: another writer's run is never removed (this run releases its own first)
     if not folder.is_dir() or any(p.name != ".hydra" and p.suffix != ".log" for p in folder.iterdir()):
         return
     shutil.rmtree(folder, ignore_errors=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import os
 import signal
 import time
 from pathlib import Path
@@ -33,6 +34,7 @@ from failsafe_nav.pipeline import make_env, resolve_device
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
+from failsafe_nav.training.run_lock import SWEEP_PID_ENV, RunLock
 from failsafe_nav.training.snapshot import env_state, load_env_state
 
 log = logging.getLogger(__name__)
@@ -99,7 +101,11 @@ class Trainer:
         check_memory(cfg)
         self.cfg = cfg
         self.output_dir = Path(output_dir)
-        self.output_dir.mkdir(parents=True, exist_ok=True)
+        self.lock = RunLock(self.output_dir).acquire()  # one writer per run dir (released after train())
+        # a job whose parent is its sweep's process (joblib's workers; not submitit's or a cluster's,
+        # whose own runner is the parent): stop, with a checkpoint, once that process is gone
+        sweep = int(os.environ.get(SWEEP_PID_ENV, "0"))
+        self.sweep_parent = sweep if sweep and os.getppid() == sweep else None
         if cfg.train.num_threads > 0:
             torch.set_num_threads(cfg.train.num_threads)
         torch.manual_seed(cfg.seed)
@@ -209,6 +215,11 @@ class Trainer:
     def stop_requested(self) -> bool:
         return self.stop.requested
 
+    def orphaned(self) -> bool:
+        """This sweep job's parent, the sweep process, has died (``kill -9``): its workers must not
+        train on beside the sweep started again."""
+        return self.sweep_parent is not None and os.getppid() != self.sweep_parent
+
     def evaluate(self) -> dict[str, float]:
         """Greedy evaluation on the validation episodes (``train.validation_seed``)."""
         self.agent.actor.eval()
@@ -280,6 +291,14 @@ class Trainer:
             self.updates += 1
 
     def train(self) -> dict[str, float]:
+        """Train to ``train.total_frames``, then evaluate on the held-out episodes; the run dir's lock
+        is released at the end, whatever happens."""
+        try:
+            return self._train()
+        finally:
+            self.lock.release()
+
+    def _train(self) -> dict[str, float]:
         cfg = self.cfg.train
         total = whole_batches(cfg.total_frames, cfg.frames_per_batch)
         if self.frames >= total:
@@ -335,6 +354,10 @@ class Trainer:
                     if self.stop.requested:
                         self.save()
                         raise TrainingInterrupted(signal.Signals[self.stop.signal_name], self.frames, self.output_dir)
+                    if self.orphaned():
+                        log.warning("the sweep process that started this job is gone: stopping with a checkpoint")
+                        self.save()
+                        raise TrainingInterrupted(signal.SIGHUP, self.frames, self.output_dir)
                 # before the collector shuts down (it holds the envs' current step)
                 self.save(finished=self.frames >= total)
             finally:
