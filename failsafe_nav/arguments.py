@@ -215,3 +215,12 @@ def checked(init):
         return init(self, *args, **kwargs)
 
     return wrapper
+
+
+@functools.cache
+def resolve_class(path: str) -> type:
+    """The class (or callable) a ``_target_`` names, resolved once per process (Hydra's lookup;
+    a failure is not cached). Validation, registration and the env chain all go through it."""
+    from hydra.utils import get_class
+
+    return get_class(path)

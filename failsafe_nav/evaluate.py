@@ -100,12 +100,11 @@ def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
 
 def is_oracle(agent: DictConfig) -> bool:
     """The agent option is a privileged planner: it needs no checkpoint."""
-    from hydra.utils import get_class
-
     from failsafe_nav.agents.planner import PrivilegedPolicy
+    from failsafe_nav.config.validate import import_class
 
     target = agent.get("_target_")
-    return bool(target) and issubclass(get_class(target), PrivilegedPolicy)
+    return bool(target) and issubclass(import_class(target, "agent"), PrivilegedPolicy)
 
 
 def evaluate(cfg: DictConfig, output_dir: str) -> dict:
@@ -165,7 +164,7 @@ def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool
     from hydra.utils import instantiate
 
     from failsafe_nav.agents.base import agent_target
-    from failsafe_nav.pipeline import make_env
+    from failsafe_nav.pipeline import run_parts
     from failsafe_nav.training.checkpoint import (
         BEST,
         check_agent,
@@ -188,7 +187,7 @@ def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool
             cfg.agent = OmegaConf.create(state["config"]["agent"])
     for line in trained_with(state.get("config", {}), cfg):
         log.info(line)
-    probe = make_env(cfg, num_envs=1, device=device)
+    probe = run_parts(cfg).env(num_envs=1, device=device)  # the policy is sized from the chain's specs
     try:
         policy = policy_from_checkpoint(state, env=probe, device=device)
     except ValueError as err:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
@@ -63,37 +65,65 @@ def seed_env(env: TransformedEnv, seed: int) -> None:
             transform.reseed(seed)
 
 
-def make_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
-    """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
-    reward -> episode return, then the transforms the agent's modules need (a recurrent policy's
-    primer). ``num_envs``/``seed``/``device`` override the config's."""
-    base = make_base_env(cfg, num_envs, seed, device)
-    e = cfg.env
-    transforms = Compose(
-        instantiate(cfg.localiser),
-        RelativeGoal(),
-        LandmarkBinning(
-            e.n_bins,
-            e.sensor_range,
-            e.normalise_observation,
-            e.goal_distance_scale,
-            e.observe_uncertainty,
-            e.uncertainty_scale,
-        ),
-        StepCounter(max_steps=e.max_steps),
-        instantiate(cfg.reward),
-        RewardSum(),
-        *agent_env_transforms(cfg),
-    )
-    return TransformedEnv(base, transforms)
+@dataclass(frozen=True)
+class RunParts:
+    """What a config builds, each class resolved once (issue 27): the learning agent's class (None for
+    an oracle planner), the localiser's and the reward's, and :meth:`env`, the chain factory every
+    env of the run comes from (training, validation, evaluation, the memory check)."""
+
+    cfg: DictConfig
+    agent_class: type | None
+    localiser_class: type
+    reward_class: type
+
+    def env(self, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
+        """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
+        reward -> episode return, then the transforms the agent's modules need (a recurrent policy's
+        primer). ``num_envs``/``seed``/``device`` override the config's."""
+        cfg = self.cfg
+        base = make_base_env(cfg, num_envs, seed, device)
+        e = cfg.env
+        transforms = Compose(
+            build(self.localiser_class, cfg.localiser),
+            RelativeGoal(),
+            LandmarkBinning(
+                e.n_bins,
+                e.sensor_range,
+                e.normalise_observation,
+                e.goal_distance_scale,
+                e.observe_uncertainty,
+                e.uncertainty_scale,
+            ),
+            StepCounter(max_steps=e.max_steps),
+            build(self.reward_class, cfg.reward),
+            RewardSum(),
+            *(self.agent_class.env_transforms(cfg.agent) if self.agent_class is not None else []),
+        )
+        return TransformedEnv(base, transforms)
 
 
-def agent_env_transforms(cfg: DictConfig) -> list:
-    """:meth:`Agent.env_transforms` of the learning agent ``cfg.agent`` selects; none for a planner."""
+def build(cls: type, node: DictConfig):
+    """``cls`` built from its flat option ``node`` (what ``instantiate`` does, with the class already
+    resolved: a localiser's or a reward's arguments are plain values)."""
+    return cls(**{k: v for k, v in node.items() if not (isinstance(k, str) and k.startswith("_"))})
+
+
+def run_parts(cfg: DictConfig) -> RunParts:
+    """The :class:`RunParts` of ``cfg``: its ``_target_`` classes resolved here, once."""
     from failsafe_nav.agents.base import Agent, agent_class
+    from failsafe_nav.config.validate import import_class
 
     agent = cfg.get("agent")
-    if not isinstance(agent, DictConfig) or "_target_" not in agent:
-        return []
-    cls = agent_class(agent)
-    return cls.env_transforms(agent) if isinstance(cls, type) and issubclass(cls, Agent) else []
+    learner = agent_class(agent) if isinstance(agent, DictConfig) and "_target_" in agent else None
+    learner = learner if isinstance(learner, type) and issubclass(learner, Agent) else None
+    return RunParts(
+        cfg,
+        learner,
+        import_class(cfg.localiser._target_, "localiser"),
+        import_class(cfg.reward._target_, "reward"),
+    )
+
+
+def make_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
+    """The whole env chain of ``cfg`` (:meth:`RunParts.env`)."""
+    return run_parts(cfg).env(num_envs, seed, device)

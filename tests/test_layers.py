@@ -109,3 +109,36 @@ def test_the_readmes_layout_paragraph_names_every_room():
     rooms = {p.name + "/" for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
     rooms |= {"conf/"} | {p.name for p in PACKAGE.glob("*.py") if p.name != "__init__.py"}
     assert named == rooms
+
+
+def test_one_training_start_up_resolves_each_component_class_once(tmp_path, monkeypatch):
+    """Validation, the memory check, the env chains and the agent share one resolution of each
+    ``_target_`` (the agent's, the localiser's, the reward's), however many envs the run builds."""
+    import importlib
+    from collections import Counter
+
+    import hydra._internal.utils as hydra_internal
+    import hydra.utils
+
+    from failsafe_nav import load_config
+    from failsafe_nav.training.trainer import Trainer
+    from tests.helpers import quiet_overrides
+
+    importlib.import_module("failsafe_nav.arguments").resolve_class.cache_clear()
+    counts = Counter()
+    locate, get_class = hydra_internal._locate, hydra.utils.get_class
+
+    def counting_locate(path):
+        counts[path] += 1
+        return locate(path)
+
+    def counting_get_class(path):
+        counts[path] += 1
+        return get_class(path)
+
+    monkeypatch.setattr(hydra_internal, "_locate", counting_locate)
+    monkeypatch.setattr(hydra.utils, "get_class", counting_get_class)
+    cfg = load_config(quiet_overrides(tmp_path, "localiser=ekf_slam", "reward=belief", "recorder=none"))
+    Trainer(cfg, tmp_path).lock.release()  # two env chains, the agent, the memory check
+    for target in (cfg.agent._target_, cfg.localiser._target_, cfg.reward._target_):
+        assert counts[target] == 1, (target, counts[target])

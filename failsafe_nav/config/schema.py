@@ -216,12 +216,12 @@ def register_all() -> None:
     global _registered
     if _registered:
         return
-    from hydra.utils import get_class
+    from failsafe_nav.arguments import resolve_class
 
     cs = ConfigStore.instance()
     cs.store(name="config_schema", node=Config)
     for name, schema in ROOT_SECTIONS.items():
         cs.store(group=f"schema/{name}", name="default", node=schema)
     for group, name, target in shipped_options(Path(__file__).resolve().parents[1] / "conf"):
-        register_schema(group, name, get_class(target))
+        register_schema(group, name, resolve_class(target))
     _registered = True

@@ -8,7 +8,7 @@ import math
 from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-from failsafe_nav.arguments import ConfigError, check_values, schema_of
+from failsafe_nav.arguments import ConfigError, check_values, resolve_class, schema_of
 from failsafe_nav.config.schema import COMPONENT_GROUPS, ROOT_SECTIONS
 
 # the reward every reward option must extend (its fields drive the endpoint rules and the evaluation)
@@ -17,11 +17,10 @@ HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
 
 
 def import_class(path: str, key: str) -> type:
-    """The class (or callable) at ``path``; one line naming ``key._target_`` when it cannot be imported."""
-    from hydra.utils import get_class
-
+    """The class (or callable) at ``path``, resolved once per process; one line naming
+    ``key._target_`` when it cannot be imported (a failure is not cached)."""
     try:
-        return get_class(path)
+        return resolve_class(path)
     except Exception as err:  # noqa: BLE001  (Hydra wraps import errors in several types)
         cause = err.__cause__ or err
         raise ConfigError(f"{key}._target_={path!r} cannot be imported: {cause}") from None

@@ -34,40 +34,44 @@ def available_bytes() -> float | None:
     return None
 
 
-def estimate(cfg: DictConfig) -> list[MemoryPart]:
-    """The large allocations of a training run of ``cfg`` (bytes, an estimate)."""
-    from failsafe_nav.agents.base import learning_agent_class
+def estimate(cfg: DictConfig, run=None) -> list[MemoryPart]:
+    """The large allocations of a training run of ``cfg`` (bytes, an estimate); ``run``, the run's
+    :class:`~failsafe_nav.pipeline.RunParts`, when the caller has them."""
+    from failsafe_nav.pipeline import run_parts
 
-    agent = [MemoryPart(*part) for part in learning_agent_class(cfg.agent).memory_parts(cfg)]
-    return [*agent, *env_parts(cfg)]
+    run = run or run_parts(cfg)
+    agent = [MemoryPart(*part) for part in run.agent_class.memory_parts(cfg)] if run.agent_class else []
+    return [*agent, *env_parts(cfg, run)]
 
 
-def env_parts(cfg: DictConfig) -> list[MemoryPart]:
-    """The filter state of the training, validation and evaluation envs (bytes, an estimate)."""
+def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
+    """The filter state of the training, validation and evaluation envs (bytes, an estimate);
+    ``run``, the run's :class:`~failsafe_nav.pipeline.RunParts`, when the caller has them."""
+    from failsafe_nav.pipeline import run_parts
+
+    run = run or run_parts(cfg)
     parts = []
     envs = cfg.env.num_envs + max(cfg.train.validation_episodes, cfg.eval.episodes)
     env_keys = (
         f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
         f"eval.episodes={cfg.eval.episodes}) = {envs} envs"
     )
-    from failsafe_nav.config.validate import import_class
-
-    cls = import_class(cfg.localiser._target_, "localiser")
+    cls = run.localiser_class
     if getattr(cls, "RUNTIME_STATE", ()):
-        what, per_env, keys = cls.memory_per_env(cfg) or measured_state(cfg, cls)
+        what, per_env, keys = cls.memory_per_env(cfg) or measured_state(run)
         parts.append(MemoryPart(what, WORKING_COPIES * envs * per_env, f"{keys} x {env_keys}"))
     return parts
 
 
-def measured_state(cfg: DictConfig, cls: type) -> tuple[str, float, str]:
-    """The bytes per env of a localiser's declared state (``RUNTIME_STATE``), measured on a
-    one-env chain of ``cfg`` after a reset."""
+def measured_state(run) -> tuple[str, float, str]:
+    """The bytes per env of a localiser without a formula (``memory_per_env``): its declared state
+    (``RUNTIME_STATE``) measured on a one-env chain of the run's parts after a reset."""
     import torch
 
     from failsafe_nav.localisation import Localiser
-    from failsafe_nav.pipeline import make_env
 
-    env = make_env(cfg, num_envs=1, device="cpu")
+    cls = run.localiser_class
+    env = run.env(num_envs=1, device="cpu")
     env.reset()
     localiser = next(t for t in env.transform if isinstance(t, Localiser))
     declared = localiser.declared_state().values()
@@ -75,13 +79,13 @@ def measured_state(cfg: DictConfig, cls: type) -> tuple[str, float, str]:
     return cls.__name__, size, "its declared RUNTIME_STATE"
 
 
-def check_memory(cfg: DictConfig, available: float | None = None) -> None:
+def check_memory(cfg: DictConfig, available: float | None = None, run=None) -> None:
     """Refuse a configuration whose estimate exceeds the memory available (one line: the total,
     each part with its keys, and what is available)."""
     available = available_bytes() if available is None else available
     if available is None:
         return
-    parts = estimate(cfg)
+    parts = estimate(cfg, run)
     total = sum(p.bytes for p in parts)
     if total <= available:
         return

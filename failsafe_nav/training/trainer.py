@@ -25,12 +25,12 @@ from torchrl.collectors import Collector
 from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
-from failsafe_nav.agents.base import agent_target, check_fits, learning_agent_class, make_agent, whole_batches
+from failsafe_nav.agents.base import agent_target, env_sizes_of, learning_agent_class, whole_batches
 from failsafe_nav.arguments import ConfigError
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.localisation.base import raise_if_nonfinite
-from failsafe_nav.pipeline import make_env, resolve_device
+from failsafe_nav.pipeline import resolve_device, run_parts
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
@@ -98,7 +98,8 @@ class Trainer:
 
     def __init__(self, cfg: DictConfig, output_dir: str | Path, resume: dict | None = None):
         learning_agent_class(cfg.agent)  # an oracle planner or a non-agent class: refused in one line
-        check_memory(cfg)
+        self.parts = parts = run_parts(cfg)  # every class the run builds, resolved once
+        check_memory(cfg, run=parts)
         self.cfg = cfg
         self.output_dir = Path(output_dir)
         self.lock = RunLock(self.output_dir).acquire()  # one writer per run dir (released after train())
@@ -113,12 +114,14 @@ class Trainer:
         if cfg.train.cudagraph_policy and self.device.type != "cuda":
             raise ConfigError(f"train.cudagraph_policy=true needs a CUDA device, not device={cfg.device}")
         check_device_memory(cfg, self.device)
-        self.env = make_env(cfg, seed=cfg.seed, device=self.device)
-        self.validation_env = make_env(
-            cfg, num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
+        self.env = parts.env(seed=cfg.seed, device=self.device)
+        self.validation_env = parts.env(
+            num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
         )
-        self.agent = make_agent(cfg, self.device)
-        check_fits(self.agent, self.env)
+        # sized from the env's specs (as TorchRL's sota scripts do): the chain is the one source
+        observation_size, _ = env_sizes_of(self.env)
+        action_spec = self.env.action_spec_unbatched.to(self.device)
+        self.agent = parts.agent_class(cfg.agent, observation_size, action_spec, self.device)
         self.best: dict | None = None
         self.validated_at = -1
         self.frames = self.episodes = self.updates = self.batches = 0
