@@ -92,7 +92,9 @@ def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
     return path
 
 
-def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline") -> list[Path]:
+def write_report(
+    sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline", curves_by: str = "frames"
+) -> list[Path]:
     from failsafe_nav.reporting import statistics
     from failsafe_nav.reporting.plots import plot_learning_curves, plot_trajectories
 
@@ -148,7 +150,7 @@ def write_report(sweep_dir: Path, out_dir: Path, runs, episode: int, reference: 
         if figure is not None:
             lines += [f"![episode {episode}, {evaluation}]({figure.name})", ""]
             written.append(figure)
-    curves = plot_learning_curves(runs, out_dir / "learning_curves.png")
+    curves = plot_learning_curves(runs, out_dir / "learning_curves.png", x=curves_by)
     if curves is not None:
         lines += ["## Learning curves", "", f"![learning curves]({curves.name})", ""]
         written.append(curves)
@@ -167,6 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         default="baseline",
         help="the reference arm: its agent=, arm= or reward= value, or that override (default: baseline)",
     )
+    parser.add_argument(
+        "--curves-by",
+        choices=("frames", "episodes"),
+        default="frames",
+        help="the learning curves' x axis (default: frames, which compares arms at equal cost)",
+    )
     args = parser.parse_args(argv)
     if not args.sweep_dir.is_dir():
         print(f"report: {args.sweep_dir} is not a directory", file=sys.stderr)
@@ -182,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     out_dir = args.out or args.sweep_dir / ("report_partial" if found.incomplete else "report")
     try:
         reference = override_value(args.reference) if "=" in args.reference else args.reference
-        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode, reference)
+        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode, reference, args.curves_by)
     except IndexError as err:
         print(f"report: {err}", file=sys.stderr)
         return 2

@@ -319,3 +319,13 @@ def test_file_tags_are_short_stable_and_distinct():
     assert file_tag("noise=x3,localiser=ekf_slam") == "noise=x3_localiser=ekf_slam"
     assert len(file_tag(long_a)) == MAX_TAG and file_tag(long_a) == file_tag(long_a)
     assert file_tag(long_a) != file_tag(long_b)
+
+
+def test_learning_curves_run_on_frames_unless_asked_for_episodes(tmp_path):
+    from failsafe_nav.reporting.plots import learning_curve
+
+    run = write_run(tmp_path, ["arm=baseline", "seed=0"], metrics(0.5, 0.1))
+    frames, returns = learning_curve(run)
+    assert frames.tolist() == [256.0, 512.0, 768.0] and returns.tolist() == [-100.0, 50.0, 200.0]
+    episodes, _ = learning_curve(run, "episodes")
+    assert episodes.tolist() == [10.0, 25.0, 40.0]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -14,6 +15,7 @@ import torch  # noqa: E402
 
 from failsafe_nav.evaluation.episodes import OUTCOMES, outcome_of  # noqa: E402
 from failsafe_nav.evaluation.held_out import TRAJECTORIES, UNDER  # noqa: E402
+from failsafe_nav.recording.rerun_recorder import confidence_ellipses  # noqa: E402
 from failsafe_nav.recording.trace import load_trace_episode  # noqa: E402
 from failsafe_nav.reporting.aggregate import AS_TRAINED, Run, arm_labels  # noqa: E402
 
@@ -29,22 +31,30 @@ def read_scalar(run: Path, name: str) -> dict[int, float]:
         return {int(float(step)): float(value) for step, value in csv.reader(handle) if step}
 
 
-def learning_curve(run: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """Cumulative episodes and the mean return of the episodes of each logging window."""
+CURVE_AXES = {"frames": "training frames (env steps)", "episodes": "training episodes"}
+TITLE_WIDTH = 48  # characters per line of a panel title: wrapped, never cut
+
+
+def learning_curve(run: Path, x: str = "frames") -> tuple[np.ndarray, np.ndarray] | None:
+    """Frames (or cumulative episodes) and the mean return of the episodes of each logging window."""
     returns, episodes = read_scalar(run, "episode_return"), read_scalar(run, "episodes")
     steps = sorted(set(returns) & set(episodes))
     if len(steps) < 2:
         return None
-    return np.array([episodes[s] for s in steps]), np.array([returns[s] for s in steps])
+    along = np.array(steps, dtype=float) if x == "frames" else np.array([episodes[s] for s in steps])
+    return along, np.array([returns[s] for s in steps])
 
 
-def plot_learning_curves(runs: list[Run], path: Path) -> Path | None:
-    """Average return against episodes, per arm: mean over seeds with a +-1 std band (Fig. 6)."""
+def plot_learning_curves(runs: list[Run], path: Path, x: str = "frames") -> Path | None:
+    """Average return against frames (arms compared at equal cost; ``x="episodes"`` for the paper's
+    Fig. 6 axis), per arm: mean over seeds with a +-1 std band."""
+    if x not in CURVE_AXES:
+        raise ValueError(f"learning curves are drawn on frames or episodes, not {x!r}")
     labels = arm_labels(runs)
     fig, ax = plt.subplots(figsize=(8, 5))
     drawn = False
     for arm, label in labels.items():
-        curves = [c for c in (learning_curve(run.path) for run in runs if run.arm_overrides == arm) if c is not None]
+        curves = [c for c in (learning_curve(run.path, x) for run in runs if run.arm_overrides == arm) if c is not None]
         if not curves:
             continue
         grid = np.linspace(0, min(c[0][-1] for c in curves), 200)
@@ -56,7 +66,7 @@ def plot_learning_curves(runs: list[Run], path: Path) -> Path | None:
     if not drawn:
         plt.close(fig)
         return None
-    ax.set_xlabel("training episodes")
+    ax.set_xlabel(CURVE_AXES[x])
     ax.set_ylabel("average episode return (per logging window)")
     ax.set_title("Learning curves: mean over seeds, band = 1 std")
     ax.grid(alpha=0.3)
@@ -114,15 +124,21 @@ def plot_trajectories(
                 lw=1,
                 label="estimated landmarks",
             )
+        if "pose_covariance" in data:  # the belief's 95% ellipse at the last step
+            last = data["pose_estimate"][-1:, :2]
+            outline = confidence_ellipses(last, data["pose_covariance"][-1:, :2, :2])[0]
+            ax.plot(*outline.T, c="tab:red", lw=0.8, label="95% belief, last step")
         ax.scatter(*data["pose"][0, :2], marker="o", c="k", s=25, zorder=3, label="start")
         ax.scatter(*data["goal"], marker="*", c="tab:green", s=160, zorder=3, label="goal")
         outcome = episode_outcome(data)
-        ax.set_title(f"{title}\n{outcome} after {len(data['pose']) - 1} steps", fontsize=8)
+        ax.set_title(textwrap.fill(f"{title}: {outcome} after {len(data['pose']) - 1} steps", TITLE_WIDTH), fontsize=8)
         ax.set_aspect("equal")
         x0, y0, x1, y1 = data["bounds"]
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.tick_params(labelsize=7)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("y (m)", fontsize=8)
     axes[0][0].legend(fontsize=7, loc="lower left")
     where = "under its training localiser" if evaluation == AS_TRAINED else f"under the {evaluation.replace('_', ' ')}"
     fig.suptitle(f"Evaluation episode {episode} {where}", fontsize=10)
