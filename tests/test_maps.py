@@ -76,6 +76,7 @@ def test_file_map_round_trip(tmp_path):
         ({"landmarks": [[0, float("nan")]]}, "finite numbers"),
         ({"landmarks": [[0, 0, 1]]}, "list of 2 numbers"),
         ({"landmarks": [[0, 0]], "start": [0.5, 0, 0]}, "inside an obstacle"),
+        ({"landmarks": [[4, 4]], "goal": [4.3, 4.2]}, r"goal \[4.3, 4.2\] is inside"),  # the file's precision
         ({"landmarks": [[0, 0]], "colour": "red"}, "unknown fields"),
     ],
 )
