@@ -148,6 +148,9 @@ def test_a_user_package_trains_through_the_search_path_without_touching_this_rep
         *quiet_overrides(tmp_path),
         "reward=deepstop",
         "localiser=labelled",
+        "map=ring",
+        "env.min_goal_distance=3",
+        "env.max_goal_distance=8",
         f"reward.marker={marker}",
         f"hydra.searchpath=[file://{user_package / 'my_conf'}]",
         f"hydra.run.dir={run_dir}",
@@ -158,6 +161,21 @@ def test_a_user_package_trains_through_the_search_path_without_touching_this_rep
     assert marker.read_text() == "DeepStopReward stop_tolerance=0.3"
     assert (run_dir / "checkpoints" / "latest.pt").is_file() and (run_dir / "metrics.json").is_file()
     assert "stop_tolerance: 0.3" in (run_dir / ".hydra" / "config.yaml").read_text()
+    # evaluate and resume find the user's map, localiser and reward through the run's own search path
+    marker.unlink()
+    evaluated = run_cli(
+        "failsafe_nav.evaluate", f"checkpoint={run_dir}", "eval.episodes=4", "recorder=none",
+        f"hydra.run.dir={tmp_path / 'eval'}", cwd=tmp_path,
+    )  # fmt: skip
+    assert evaluated.returncode == 0, evaluated.stderr[-2000:]
+    assert marker.read_text() == "DeepStopReward stop_tolerance=0.3"
+    assert "LabelledFilter" in (tmp_path / "eval" / "metrics.json").read_text()
+    resumed = run_cli(
+        "failsafe_nav.train", f"resume={run_dir}", "train.total_frames=2560", f"hydra.run.dir={tmp_path / 'again'}",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "continuing from frame 2048" in resumed.stdout
 
 
 def test_schema_entries_are_not_options():
