@@ -73,7 +73,9 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
     if cfg.resume:
         output_dir = cfg.resume
         check_writable(output_dir, "resume")
-        lock = RunLock(output_dir).acquire()  # before reading its checkpoint: no second writer
+        # before reading its checkpoint: no second writer (a dir that does not exist is refused by
+        # resume_config in one line, and never created)
+        lock = RunLock(output_dir).acquire() if Path(output_dir).is_dir() else None
         cfg, state = resume_config(cfg, list(HydraConfig.get().overrides.task))
     else:
         lock = RunLock(output_dir).acquire()
@@ -84,12 +86,14 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
         summary = Trainer(cfg, output_dir, resume=state).train()
     except TrainingInterrupted as stop:
         print(stop, file=sys.stderr, flush=True)
-        lock.release()
+        if lock is not None:
+            lock.release()
         if stop.signum == signal.SIGHUP:  # an orphaned sweep worker: no one waits for its result
             os._exit(128 + stop.signum)
         sys.exit(128 + stop.signum)
     finally:
-        lock.release()
+        if lock is not None:
+            lock.release()
     print(format_summary(summary, output_dir))
     if HydraConfig.get().mode != RunMode.MULTIRUN and update_latest_link(output_dir):
         print(f"outputs/{LATEST_LINK} -> {output_dir}")
