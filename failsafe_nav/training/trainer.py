@@ -183,9 +183,7 @@ class Trainer:
     def _load_counters(self, state: dict) -> None:
         self.agent.actor.load_state_dict(state["actor"])
         # a finished run started again trains no further: what its checkpoint left out does not matter
-        self.agent.continues_training = state["frames"] < whole_batches(
-            self.cfg.train.total_frames, self.cfg.train.frames_per_batch
-        )
+        self.agent.continues_training = state["frames"] < self.planned_frames
         self.agent.load_state_dict(state["agent"])
         self.frames, self.episodes, self.updates = state["frames"], state["episodes"], state["updates"]
         extra = state["resume"]
@@ -301,9 +299,14 @@ class Trainer:
         finally:
             self.lock.release()
 
+    @property
+    def planned_frames(self) -> int:
+        """``train.total_frames`` rounded up to whole collector batches: where training stops."""
+        return whole_batches(self.cfg.train.total_frames, self.cfg.train.frames_per_batch)
+
     def _train(self) -> dict[str, float]:
         cfg = self.cfg.train
-        total = whole_batches(cfg.total_frames, cfg.frames_per_batch)
+        total = self.planned_frames
         if self.frames >= total:
             log.info(
                 "the checkpoint is at %d frames, train.total_frames=%d: nothing left to train",
