@@ -42,7 +42,7 @@ hydra:
         resume=RUN_DIR          continue a run in place
         map=file map.path=PATH  a map file: a path, pkg://PACKAGE/PATH or an example name (bay, crossing, open_field)
 
-      Your own options: hydra.searchpath=[file://DIR] adds DIR/<group>/<name>.yaml (README: extending).
+      Your own options: hydra.searchpath=[file://DIR] adds DIR/<group>/<name>.yaml (docs/usage.md: extending).
       Show the composed config: --cfg job   Hydra's own options: --hydra-help
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
