@@ -193,7 +193,7 @@ def schema_of(cls: type) -> type | None:
 
 def check_values(schema_or_callable, values: Mapping[str, Any], prefix: str = "") -> None:
     """Raise :class:`ConfigError` for the first value of ``values`` that fails its annotated check
-    (the fields of a dataclass, or the parameters of a function)."""
+    (the fields of a dataclass, or the parameters of a function), or a ``min_x`` above its ``max_x``."""
     hints = _hints(schema_or_callable)
     for name, value in values.items():
         for check in checks_of(hints.get(name)):
@@ -201,6 +201,12 @@ def check_values(schema_or_callable, values: Mapping[str, Any], prefix: str = ""
                 continue  # an unresolved interpolation: checked once resolved
             if not check.passes(value):
                 raise ConfigError(f"{prefix}{name}={value!r} is not allowed: expected {check.allowed}")
+    for name, low in values.items():  # a min_x / max_x pair
+        high = values.get("max_" + name[4:]) if name.startswith("min_") else None
+        if isinstance(low, int | float) and isinstance(high, int | float) and low > high:
+            raise ConfigError(
+                f"{prefix}{name}={low!r} is greater than {prefix}max_{name[4:]}={high!r}: expected min <= max"
+            )
 
 
 def checked(init):
@@ -224,3 +230,27 @@ def resolve_class(path: str) -> type:
     from hydra.utils import get_class
 
     return get_class(path)
+
+
+def import_class(path: str, key: str) -> type:
+    """The class (or callable) at ``path``, resolved once per process; one line naming
+    ``key._target_`` when it cannot be imported (a failure is not cached)."""
+    try:
+        return resolve_class(path)
+    except Exception as err:  # noqa: BLE001  (Hydra wraps import errors in several types)
+        cause = err.__cause__ or err
+        raise ConfigError(f"{key}._target_={path!r} cannot be imported: {cause}") from None
+
+
+def build_from(node):
+    """The object a config node describes, built as Hydra's ``instantiate`` would, with each ``_target_``
+    resolved through :func:`resolve_class` (once per process, however many envs a run builds): its
+    arguments first, so nested nodes with a ``_target_`` (a mixed map's components) are built too;
+    keys starting with ``_`` are Hydra's and are not passed."""
+    if isinstance(node, Mapping):
+        built = {k: build_from(v) for k, v in node.items() if not (isinstance(k, str) and k.startswith("_"))}
+        target = node.get("_target_")
+        return resolve_class(target)(**built) if target else built
+    if isinstance(node, collections.abc.Sequence) and not isinstance(node, str | bytes):
+        return [build_from(v) for v in node]
+    return node

@@ -18,11 +18,12 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from failsafe_nav.config import ConfigError, validate
-from failsafe_nav.config.cli import hydra_main, written_outputs
+from failsafe_nav.config.cli import hydra_main
 from failsafe_nav.config.overrides import override_key, override_root, override_value
 from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.evaluation.stop_rules import format_stop_rules
+from failsafe_nav.run_dirs import written_outputs
 from failsafe_nav.training.checkpoint import CheckpointError
 
 log = logging.getLogger(__name__)
@@ -101,7 +102,7 @@ def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
 def is_oracle(agent: DictConfig) -> bool:
     """The agent option is a privileged planner: it needs no checkpoint."""
     from failsafe_nav.agents.planner import PrivilegedPolicy
-    from failsafe_nav.config.validate import import_class
+    from failsafe_nav.arguments import import_class
 
     target = agent.get("_target_")
     return bool(target) and issubclass(import_class(target, "agent"), PrivilegedPolicy)
@@ -161,9 +162,8 @@ def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool
     planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``, rebuilt by the
     agent class that trained it. An ``agent=`` of this command (``agent_given``) must be that agent;
     otherwise ``cfg.agent`` becomes the checkpoint's (its env transforms join the chain)."""
-    from hydra.utils import instantiate
-
     from failsafe_nav.agents.base import agent_target
+    from failsafe_nav.arguments import build_from
     from failsafe_nav.pipeline import run_parts
     from failsafe_nav.training.checkpoint import (
         BEST,
@@ -174,7 +174,7 @@ def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool
     )
 
     if oracle:
-        return instantiate(cfg.agent), {"agent": cfg.agent.name, "oracle": True}
+        return build_from(cfg.agent), {"agent": cfg.agent.name, "oracle": True}
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
     except (FileNotFoundError, RuntimeError, EOFError) as err:

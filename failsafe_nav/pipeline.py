@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig
 from torchrl.envs import Compose, RewardSum, StepCounter, TransformedEnv
 
+from failsafe_nav.arguments import build_from
 from failsafe_nav.sim.env import LandmarkNavEnv
 from failsafe_nav.sim.start_goal import EndpointRules
 from failsafe_nav.transforms import LandmarkBinning, RelativeGoal
@@ -23,8 +23,11 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def make_base_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None = None, device=None) -> LandmarkNavEnv:
-    """The bare simulator for ``cfg`` (truth only, no transforms)."""
+def make_base_env(
+    cfg: DictConfig, num_envs: int | None = None, seed: int | None = None, device=None, map_generator=None
+) -> LandmarkNavEnv:
+    """The bare simulator for ``cfg`` (truth only, no transforms); ``map_generator`` is built from
+    ``cfg.map`` when not given (generators hold no state, so one serves every env of a run)."""
     e = cfg.env
     rules = EndpointRules(
         sensor_range=e.sensor_range,
@@ -35,7 +38,7 @@ def make_base_env(cfg: DictConfig, num_envs: int | None = None, seed: int | None
         max_distance=e.max_goal_distance,
     )
     return LandmarkNavEnv(
-        instantiate(cfg.map),
+        map_generator if map_generator is not None else build_from(cfg.map),
         num_envs=num_envs or e.num_envs,
         dt=e.dt,
         sensor_range=e.sensor_range,
@@ -68,20 +71,22 @@ def seed_env(env: TransformedEnv, seed: int) -> None:
 @dataclass(frozen=True)
 class RunParts:
     """What a config builds, each class resolved once (issue 27): the learning agent's class (None for
-    an oracle planner), the localiser's and the reward's, and :meth:`env`, the chain factory every
-    env of the run comes from (training, validation, evaluation, the memory check)."""
+    an oracle planner), the localiser's and the reward's, the map generator (built once: it holds no
+    state), and :meth:`env`, the chain factory every env of the run comes from (training, validation,
+    evaluation, the memory check)."""
 
     cfg: DictConfig
     agent_class: type | None
     localiser_class: type
     reward_class: type
+    map_generator: object
 
     def env(self, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
         """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
         reward -> episode return, then the transforms the agent's modules need (a recurrent policy's
         primer). ``num_envs``/``seed``/``device`` override the config's."""
         cfg = self.cfg
-        base = make_base_env(cfg, num_envs, seed, device)
+        base = make_base_env(cfg, num_envs, seed, device, self.map_generator)
         e = cfg.env
         transforms = Compose(
             build(self.localiser_class, cfg.localiser),
@@ -111,7 +116,7 @@ def build(cls: type, node: DictConfig):
 def run_parts(cfg: DictConfig) -> RunParts:
     """The :class:`RunParts` of ``cfg``: its ``_target_`` classes resolved here, once."""
     from failsafe_nav.agents.base import Agent, agent_class
-    from failsafe_nav.config.validate import import_class
+    from failsafe_nav.arguments import import_class
 
     agent = cfg.get("agent")
     learner = agent_class(agent) if isinstance(agent, DictConfig) and "_target_" in agent else None
@@ -121,6 +126,7 @@ def run_parts(cfg: DictConfig) -> RunParts:
         learner,
         import_class(cfg.localiser._target_, "localiser"),
         import_class(cfg.reward._target_, "reward"),
+        build_from(cfg.map),
     )
 
 

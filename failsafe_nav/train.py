@@ -16,9 +16,10 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from failsafe_nav.config.cli import check_writable, hydra_main, written_outputs
+from failsafe_nav.config.cli import hydra_main
 from failsafe_nav.evaluation import format_nees, format_rates
 from failsafe_nav.evaluation.stop_rules import format_stop_rules
+from failsafe_nav.run_dirs import check_writable, written_outputs
 
 
 def format_summary(summary: dict, output_dir: str) -> str:

@@ -15,9 +15,17 @@ pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tie
             "localiser=particle_filter localiser.num_particles=0",
             "config error: localiser.num_particles=0 is not allowed: expected an integer >= 1",
         ),
-        ("env.dtt=0.1", "Key 'dtt' not in 'EnvConfig'"),
-        ("localiser=kalman", "Could not find 'localiser/kalman'"),
-        ("map=file", "map.path is empty"),
+        ("env.dtt=0.1", "config error: Could not override 'env.dtt': Key 'dtt' not in 'EnvConfig'"),
+        (
+            "localiser=kalman",
+            "config error: In 'config': Could not find 'localiser/kalman' (options in 'localiser': dead_reckoning,",
+        ),
+        (
+            "reward.goal_confidence=abc",
+            "config error: reward.goal_confidence=abc: Value 'abc' of type 'str' could not be converted to Float",
+        ),
+        ("map.path=bay", "config error: map.path needs map=file (failsafe_nav.sim.maps.MixedMap generates maps"),
+        ("map=file", "config error: map.path is empty: map=file needs map.path="),
         ("map=file map.path=/no/such/map.yaml", "map file error: map file /no/such/map.yaml does not exist"),
         ("hydra.run.dir=/dev/null/run", "config error: output dir /dev/null/run is not writable"),
         ("hydra.run.dir=/proc/run", "config error: output dir /proc/run is not writable (/proc: permission denied)"),
@@ -29,8 +37,8 @@ def test_bad_input_fails_fast_with_one_clear_message(tmp_path, override, expecte
     if not override.startswith("hydra.run.dir"):
         args.append(f"hydra.run.dir={tmp_path / 'run'}")
     result = run_cli("failsafe_nav.train", *args)
-    assert result.returncode != 0
-    assert expected in result.stderr
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.startswith(expected) and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "run").exists()  # a failed start leaves no dir behind
 

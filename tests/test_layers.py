@@ -113,7 +113,8 @@ def test_the_readmes_layout_paragraph_names_every_room():
 
 def test_one_training_start_up_resolves_each_component_class_once(tmp_path, monkeypatch):
     """Validation, the memory check, the env chains and the agent share one resolution of each
-    ``_target_`` (the agent's, the localiser's, the reward's), however many envs the run builds."""
+    ``_target_`` (the agent's, the localiser's, the reward's, the map's and its components'), however
+    many envs the run builds."""
     import importlib
     from collections import Counter
 
@@ -140,5 +141,7 @@ def test_one_training_start_up_resolves_each_component_class_once(tmp_path, monk
     monkeypatch.setattr(hydra.utils, "get_class", counting_get_class)
     cfg = load_config(quiet_overrides(tmp_path, "localiser=ekf_slam", "reward=belief", "recorder=none"))
     Trainer(cfg, tmp_path).lock.release()  # two env chains, the agent, the memory check
-    for target in (cfg.agent._target_, cfg.localiser._target_, cfg.reward._target_):
+    map_targets = [cfg.map._target_, *(c._target_ for c in cfg.map.components.values())]
+    assert len(map_targets) == 5  # the default mixed map and its four generators
+    for target in (cfg.agent._target_, cfg.localiser._target_, cfg.reward._target_, *map_targets):
         assert counts[target] == 1, (target, counts[target])

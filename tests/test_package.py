@@ -12,7 +12,6 @@ import pytest
 from hydra.errors import ConfigCompositionException
 
 from failsafe_nav import ConfigError, load_config, make_env
-from failsafe_nav.config.cli import map_path_hint
 from failsafe_nav.sim.maps.file import FileMap, MapFileError, resolve_map_path
 from tests.helpers import quiet_overrides, run_cli
 
@@ -220,9 +219,9 @@ def test_map_path_names_a_file_a_package_file_or_a_shipped_example(tmp_path):
 
 @pytest.mark.slow
 def test_map_path_without_map_file_gets_a_hint(tmp_path):
-    assert map_path_hint(["map.path=bay"]).startswith("config error: map.path needs map=file")
-    assert map_path_hint(["map=file", "map.path=bay"]) is None
-    assert map_path_hint(["+experiment=failsafe_study", "map.path=bay"]) is None
+    with pytest.raises(ConfigError, match=r"^map.path needs map=file \(failsafe_nav.sim.maps.MixedMap generates"):
+        load_config(["map.path=bay"])
+    assert load_config(["map=file", "map.path=bay"]).map.path == "bay"
     result = run_cli("failsafe_nav.train", "map.path=bay", f"hydra.run.dir={tmp_path / 'run'}")
     assert result.returncode == 2 and result.stderr.strip().endswith("add map=file")
     assert not (tmp_path / "run").exists()

@@ -107,7 +107,7 @@ def agent_target(agent_cfg: DictConfig | dict) -> str:
 
 def agent_class(agent_cfg: DictConfig | dict, key: str = "agent") -> type:
     """The class ``agent._target_`` names (DQN without one), importable and callable."""
-    from failsafe_nav.config.validate import import_class
+    from failsafe_nav.arguments import import_class
 
     return import_class(agent_target(agent_cfg), key)
 

@@ -6,36 +6,19 @@ from __future__ import annotations
 import copy
 import os
 import sys
-from pathlib import Path
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, open_dict
 
-from failsafe_nav.config import ConfigError, validate
-from failsafe_nav.config.cli import ERROR_FILE, EXIT_USAGE, check_writable
+from failsafe_nav.config import validate
+from failsafe_nav.config.cli import EXIT_USAGE, USER_ERRORS
+from failsafe_nav.run_dirs import check_writable, failed_jobs
 
 
-def failed_jobs(sweep_dir: str | Path) -> dict[Path, str]:
-    """Job dir -> error message for every job below ``sweep_dir`` that left an ``error.txt``."""
-    return {path.parent: path.read_text().strip() for path in sorted(Path(sweep_dir).rglob(ERROR_FILE))}
-
-
-def _require_writable(folder: str, key: str) -> None:
+def _exit_on_user_error(check, *args) -> None:
+    """Run ``check(*args)``; a user error prints its one line and exits with status 2."""
     try:
-        check_writable(folder, key)
-    except ConfigError as err:
-        print(f"config error: {err}", file=sys.stderr)
-        sys.exit(EXIT_USAGE)
-
-
-def _validate_before_run(config: DictConfig) -> None:
-    from failsafe_nav.config.cli import USER_ERRORS
-
-    task_config = copy.deepcopy(config)
-    with open_dict(task_config):
-        del task_config["hydra"]
-    try:
-        validate(task_config)
+        check(*args)
     except USER_ERRORS as err:
         if os.environ.get("FAILSAFE_NAV_DEBUG"):
             raise
@@ -43,16 +26,23 @@ def _validate_before_run(config: DictConfig) -> None:
         sys.exit(EXIT_USAGE)
 
 
+def _task_config(config: DictConfig) -> DictConfig:
+    task_config = copy.deepcopy(config)
+    with open_dict(task_config):
+        del task_config["hydra"]
+    return task_config
+
+
 class OutputDirCheck(Callback):
     """Before Hydra creates the run (or sweep) dir: fail with one line if the config is invalid
     (single run) or the dir cannot be written, so a failed start leaves no dir behind."""
 
     def on_run_start(self, config: DictConfig, **kwargs) -> None:
-        _validate_before_run(config)
-        _require_writable(config.hydra.run.dir, "hydra.run.dir")
+        _exit_on_user_error(lambda: validate(_task_config(config)))
+        _exit_on_user_error(check_writable, config.hydra.run.dir, "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
-        _require_writable(config.hydra.sweep.dir, "hydra.sweep.dir")
+        _exit_on_user_error(check_writable, config.hydra.sweep.dir, "hydra.sweep.dir")
         # the jobs a launcher spawns (joblib) stop when this process dies (Trainer.orphaned)
         os.environ["FAILSAFE_NAV_SWEEP_PID"] = str(os.getpid())
 

@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import functools
 import os
-import shutil
 import sys
-import traceback
 from pathlib import Path
 
 import hydra
@@ -26,47 +24,13 @@ from hydra.types import RunMode
 from failsafe_nav.config import ConfigError, validate
 from failsafe_nav.config.overrides import check_renamed_keys
 from failsafe_nav.config.schema import register_all
+from failsafe_nav.run_dirs import ERROR_FILE, check_writable, remove_unused_run_dir, write_crash_report
 from failsafe_nav.sim.maps.file import MapFileError
 
-ERROR_FILE = "error.txt"
 EXIT_USAGE = 2
 
 
 USER_ERRORS = (ConfigError, MapFileError)
-
-
-def check_writable(folder: str | Path, key: str = "hydra.run.dir") -> None:
-    """Fail before any work when ``folder`` cannot hold the run's outputs; leaves nothing behind."""
-    folder = Path(folder).absolute()
-    existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
-    if existing is None or not existing.is_dir():
-        raise ConfigError(
-            f"output dir {folder} is not writable ({existing} is not a dir): choose another with {key}=..."
-        )
-    if not os.access(existing, os.W_OK | os.X_OK) or not can_create_in(existing):
-        raise ConfigError(
-            f"output dir {folder} is not writable ({existing}: permission denied): choose another with {key}=..."
-        )
-
-
-def can_create_in(folder: Path) -> bool:
-    """A folder can be made in ``folder`` (tried and removed at once: ``os.access`` says yes to root
-    on file systems that refuse everyone, such as /sys and /proc)."""
-    import tempfile
-
-    try:
-        os.rmdir(tempfile.mkdtemp(prefix=".failsafe-nav-check-", dir=folder))
-    except OSError:
-        return False
-    return True
-
-
-def write_crash_report(output_dir: str | Path) -> None:
-    """The traceback of the exception being handled, as ``error.txt`` beside the run's log."""
-    try:
-        (Path(output_dir) / ERROR_FILE).write_text("crash: " + traceback.format_exc())
-    except OSError:
-        pass
 
 
 def hydra_task(task):
@@ -95,24 +59,6 @@ def hydra_task(task):
     return run
 
 
-def remove_unused_run_dir(output_dir: str | Path) -> None:
-    """Delete a single run's dir (and the parents it leaves empty, below the working directory) when
-    it holds only what Hydra wrote before the run failed (``.hydra/``, the log): no husks."""
-    folder = Path(output_dir).absolute()
-    # a lock file counts: another writer's run is never removed (this run releases its own first)
-    if not folder.is_dir() or any(p.name != ".hydra" and p.suffix != ".log" for p in folder.iterdir()):
-        return
-    shutil.rmtree(folder, ignore_errors=True)
-    cwd = Path.cwd()
-    for parent in folder.parents:
-        if cwd not in parent.parents:  # never the working directory or anything above it
-            break
-        try:
-            parent.rmdir()  # only when empty
-        except OSError:
-            break
-
-
 def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     """One line for a user error: single run exit 2; multirun ``error.txt`` and a failed return."""
     if os.environ.get("FAILSAFE_NAV_DEBUG"):
@@ -131,47 +77,6 @@ def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     sys.exit(EXIT_USAGE)
 
 
-SUMMARY_OUTPUTS = (
-    "metrics.json",
-    "episodes.csv",
-    "trajectories.npz",
-    "stop_rules.png",
-    "recordings",
-    "eval_under",
-    "checkpoints",
-    "logs",
-)
-
-
-def written_outputs(output_dir: str | Path) -> list[str]:
-    """The run's main outputs that exist (folders with a trailing ``/``; empty folders left out)."""
-    found = []
-    for name in SUMMARY_OUTPUTS:
-        path = Path(output_dir) / name
-        if path.is_file():
-            found.append(name)
-        elif path.is_dir() and any(path.iterdir()):
-            found.append(name + "/")
-    return found
-
-
-MAP_SELECTORS = ("map", "experiment")
-
-
-def map_path_hint(args: list[str]) -> str | None:
-    """A hint for ``map.path=...`` given without ``map=file`` (Hydra would only say the key is not
-    in the default map's schema)."""
-    from failsafe_nav.config.overrides import override_key
-
-    try:
-        keys = {override_key(a) for a in args if "=" in a}
-    except ConfigError:
-        return None  # Hydra reports the malformed override itself
-    if "map.path" in keys and not keys & set(MAP_SELECTORS):
-        return "config error: map.path needs map=file (the default map is generated, it reads no file): add map=file"
-    return None
-
-
 def command_line_overrides(argv: list[str]) -> list[str]:
     """The overrides in ``argv``, read by Hydra's own argument parser: every Hydra flag in both forms
     (``--cfg job``, ``-c job``, ``--info defaults``, ``-cd DIR``, ``--config-dir=DIR``...) keeps its value.
@@ -188,6 +93,35 @@ def command_line_overrides(argv: list[str]) -> list[str]:
     return [*args.overrides, *(a for a in rest if not a.startswith("-"))]  # overrides after a flag too
 
 
+def one_line_composition_errors(report):
+    """Hydra's ``run_and_report`` with a composition error (a wrong type for a typed key, a missing
+    option) given as one line and exit 2, like every other config error, where Hydra prints several
+    and exits 1. Hydra has no hook between composing and reporting, hence the wrapper."""
+    from hydra.errors import ConfigCompositionException, MissingConfigException
+
+    def run_and_report(func):
+        def composed():
+            try:
+                return func()
+            except (ConfigCompositionException, MissingConfigException) as err:
+                if os.environ.get("FAILSAFE_NAV_DEBUG") or os.environ.get("HYDRA_FULL_ERROR"):
+                    raise
+                text = str(err).removeprefix("Error merging override ").split("Config search path")[0]
+                head, _, options = text.partition("Available options in ")
+                message = " ".join(head.split()).split(". To append")[0]  # a closed section refuses + too
+                if options:  # a missing option: name the group's options, comma separated
+                    group, _, names = options.partition(":")
+                    message += f" (options in {group}: {', '.join(names.split())})"
+                if err.__cause__:
+                    message += f": {str(err.__cause__).splitlines()[0]}"
+                print(f"config error: {message}", file=sys.stderr)
+                sys.exit(EXIT_USAGE)
+
+        return report(composed)
+
+    return run_and_report
+
+
 def hydra_main(config_name: str):
     """``@hydra.main`` on the shipped configs (``failsafe_nav/conf``) plus :func:`hydra_task`; the
     result is a ``main()`` for ``python -m`` and for the console scripts."""
@@ -198,16 +132,19 @@ def hydra_main(config_name: str):
         @functools.wraps(task)
         def main():
             try:
-                overrides = command_line_overrides(sys.argv[1:])
-                hint = map_path_hint(overrides)
-                check_renamed_keys(overrides)
+                check_renamed_keys(command_line_overrides(sys.argv[1:]))
             except ConfigError as err:
-                hint = f"config error: {err}"
-            if hint:
-                print(hint, file=sys.stderr)
+                print(f"config error: {err}", file=sys.stderr)
                 sys.exit(EXIT_USAGE)
             register_all()
-            return hydra_entry()
+            import hydra._internal.utils as hydra_internal
+
+            report = hydra_internal.run_and_report
+            hydra_internal.run_and_report = one_line_composition_errors(report)
+            try:
+                return hydra_entry()
+            finally:
+                hydra_internal.run_and_report = report
 
         return main
 

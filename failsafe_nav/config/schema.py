@@ -88,9 +88,8 @@ class TrainConfig:
     frames_per_batch: Annotated[int, at_least(1)] = 256
     validation_every_frames: Annotated[int, at_least(0)] = 125000  # 0: only at the end
     validation_episodes: Annotated[int, at_least(1)] = 200  # validation episodes
-    validation_seed: Annotated[int, at_least(0)] = (
-        12345  # validation episodes: periodic evaluation and the choice of best.pt
-    )
+    # validation episodes: periodic evaluation and the choice of best.pt
+    validation_seed: Annotated[int, at_least(0)] = 12345
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: Annotated[int, at_least(0)] = 250000
     auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
@@ -162,12 +161,9 @@ class Config:
     resume: str | None = None  # failsafe_nav.train: a run dir to continue in place
 
 
+# env, train, logger, eval, recorder: the sections with a schema of their own (closed to new keys)
 ROOT_SECTIONS = {
-    "env": EnvConfig,
-    "train": TrainConfig,
-    "logger": LoggerConfig,
-    "eval": EvalConfig,
-    "recorder": RecorderConfig,
+    f.name: f.default_factory for f in dataclasses.fields(Config) if dataclasses.is_dataclass(f.default_factory)
 }
 
 # groups built from a class: their options' schemas come from the classes, and their nodes accept keys
@@ -177,13 +173,6 @@ ROOT_SECTIONS = {
 COMPONENT_GROUPS = ("map", "localiser", "reward", "agent")
 
 
-def open_node(schema: type):
-    """``schema`` as a structured node that accepts new keys (see COMPONENT_GROUPS)."""
-    node = OmegaConf.structured(schema)
-    OmegaConf.set_struct(node, False)
-    return node
-
-
 def register_schema(group: str, name: str, component: type) -> None:
     """Register ``schema/<group>/<name>``, the schema of ``component`` (a class, or a config dataclass):
     how a plugin adds a new option's schema (its YAML option then lists ``/schema/<group>/<name>@_here_``
@@ -191,7 +180,9 @@ def register_schema(group: str, name: str, component: type) -> None:
     from failsafe_nav.arguments import schema_of
 
     schema = component if dataclasses.is_dataclass(component) else schema_of(component)
-    ConfigStore.instance().store(group=f"schema/{group}", name=name, node=open_node(schema))
+    node = OmegaConf.structured(schema)
+    OmegaConf.set_struct(node, False)  # open to new keys (see COMPONENT_GROUPS)
+    ConfigStore.instance().store(group=f"schema/{group}", name=name, node=node)
 
 
 def shipped_options(conf_dir: Path):

@@ -8,22 +8,12 @@ import math
 from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-from failsafe_nav.arguments import ConfigError, check_values, resolve_class, schema_of
-from failsafe_nav.config.schema import COMPONENT_GROUPS, ROOT_SECTIONS
+from failsafe_nav.arguments import ConfigError, check_values, import_class, schema_of
+from failsafe_nav.config.schema import COMPONENT_GROUPS
 
 # the reward every reward option must extend (its fields drive the endpoint rules and the evaluation)
 REWARD_BASE_PATH = "failsafe_nav.transforms.FailsafeReward"
 HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
-
-
-def import_class(path: str, key: str) -> type:
-    """The class (or callable) at ``path``, resolved once per process; one line naming
-    ``key._target_`` when it cannot be imported (a failure is not cached)."""
-    try:
-        return resolve_class(path)
-    except Exception as err:  # noqa: BLE001  (Hydra wraps import errors in several types)
-        cause = err.__cause__ or err
-        raise ConfigError(f"{key}._target_={path!r} cannot be imported: {cause}") from None
 
 
 def component_nodes(cfg: DictConfig):
@@ -71,11 +61,15 @@ def apply_class_schemas(cfg: DictConfig) -> None:
             continue
         accepted = [f.name for f in dataclasses.fields(schema)]
         unknown = [k for k in node if k not in accepted and k not in HYDRA_KEYS]
-        if unknown:
+        if unknown and group == "map" and unknown[0] == "path":
             raise ConfigError(
-                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes "
-                f"{', '.join(sorted(set(accepted) - {'_target_'}))}): check the spelling, or add the argument "
-                "to the class (to its config_class, for a learning agent)"
+                f"{key}.path needs map=file ({node._target_} generates maps, it reads no file): add map=file"
+            )
+        if unknown:
+            takes = ", ".join(sorted(set(accepted) - {"_target_"})) or "no arguments"
+            raise ConfigError(
+                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes {takes}): check the "
+                "spelling, or add the argument to the class (to its config_class, for a learning agent)"
             )
         typed = OmegaConf.structured(schema)
         try:
@@ -87,46 +81,22 @@ def apply_class_schemas(cfg: DictConfig) -> None:
             parent[name] = typed
 
 
-def check_closed_sections(cfg: DictConfig) -> None:
-    """Every key under the root sections (env, train, eval, logger, recorder) is one of their schema's:
-    ``+train.foo=1`` is refused in one line (Hydra's ``+`` adds a key even to a typed node)."""
-
-    def visit(node: DictConfig, path: str) -> None:
-        schema = OmegaConf.get_type(node)
-        if not dataclasses.is_dataclass(schema):
-            return  # a free dict (eval.under, eval.maps): its entries are components, typed by their classes
-        names = [f.name for f in dataclasses.fields(schema)]
-        unknown = [k for k in node if k not in names]
-        if unknown:
-            raise ConfigError(f"{path}.{unknown[0]} is not a key of {path} (it has {', '.join(names)})")
-        for name in names:
-            child = node._get_node(name)
-            if isinstance(child, DictConfig) and not OmegaConf.is_interpolation(node, name):
-                visit(child, f"{path}.{name}")
-
-    for section in ROOT_SECTIONS:
-        if isinstance(cfg.get(section), DictConfig):
-            visit(cfg[section], section)
-
-
 def _check_node(node: DictConfig, path: str) -> None:
-    """The annotated checks of every typed node, the min <= max rule, finite numbers."""
+    """Every typed node holds only its schema's keys and passes its checks (``check_values``); finite numbers."""
     schema = OmegaConf.get_type(node)
     if dataclasses.is_dataclass(schema):
+        # a root section is closed: Hydra's ``+train.foo=1`` adds a key even to a typed node (the root
+        # itself stays open to ``+tag=...``)
+        names = [f.name for f in dataclasses.fields(schema)]
+        unknown = [k for k in node if k not in names and k not in HYDRA_KEYS]
+        if unknown and path:
+            raise ConfigError(f"{path}.{unknown[0]} is not a key of {path} (it has {', '.join(names)})")
         values = {}
         for f in dataclasses.fields(schema):
             if f.name in node and not OmegaConf.is_missing(node, f.name):
                 value = node[f.name]
                 values[f.name] = list(value) if isinstance(value, ListConfig) else value
         check_values(schema, values, prefix=f"{path}." if path else "")
-    for name in node:
-        if isinstance(name, str) and name.startswith("min_"):
-            other = "max_" + name[4:]
-            if other in node and node[name] > node[other]:
-                where = f"{path}." if path else ""
-                raise ConfigError(
-                    f"{where}{name}={node[name]!r} is greater than {where}{other}={node[other]!r}: expected min <= max"
-                )
     for name, child in node.items_ex(resolve=False):
         key = f"{path}.{name}" if path else str(name)
         if OmegaConf.is_interpolation(node, name):
@@ -171,7 +141,6 @@ def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
     apply_class_schemas(cfg)
-    check_closed_sections(cfg)
     _check_node(cfg, "")
     if cfg.train.frames_per_batch % cfg.env.num_envs:
         raise ConfigError(

@@ -105,9 +105,9 @@ def landmark_slots(cfg) -> int:
     configured = int(cfg.localiser.get("max_landmarks", 0) or 0)
     if configured:
         return configured
-    from hydra.utils import instantiate
+    from failsafe_nav.arguments import build_from
 
-    return int(instantiate(cfg.map).max_landmarks)
+    return int(build_from(cfg.map).max_landmarks)
 
 
 def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:

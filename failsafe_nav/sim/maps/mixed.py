@@ -42,8 +42,8 @@ class MixedMap(MapGenerator):
     @classmethod
     def check_option(cls, node, cfg, key: str) -> None:
         """Each component's own rules."""
-        from hydra.utils import get_class
+        from failsafe_nav.arguments import resolve_class
 
         for name, component in (node.get("components") or {}).items():
             if "_target_" in component:
-                get_class(component._target_).check_option(component, cfg, f"{key}.components.{name}")
+                resolve_class(component._target_).check_option(component, cfg, f"{key}.components.{name}")

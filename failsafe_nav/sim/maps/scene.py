@@ -145,12 +145,12 @@ class SceneGenerator(MapGenerator):
     def check_option(cls, node, cfg, key: str) -> None:
         """The generator builds, and its longest intended route fits the episode:
         ``env.max_steps * env.dt * max(v)`` m."""
-        from hydra.utils import instantiate
+        from failsafe_nav.arguments import build_from
 
         budget = cfg.env.max_steps * cfg.env.dt * max(cfg.env.linear_velocities)
         try:
-            generator = instantiate(node)
-        except Exception as err:  # noqa: BLE001  (Hydra wraps the generator's ValueError)
+            generator = build_from(node)
+        except Exception as err:  # noqa: BLE001  (the generator's ValueError, or a bad _target_)
             raise ConfigError(f"{key}.{err.__cause__ or err}".splitlines()[0]) from None
         route = generator.longest_route()
         if route > budget:
