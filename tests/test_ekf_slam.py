@@ -177,9 +177,9 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
 
 def test_capacity_limits_the_map_and_ignores_the_rest():
     landmarks = ring(8, 3.0)
-    scene = LoopScene(2, landmarks, seed=1, turn_every=6)
-    scene.pose[:, :2] = 0.0
-    for association in ("known", "nearest"):
+    for association in ("known", "nearest"):  # eight in view from the start: nearest confirms them at step 3
+        scene = LoopScene(2, landmarks, seed=1, turn_every=6)
+        scene.pose[:, :2] = 0.0
         ekf = make_ekf(2, len(landmarks), scene.pose.clone(), association=association, max_landmarks=3)
         for _ in range(20):
             ekf.update(scene.step())
@@ -307,3 +307,48 @@ def test_oc_jacobians_see_nothing_along_the_unobservable_directions_and_change_l
     assert float((oc - H).abs().max()) > 1e-3  # with first != current it does change the Jacobian
     same_pose, same_landmark = observability_constrained(H_pose, H_landmark, pose, current)
     torch.testing.assert_close(torch.cat([same_pose, same_landmark], -1), H)  # at the current estimate: standard
+
+
+def scan(readings, slots=4):
+    """One step standing still that sees ``readings`` {env landmark slot: (range m, bearing rad)}."""
+    ranges, bearing, visible = torch.zeros(1, slots), torch.zeros(1, slots), torch.zeros(1, slots, dtype=torch.bool)
+    for slot, (r, b) in readings.items():
+        ranges[0, slot], bearing[0, slot], visible[0, slot] = r, b, True
+    return TensorDict(
+        {
+            "odometry": torch.zeros(1, 2),
+            "landmark_range": ranges,
+            "landmark_bearing": bearing,
+            "landmark_visible": visible,
+        },
+        [1],
+    )
+
+
+def test_nearest_association_maps_a_landmark_at_its_third_sighting_and_never_a_lone_false_return():
+    ekf = make_ekf(1, 4, torch.zeros(1, 3), association="nearest")  # confirm_sightings=3, tentative_timeout=2 s
+    landmark, outlier = (2.0, 0.3), (4.0, -1.2)
+    ekf.update(scan({0: landmark, 1: outlier}))  # both tentative
+    assert ekf.slots_used.tolist() == [0] and sorted(ekf.tentative_sightings[0].tolist())[-2:] == [1, 1]
+    ekf.update(scan({0: landmark}))
+    assert ekf.slots_used.tolist() == [0]
+    ekf.update(scan({0: landmark}))  # its third sighting: mapped where it was seen
+    assert ekf.slots_used.tolist() == [1]
+    means, used = ekf.estimated_landmarks()
+    expected = torch.tensor([2.0 * math.cos(0.3), 2.0 * math.sin(0.3)])
+    assert torch.allclose(means[0, 0], expected, atol=1e-5)
+    for _ in range(8):  # the false return, never seen again, is forgotten after 2 s (8 steps)
+        ekf.update(scan({0: landmark}))
+    assert ekf.slots_used.tolist() == [1] and ekf.tentative_sightings.sum() == 0
+    ekf.update(scan({0: landmark, 1: outlier}))  # seen again after that: a first sighting once more
+    ekf.update(scan({0: landmark, 1: outlier}))
+    assert ekf.slots_used.tolist() == [1]
+
+
+def test_confirm_sightings_one_maps_at_first_sight_and_known_association_holds_no_tentative_landmarks():
+    eager = make_ekf(1, 4, torch.zeros(1, 3), association="nearest", confirm_sightings=1)
+    eager.update(scan({0: (2.0, 0.3), 1: (4.0, -1.2)}))
+    assert eager.slots_used.tolist() == [2] and eager.tentative_sightings.shape == (1, 0)
+    known = make_ekf(1, 4, torch.zeros(1, 3), association="known")
+    known.update(scan({0: (2.0, 0.3)}))
+    assert known.slots_used.tolist() == [1] and known.tentative_sightings.shape == (1, 0)

@@ -34,7 +34,7 @@ from typing import Annotated
 import torch
 from tensordict import TensorDictBase
 
-from failsafe_nav.arguments import at_least, checked, non_negative, one_of
+from failsafe_nav.arguments import at_least, checked, non_negative, one_of, positive
 from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.base import CHI2_2DOF_99, CHI2_2DOF_9999, Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_angle
@@ -206,7 +206,12 @@ class EKFSLAMLocaliser(Localiser):
     with a gate pair on each pair's joint innovation covariance (``"nearest"``): one to one
     within a scan under the chi-square 99% gate, a new landmark only beyond the 99.99% gate from
     every mapped one, and the ambiguous observations in between dropped, so that the true
-    matches an overconfident filter turns away do not become duplicates.
+    matches an overconfident filter turns away do not become duplicates. Under nearest association
+    a landmark seen beyond that gate is first tentative, outside the state: it joins the map at its
+    ``confirm_sightings``-th sighting within the chi-square 99% gate of the earlier ones (1: at once,
+    as before), and is forgotten when not seen again for ``tentative_timeout`` s, so a far outlier
+    (a single false return) never opens a slot; ``max_tentative`` are held per env (a new one beyond
+    them waits for a free place).
     ``max_landmarks`` map slots per env (0 = the env's slot count);
     landmarks beyond it are ignored. ``jacobians``: ``"observability_constrained"`` (OC-EKF, the
     default, see the module docstring), ``"first_estimates"`` (FEJ-EKF) or ``"standard"``
@@ -229,10 +234,23 @@ class EKFSLAMLocaliser(Localiser):
     (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,); for FEJ also
     ``prior_pose`` (B, 3), the pose predicted at the last step, and ``first_map`` (B, n), each
     landmark's first estimate in the state's layout; ``dropped`` (B,), the observations dropped
-    this episode (ambiguous under nearest association, outliers under known).
+    this episode (ambiguous under nearest association, outliers under known); the tentative
+    landmarks ``tentative_position`` (B, C, 2) m in the world frame (the mean of their sightings),
+    ``tentative_sightings`` (B, C) (0: a free place) and ``tentative_age`` (B, C) steps since the last.
     """
 
-    RUNTIME_STATE = ("mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped")
+    RUNTIME_STATE = (
+        "mean",
+        "covariance",
+        "slot_of",
+        "slots_used",
+        "prior_pose",
+        "first_map",
+        "dropped",
+        "tentative_position",
+        "tentative_sightings",
+        "tentative_age",
+    )
 
     @checked
     def __init__(
@@ -251,6 +269,9 @@ class EKFSLAMLocaliser(Localiser):
         outlier_gate: Annotated[float, non_negative()] = CHI2_2DOF_9999,
         odometry_bias_std: Annotated[float, non_negative()] = 0.0,
         position_noise_std: Annotated[float, non_negative()] = 0.01,
+        confirm_sightings: Annotated[int, at_least(1)] = 3,
+        tentative_timeout: Annotated[float, positive()] = 2.0,
+        max_tentative: Annotated[int, at_least(1)] = 8,
     ):
         super().__init__()
         self.dt = float(dt)
@@ -266,6 +287,10 @@ class EKFSLAMLocaliser(Localiser):
         self.map_start = POSE + (BIAS if odometry_bias_std > 0 else 0)
         self.position_variance = float(position_noise_std) ** 2 * self.dt  # m^2 per step
         self.state_dtype = getattr(torch, dtype)
+        self.confirm_sightings = int(confirm_sightings)
+        self.tentative_steps = math.floor(float(tentative_timeout) / self.dt + 1e-9)  # a sighting older is forgotten
+        self.max_tentative = int(max_tentative)
+        self.tentative = association == "nearest" and self.confirm_sightings > 1
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
@@ -273,6 +298,9 @@ class EKFSLAMLocaliser(Localiser):
         self.register_buffer("prior_pose", torch.zeros(0, POSE, dtype=self.state_dtype), persistent=False)
         self.register_buffer("first_map", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("dropped", torch.zeros(0, dtype=torch.long), persistent=False)
+        self.register_buffer("tentative_position", torch.zeros(0, 0, 2, dtype=self.state_dtype), persistent=False)
+        self.register_buffer("tentative_sightings", torch.zeros(0, 0, dtype=torch.long), persistent=False)
+        self.register_buffer("tentative_age", torch.zeros(0, 0, dtype=torch.long), persistent=False)
 
     @classmethod
     def memory_per_env(cls, cfg):
@@ -301,6 +329,10 @@ class EKFSLAMLocaliser(Localiser):
             self.prior_pose = torch.zeros(batch, POSE, dtype=self.state_dtype, device=device)
             self.first_map = torch.zeros(batch, n, dtype=self.state_dtype, device=device)
             self.dropped = torch.zeros(batch, dtype=torch.long, device=device)
+            held = self.max_tentative if self.tentative else 0
+            self.tentative_position = torch.zeros(batch, held, 2, dtype=self.state_dtype, device=device)
+            self.tentative_sightings = torch.zeros(batch, held, dtype=torch.long, device=device)
+            self.tentative_age = torch.zeros(batch, held, dtype=torch.long, device=device)
         self.mean[rows] = 0.0
         self.mean[rows, :POSE] = start_pose.to(self.state_dtype)
         self.prior_pose[rows] = start_pose.to(self.state_dtype)
@@ -312,6 +344,9 @@ class EKFSLAMLocaliser(Localiser):
             self.covariance[rows[:, None], bias, bias] = self.odometry_bias_std**2
         self.slot_of[rows] = -1
         self.slots_used[rows] = 0
+        self.tentative_position[rows] = 0.0
+        self.tentative_sightings[rows] = 0
+        self.tentative_age[rows] = 0
 
     def live_size(self) -> int:
         """State entries any env uses: the pose and the used prefix of map slots."""
@@ -337,6 +372,8 @@ class EKFSLAMLocaliser(Localiser):
         used, k, after, opens = self._step_sizes(visible) if len(visible) else (0, 0, 0, 0)
         n = self.map_start + 2 * used
         self.predict(odometry, n)
+        if self.tentative:
+            self._age_tentative()
         if k == 0:
             return
         z, valid, env_slot = self._padded_scan(ranges.to(self.state_dtype), bearing.to(self.state_dtype), visible, k)
@@ -438,9 +475,62 @@ class EKFSLAMLocaliser(Localiser):
         # from every one to open a new one is ambiguous, and dropped rather than made a duplicate
         opening = valid & ~known & (nearest > CHI2_2DOF_9999)
         self.dropped += (valid & ~known & ~opening).sum(-1)
+        if self.tentative:
+            opening = self._confirm_tentative(z, opening)
         fresh, fits = self._allocate(opening)
         target = torch.where(known, match, torch.where(fits, fresh, scratch))
         return target, known, fits
+
+    def _age_tentative(self) -> None:
+        """One step older for every tentative landmark; those unseen for longer than the timeout are forgotten."""
+        held = self.tentative_sightings > 0
+        self.tentative_age += held.long()
+        self.tentative_sightings.masked_fill_(held & (self.tentative_age > self.tentative_steps), 0)
+
+    def _confirm_tentative(self, z, opening):
+        """Of the observations (B, K) that would open a landmark, those that confirm a tentative one
+        (its ``confirm_sightings``-th sighting): each is matched one to one to the tentative landmarks
+        by the squared Mahalanobis distance of its world position, whose covariance (the pose's and
+        the reading's, ``G_pose P G_pose^T + G_z R G_z^T``) is doubled for the tentative position's
+        own; a match moves the tentative position to the mean of its sightings, no match starts a
+        new tentative landmark in a free place."""
+        batch, k = opening.shape
+        held = self.tentative_sightings.shape[1]
+        position, G_pose, G_z = inverse_observation(self.mean[:, None, :POSE], z[..., 0], z[..., 1])
+        R = torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device))
+        spread = 2 * (
+            G_pose @ self.covariance[:, None, :POSE, :POSE] @ G_pose.transpose(-1, -2) + G_z @ R @ G_z.transpose(-1, -2)
+        )
+        gap = position[:, :, None, :] - self.tentative_position[:, None, :, :]  # (B, K, C, 2)
+        cov = (spread[:, :, None, 0, 0], spread[:, :, None, 0, 1], spread[:, :, None, 1, 1])
+        distance = fs.mahalanobis_squared((gap[..., 0], gap[..., 1]), cov)
+        candidate = opening[:, :, None] & (self.tentative_sightings > 0)[:, None, :]
+        match, matched = one_to_one(distance.masked_fill(~candidate, math.inf), CHI2_2DOF_99)
+        sightings = self.tentative_sightings.gather(1, match) + 1  # (B, K), for the matched ones
+        confirmed = matched & (sightings >= self.confirm_sightings)
+        old = self.tentative_position.gather(1, match[..., None].expand(batch, k, 2))
+        # a new tentative landmark takes the r-th free place (r: its rank among this scan's new ones)
+        starting = opening & ~matched
+        free = self.tentative_sightings == 0
+        rank = torch.cumsum(starting.long(), -1) - 1
+        places = torch.argsort((~free).to(torch.int8), dim=-1, stable=True)  # the free places first
+        place = places.gather(1, rank.clamp(0, max(held - 1, 0)))
+        starts = starting & (rank < free.sum(-1, keepdim=True))
+        # matched and starting observations write their place; the rest a dump column (no host read)
+        target = torch.where(matched, match, torch.where(starts, place, held))
+        new_position = torch.where(matched[..., None], old + (position - old) / sightings[..., None], position)
+        new_sightings = torch.where(confirmed, 0, torch.where(matched, sightings, 1))
+        writes = matched | starts
+        positions = torch.cat([self.tentative_position, self.tentative_position[:, :1]], 1)
+        counts = torch.cat([self.tentative_sightings, self.tentative_sightings[:, :1]], 1)
+        ages = torch.cat([self.tentative_age, self.tentative_age[:, :1]], 1)
+        positions.scatter_(1, target[..., None].expand(batch, k, 2), torch.where(writes[..., None], new_position, 0.0))
+        counts.scatter_(1, target, torch.where(writes, new_sightings, 0))
+        ages.scatter_(1, target, torch.zeros_like(target))
+        self.tentative_position = positions[:, :held].contiguous()
+        self.tentative_sightings = counts[:, :held].contiguous()
+        self.tentative_age = ages[:, :held].contiguous()
+        return confirmed
 
     def _reanchor(self, n: int) -> None:
         """Move the first estimate of every landmark whose estimate has since moved more than

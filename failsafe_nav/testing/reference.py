@@ -263,8 +263,10 @@ class ReferenceEKFSLAM:
     ``"observability_constrained"``: OC-EKF (Huang et al. 2010), the same motion Jacobian and each
     observation Jacobian with its part along the unobservable directions removed. Nearest
     association: one to one under GATE by ascending distance, a new landmark only beyond
-    NEW_GATE from every mapped one. ``odometry_bias_std`` > 0: the relative (v, w) bias in the
-    state after the pose; ``position_noise_std``: isotropic position noise (m/sqrt(s))."""
+    NEW_GATE from every mapped one, and only at the ``confirm_sightings``-th sighting of a tentative
+    landmark (a list of ``max_tentative`` places, forgotten after ``tentative_timeout`` s unseen).
+    ``odometry_bias_std`` > 0: the relative (v, w) bias in the state after the pose;
+    ``position_noise_std``: isotropic position noise (m/sqrt(s))."""
 
     def __init__(
         self,
@@ -280,8 +282,15 @@ class ReferenceEKFSLAM:
         outlier_gate=0.0,
         odometry_bias_std=0.0,
         position_noise_std=0.0,
+        confirm_sightings=3,
+        tentative_timeout=2.0,
+        max_tentative=8,
     ):
         self.bias = odometry_bias_std > 0
+        self.use_tentative = association == "nearest" and confirm_sightings > 1
+        self.confirm_sightings = confirm_sightings
+        self.tentative_steps = math.floor(tentative_timeout / dt + 1e-9)
+        self.tentative: list[list | None] = [None] * max_tentative  # [position, sightings, age] or free
         self.map_start = 5 if self.bias else 3
         self.position_variance = position_noise_std**2 * dt
         self.mean = np.concatenate([np.array(start_pose, dtype=np.float64), np.zeros(self.map_start - 3)])
@@ -319,6 +328,12 @@ class ReferenceEKFSLAM:
         self.cov = G @ self.cov @ G.T + V @ self.M @ V.T
         self.cov[0, 0] += self.position_variance
         self.cov[1, 1] += self.position_variance
+        if self.use_tentative:  # one step older; unseen too long: forgotten
+            for place, held in enumerate(self.tentative):
+                if held is not None:
+                    held[2] += 1
+                    if held[2] > self.tentative_steps:
+                        self.tentative[place] = None
         observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
         known, new = self._associate(observations)
         self._correct(known)
@@ -371,15 +386,57 @@ class ReferenceEKFSLAM:
             i, slot = np.unravel_index(int(free.argmin()), free.shape)
             taken[int(i)] = int(slot)
             free[i, :], free[:, slot] = math.inf, math.inf
+        opening = [i for i in range(len(observations)) if i not in taken and nearest[i] > NEW_GATE]
+        confirmed = (
+            self._confirm([observations[i] for i in opening]) if self.use_tentative else set(range(len(opening)))
+        )
         for i, (_, z_r, z_b) in enumerate(observations):
             if i in taken:
                 known.append((taken[i], z_r, z_b))
             elif nearest[i] <= NEW_GATE:
                 self.dropped += 1
-            elif used < self.max_landmarks:
+            elif opening.index(i) in confirmed and used < self.max_landmarks:
                 used += 1
                 new.append((z_r, z_b))
         return known, new
+
+    def _confirm(self, opening):
+        """Indices into ``opening`` of the observations that confirm a tentative landmark; the
+        others update theirs or start one in the first free place."""
+        x, y, th = self.mean[:3]
+        positions, spreads = [], []
+        for _, z_r, z_b in opening:
+            c, s = math.cos(th + z_b), math.sin(th + z_b)
+            r = max(z_r, 1e-3)
+            G_pose = np.array([[1.0, 0.0, -z_r * s], [0.0, 1.0, z_r * c]])
+            G_z = np.array([[c, -r * s], [s, r * c]])
+            positions.append(np.array([x + z_r * c, y + z_r * s]))
+            spreads.append(2 * (G_pose @ self.cov[:3, :3] @ G_pose.T + G_z @ self.R @ G_z.T))
+        distance = np.full((len(opening), len(self.tentative)), math.inf)
+        for a, position in enumerate(positions):
+            for place, held in enumerate(self.tentative):
+                if held is not None:
+                    gap = position - held[0]
+                    distance[a, place] = float(gap @ np.linalg.solve(spreads[a], gap))
+        taken = {}
+        while distance.size and distance.min() < GATE:
+            a, place = np.unravel_index(int(distance.argmin()), distance.shape)
+            taken[int(a)] = int(place)
+            distance[a, :], distance[:, place] = math.inf, math.inf
+        free = [place for place, held in enumerate(self.tentative) if held is None]
+        confirmed = set()
+        for a, position in enumerate(positions):
+            if a in taken:
+                held = self.tentative[taken[a]]
+                held[1] += 1
+                held[0] = held[0] + (position - held[0]) / held[1]
+                held[2] = 0
+                if held[1] >= self.confirm_sightings:
+                    confirmed.add(a)
+                    self.tentative[taken[a]] = None
+            elif free:
+                self.tentative[free.pop(0)] = [position, 1, 0]
+        return confirmed
 
     def _distance(self, slot, z_r, z_b):
         """Squared Mahalanobis distance of (z_r, z_b) to map ``slot``."""

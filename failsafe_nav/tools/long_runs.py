@@ -43,7 +43,7 @@ def cluster_layout() -> torch.Tensor:
 
 
 LAYOUTS = {"ring": ring_layout, "cluster": cluster_layout}
-NOISES = {"default": 0.05, "x7": 0.35}  # odometry v_std (m/s) = w_std (rad/s), as noise=default / noise=x7
+NOISES = {"default": 0.05, "x3": 0.15, "x7": 0.35}  # odometry v_std (m/s) = w_std (rad/s), as noise=default/x3/x7
 WORLDS = {
     "default": {},
     "euler": {"integration": "euler"},
@@ -65,11 +65,25 @@ ESTIMATORS = {
                 "outlier_gate": 0.0 if name == "standard" else CHI2_2DOF_9999,
                 "odometry_bias_std": 0.0 if name == "standard" else WORLD_BIAS,
                 "position_noise_std": 0.0 if name == "standard" else 0.01,
+                "confirm_sightings": 3,  # nearest: a landmark joins the map at its third sighting
             },
         )
         for jacobians, name in (("standard", "standard"), ("oc", "observability_constrained"))
         for association in ("known", "nearest")
     },
+    # nearest association as it was before tentative landmarks: a landmark opens at its first sighting
+    "ekf_oc_nearest_first_sight": (
+        EKFSLAMLocaliser,
+        {
+            "association": "nearest",
+            "jacobians": "observability_constrained",
+            "reanchor_distance": 1.0,
+            "outlier_gate": CHI2_2DOF_9999,
+            "odometry_bias_std": WORLD_BIAS,
+            "position_noise_std": 0.01,
+            "confirm_sightings": 1,
+        },
+    ),
     # the OC-EKF with a bias state in every world, bias or not: robust to a bias nobody announced
     "ekf_oc_bias_prior_known": (
         EKFSLAMLocaliser,
