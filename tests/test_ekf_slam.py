@@ -325,30 +325,44 @@ def scan(readings, slots=4):
     )
 
 
-def test_nearest_association_maps_a_landmark_at_its_third_sighting_and_never_a_lone_false_return():
+def test_nearest_association_confirms_a_landmark_at_its_third_sighting_and_forgets_a_lone_false_return():
     ekf = make_ekf(1, 4, torch.zeros(1, 3), association="nearest")  # confirm_sightings=3, tentative_timeout=2 s
     landmark, outlier = (2.0, 0.3), (4.0, -1.2)
-    ekf.update(scan({0: landmark, 1: outlier}))  # both tentative
-    assert ekf.slots_used.tolist() == [0] and sorted(ekf.tentative_sightings[0].tolist())[-2:] == [1, 1]
+    ekf.update(scan({0: landmark, 1: outlier}))  # both enter the state at first sight, tentative
+    assert ekf.slots_used.tolist() == [2] and ekf.sightings[0, :2].tolist() == [1, 1]
+    assert ekf.estimated_landmarks()[1][0].tolist() == [False, False, False, False]
     ekf.update(scan({0: landmark}))
-    assert ekf.slots_used.tolist() == [0]
-    ekf.update(scan({0: landmark}))  # its third sighting: mapped where it was seen
-    assert ekf.slots_used.tolist() == [1]
+    ekf.update(scan({0: landmark}))  # its third sighting: confirmed, where the first put it
     means, used = ekf.estimated_landmarks()
+    assert used[0].tolist() == [True, False, False, False]
     expected = torch.tensor([2.0 * math.cos(0.3), 2.0 * math.sin(0.3)])
     assert torch.allclose(means[0, 0], expected, atol=1e-5)
-    for _ in range(8):  # the false return, never seen again, is forgotten after 2 s (8 steps)
+    for _ in range(6):  # the false return unseen for 8 steps (2 s): still tentative, still in the state
         ekf.update(scan({0: landmark}))
-    assert ekf.slots_used.tolist() == [1] and ekf.tentative_sightings.sum() == 0
-    ekf.update(scan({0: landmark, 1: outlier}))  # seen again after that: a first sighting once more
-    ekf.update(scan({0: landmark, 1: outlier}))
-    assert ekf.slots_used.tolist() == [1]
+    assert ekf.sightings[0, 1] == 1 and float(ekf.covariance[0, 5:7, 5:7].abs().sum()) > 0
+    ekf.update(scan({0: landmark}))  # 9 steps (2.25 s > 2 s) unseen: marginalised out, its slot free
+    assert ekf.sightings[0, :2].tolist() == [3, 0] and ekf.slots_used.tolist() == [2]
+    assert float(ekf.mean[0, 5:7].abs().sum()) == 0 and float(ekf.covariance[0, 5:7].abs().sum()) == 0
+    assert float(ekf.covariance[0, :, 5:7].abs().sum()) == 0
+    ekf.update(scan({0: landmark, 2: (3.0, 1.0)}))  # a new landmark takes the hole
+    assert ekf.sightings[0, :3].tolist() == [3, 1, 0] and ekf.slots_used.tolist() == [2]
+    assert torch.allclose(ekf.mean[0, 5:7].float(), torch.tensor([3.0 * math.cos(1.0), 3.0 * math.sin(1.0)]), atol=0.05)
 
 
-def test_confirm_sightings_one_maps_at_first_sight_and_known_association_holds_no_tentative_landmarks():
+def test_confirm_sightings_one_maps_at_first_sight_and_known_association_tracks_no_sightings():
     eager = make_ekf(1, 4, torch.zeros(1, 3), association="nearest", confirm_sightings=1)
     eager.update(scan({0: (2.0, 0.3), 1: (4.0, -1.2)}))
-    assert eager.slots_used.tolist() == [2] and eager.tentative_sightings.shape == (1, 0)
+    assert eager.estimated_landmarks()[1][0].tolist() == [True, True, False, False]
+    assert eager.sightings.shape == (1, 0)
     known = make_ekf(1, 4, torch.zeros(1, 3), association="known")
     known.update(scan({0: (2.0, 0.3)}))
-    assert known.slots_used.tolist() == [1] and known.tentative_sightings.shape == (1, 0)
+    assert known.slots_used.tolist() == [1] and known.sightings.shape == (1, 0)
+
+
+def test_a_tentative_landmark_out_of_range_is_kept_until_the_robot_could_see_it_again():
+    # the estimate 4 m away, beyond a 3 m sensor range: its absence is no evidence against it
+    ekf = make_ekf(1, 4, torch.zeros(1, 3), association="nearest", sensor_range=3.0)
+    ekf.update(scan({0: (2.0, 0.3), 1: (4.0, -1.2)}))
+    for _ in range(20):  # 5 s, more than the 2 s timeout
+        ekf.update(scan({0: (2.0, 0.3)}))
+    assert ekf.sightings[0, :2].tolist() == [3, 1] and int(ekf.unseen[0, 1]) == 0

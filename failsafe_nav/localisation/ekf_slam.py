@@ -207,11 +207,13 @@ class EKFSLAMLocaliser(Localiser):
     within a scan under the chi-square 99% gate, a new landmark only beyond the 99.99% gate from
     every mapped one, and the ambiguous observations in between dropped, so that the true
     matches an overconfident filter turns away do not become duplicates. Under nearest association
-    a landmark seen beyond that gate is first tentative, outside the state: it joins the map at its
-    ``confirm_sightings``-th sighting within the chi-square 99% gate of the earlier ones (1: at once,
-    as before), and is forgotten when not seen again for ``tentative_timeout`` s, so a far outlier
-    (a single false return) never opens a slot; ``max_tentative`` are held per env (a new one beyond
-    them waits for a free place).
+    a new landmark enters the state at its first sighting (so the sightings from a well-known pose
+    anchor the map) but is tentative until its ``confirm_sightings``-th (1: confirmed at once, as
+    before): a tentative landmark that goes unseen for ``tentative_timeout`` s while its estimate
+    lies within ``sensor_range`` m of the pose estimate (where it should have been seen) is
+    marginalised out (its rows and columns dropped, which is exact for a Gaussian) and its slot
+    reused, so a far outlier (a single false return) leaves no landmark behind, while a landmark
+    glimpsed once at the edge of the range is kept until the robot comes back.
     ``max_landmarks`` map slots per env (0 = the env's slot count);
     landmarks beyond it are ignored. ``jacobians``: ``"observability_constrained"`` (OC-EKF, the
     default, see the module docstring), ``"first_estimates"`` (FEJ-EKF) or ``"standard"``
@@ -234,9 +236,10 @@ class EKFSLAMLocaliser(Localiser):
     (B, L) env landmark slot -> map slot (known association), ``slots_used`` (B,); for FEJ also
     ``prior_pose`` (B, 3), the pose predicted at the last step, and ``first_map`` (B, n), each
     landmark's first estimate in the state's layout; ``dropped`` (B,), the observations dropped
-    this episode (ambiguous under nearest association, outliers under known); the tentative
-    landmarks ``tentative_position`` (B, C, 2) m in the world frame (the mean of their sightings),
-    ``tentative_sightings`` (B, C) (0: a free place) and ``tentative_age`` (B, C) steps since the last.
+    this episode (ambiguous under nearest association, outliers under known); with tentative
+    landmarks ``sightings`` (B, M + 1) per map slot (0: free, capped at ``confirm_sightings``; the
+    last column absorbs writes) and ``unseen`` (B, M + 1) steps in range since the slot's last sighting. Then
+    map slots may have holes and ``slots_used`` is the used prefix (the highest used slot + 1).
     """
 
     RUNTIME_STATE = (
@@ -247,9 +250,8 @@ class EKFSLAMLocaliser(Localiser):
         "prior_pose",
         "first_map",
         "dropped",
-        "tentative_position",
-        "tentative_sightings",
-        "tentative_age",
+        "sightings",
+        "unseen",
     )
 
     @checked
@@ -271,7 +273,7 @@ class EKFSLAMLocaliser(Localiser):
         position_noise_std: Annotated[float, non_negative()] = 0.01,
         confirm_sightings: Annotated[int, at_least(1)] = 3,
         tentative_timeout: Annotated[float, positive()] = 2.0,
-        max_tentative: Annotated[int, at_least(1)] = 8,
+        sensor_range: Annotated[float, positive()] = 5.0,
     ):
         super().__init__()
         self.dt = float(dt)
@@ -288,9 +290,9 @@ class EKFSLAMLocaliser(Localiser):
         self.position_variance = float(position_noise_std) ** 2 * self.dt  # m^2 per step
         self.state_dtype = getattr(torch, dtype)
         self.confirm_sightings = int(confirm_sightings)
-        self.tentative_steps = math.floor(float(tentative_timeout) / self.dt + 1e-9)  # a sighting older is forgotten
-        self.max_tentative = int(max_tentative)
+        self.tentative_steps = math.floor(float(tentative_timeout) / self.dt + 1e-9)  # unseen longer: forgotten
         self.tentative = association == "nearest" and self.confirm_sightings > 1
+        self.sensor_range = float(sensor_range)
         self.register_buffer("mean", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
@@ -298,9 +300,8 @@ class EKFSLAMLocaliser(Localiser):
         self.register_buffer("prior_pose", torch.zeros(0, POSE, dtype=self.state_dtype), persistent=False)
         self.register_buffer("first_map", torch.zeros(0, 0, dtype=self.state_dtype), persistent=False)
         self.register_buffer("dropped", torch.zeros(0, dtype=torch.long), persistent=False)
-        self.register_buffer("tentative_position", torch.zeros(0, 0, 2, dtype=self.state_dtype), persistent=False)
-        self.register_buffer("tentative_sightings", torch.zeros(0, 0, dtype=torch.long), persistent=False)
-        self.register_buffer("tentative_age", torch.zeros(0, 0, dtype=torch.long), persistent=False)
+        self.register_buffer("sightings", torch.zeros(0, 0, dtype=torch.long), persistent=False)
+        self.register_buffer("unseen", torch.zeros(0, 0, dtype=torch.long), persistent=False)
 
     @classmethod
     def memory_per_env(cls, cfg):
@@ -329,10 +330,9 @@ class EKFSLAMLocaliser(Localiser):
             self.prior_pose = torch.zeros(batch, POSE, dtype=self.state_dtype, device=device)
             self.first_map = torch.zeros(batch, n, dtype=self.state_dtype, device=device)
             self.dropped = torch.zeros(batch, dtype=torch.long, device=device)
-            held = self.max_tentative if self.tentative else 0
-            self.tentative_position = torch.zeros(batch, held, 2, dtype=self.state_dtype, device=device)
-            self.tentative_sightings = torch.zeros(batch, held, dtype=torch.long, device=device)
-            self.tentative_age = torch.zeros(batch, held, dtype=torch.long, device=device)
+            tracked = slots + 1 if self.tentative else 0
+            self.sightings = torch.zeros(batch, tracked, dtype=torch.long, device=device)
+            self.unseen = torch.zeros(batch, tracked, dtype=torch.long, device=device)
         self.mean[rows] = 0.0
         self.mean[rows, :POSE] = start_pose.to(self.state_dtype)
         self.prior_pose[rows] = start_pose.to(self.state_dtype)
@@ -344,9 +344,8 @@ class EKFSLAMLocaliser(Localiser):
             self.covariance[rows[:, None], bias, bias] = self.odometry_bias_std**2
         self.slot_of[rows] = -1
         self.slots_used[rows] = 0
-        self.tentative_position[rows] = 0.0
-        self.tentative_sightings[rows] = 0
-        self.tentative_age[rows] = 0
+        self.sightings[rows] = 0
+        self.unseen[rows] = 0
 
     def live_size(self) -> int:
         """State entries any env uses: the pose and the used prefix of map slots."""
@@ -372,8 +371,8 @@ class EKFSLAMLocaliser(Localiser):
         used, k, after, opens = self._step_sizes(visible) if len(visible) else (0, 0, 0, 0)
         n = self.map_start + 2 * used
         self.predict(odometry, n)
-        if self.tentative:
-            self._age_tentative()
+        if self.tentative and used:
+            self._forget_unconfirmed(n)
         if k == 0:
             return
         z, valid, env_slot = self._padded_scan(ranges.to(self.state_dtype), bearing.to(self.state_dtype), visible, k)
@@ -393,6 +392,8 @@ class EKFSLAMLocaliser(Localiser):
         opening = (visible & (self.slot_of < 0)).sum(-1) if self.association == "known" else in_view
         after = torch.clamp_max(self.slots_used + opening, self.num_slots)
         opens = (after > self.slots_used).any()
+        if self.tentative:  # a hole a forgotten landmark left below the used prefix may be filled
+            opens = opens | (in_view > 0).any()
         return torch.stack([self.slots_used.max(), in_view.max(), after.max(), opens.long()]).tolist()
 
     def predict(self, odometry: torch.Tensor, n: int) -> None:
@@ -447,10 +448,21 @@ class EKFSLAMLocaliser(Localiser):
 
     def _allocate(self, opening: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Next free map slots (B, K) for the ``opening`` observations in order, and whether each
-        fits in the capacity; ``slots_used`` advances by the ones that fit."""
-        fresh = self.slots_used[:, None] + torch.cumsum(opening.long(), -1) - opening.long()
-        fits = opening & (fresh < self.num_slots)
-        self.slots_used += fits.sum(-1)
+        fits in the capacity; ``slots_used`` advances by the ones that fit. With tentative
+        landmarks the free slots are taken in ascending order, the holes a forgotten landmark left
+        first, and ``slots_used`` is the used prefix."""
+        rank = torch.cumsum(opening.long(), -1) - opening.long()
+        if not self.tentative:
+            fresh = self.slots_used[:, None] + rank
+            fits = opening & (fresh < self.num_slots)
+            self.slots_used += fits.sum(-1)
+            return fresh, fits
+        free = self.sightings[:, :-1] == 0
+        order = torch.argsort((~free).to(torch.int8), dim=-1, stable=True)  # the free slots first, ascending
+        fresh = order.gather(1, rank.clamp_max(self.num_slots - 1))
+        fits = opening & (rank < free.sum(-1, keepdim=True))
+        self.slots_used = torch.maximum(self.slots_used, torch.where(fits, fresh + 1, 0).amax(-1))  # K >= 1 here
+        self._count_sightings(torch.where(fits, fresh, self.num_slots))
         return fresh, fits
 
     def _associate(self, z, valid, env_slot, n: int):
@@ -475,62 +487,37 @@ class EKFSLAMLocaliser(Localiser):
         # from every one to open a new one is ambiguous, and dropped rather than made a duplicate
         opening = valid & ~known & (nearest > CHI2_2DOF_9999)
         self.dropped += (valid & ~known & ~opening).sum(-1)
-        if self.tentative:
-            opening = self._confirm_tentative(z, opening)
+        if self.tentative:  # a re-observation counts towards confirmation
+            self._count_sightings(torch.where(known, match, scratch))
         fresh, fits = self._allocate(opening)
         target = torch.where(known, match, torch.where(fits, fresh, scratch))
         return target, known, fits
 
-    def _age_tentative(self) -> None:
-        """One step older for every tentative landmark; those unseen for longer than the timeout are forgotten."""
-        held = self.tentative_sightings > 0
-        self.tentative_age += held.long()
-        self.tentative_sightings.masked_fill_(held & (self.tentative_age > self.tentative_steps), 0)
+    def _forget_unconfirmed(self, n: int) -> None:
+        """One more step unseen for every used slot whose estimate is within the sensor range of the
+        pose estimate; a tentative landmark unseen there for longer than the timeout is
+        marginalised out: its mean, first estimate, rows and columns zeroed (``n`` state entries
+        cover every used slot) and its slot freed."""
+        used = (n - self.map_start) // 2
+        landmarks = self.mean[:, self.map_start : n].view(len(self.mean), used, 2)
+        in_range = torch.linalg.vector_norm(landmarks - self.mean[:, None, :2], dim=-1) < self.sensor_range
+        self.unseen[:, :used] += ((self.sightings[:, :used] > 0) & in_range).long()
+        tentative = (self.sightings > 0) & (self.sightings < self.confirm_sightings)
+        expired = (tentative & (self.unseen > self.tentative_steps))[:, :used]
+        keep = torch.ones(len(self.mean), n, dtype=self.state_dtype, device=self.mean.device)
+        keep[:, self.map_start :] = (~expired).repeat_interleave(2, -1).to(self.state_dtype)
+        self.mean[:, :n] *= keep
+        self.first_map[:, :n] *= keep
+        self.covariance[:, :n, :n] *= keep[:, :, None] * keep[:, None, :]
+        self.sightings[:, : expired.shape[1]].masked_fill_(expired, 0)
 
-    def _confirm_tentative(self, z, opening):
-        """Of the observations (B, K) that would open a landmark, those that confirm a tentative one
-        (its ``confirm_sightings``-th sighting): each is matched one to one to the tentative landmarks
-        by the squared Mahalanobis distance of its world position, whose covariance (the pose's and
-        the reading's, ``G_pose P G_pose^T + G_z R G_z^T``) is doubled for the tentative position's
-        own; a match moves the tentative position to the mean of its sightings, no match starts a
-        new tentative landmark in a free place."""
-        batch, k = opening.shape
-        held = self.tentative_sightings.shape[1]
-        position, G_pose, G_z = inverse_observation(self.mean[:, None, :POSE], z[..., 0], z[..., 1])
-        R = torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device))
-        spread = 2 * (
-            G_pose @ self.covariance[:, None, :POSE, :POSE] @ G_pose.transpose(-1, -2) + G_z @ R @ G_z.transpose(-1, -2)
-        )
-        gap = position[:, :, None, :] - self.tentative_position[:, None, :, :]  # (B, K, C, 2)
-        cov = (spread[:, :, None, 0, 0], spread[:, :, None, 0, 1], spread[:, :, None, 1, 1])
-        distance = fs.mahalanobis_squared((gap[..., 0], gap[..., 1]), cov)
-        candidate = opening[:, :, None] & (self.tentative_sightings > 0)[:, None, :]
-        match, matched = one_to_one(distance.masked_fill(~candidate, math.inf), CHI2_2DOF_99)
-        sightings = self.tentative_sightings.gather(1, match) + 1  # (B, K), for the matched ones
-        confirmed = matched & (sightings >= self.confirm_sightings)
-        old = self.tentative_position.gather(1, match[..., None].expand(batch, k, 2))
-        # a new tentative landmark takes the r-th free place (r: its rank among this scan's new ones)
-        starting = opening & ~matched
-        free = self.tentative_sightings == 0
-        rank = torch.cumsum(starting.long(), -1) - 1
-        places = torch.argsort((~free).to(torch.int8), dim=-1, stable=True)  # the free places first
-        place = places.gather(1, rank.clamp(0, max(held - 1, 0)))
-        starts = starting & (rank < free.sum(-1, keepdim=True))
-        # matched and starting observations write their place; the rest a dump column (no host read)
-        target = torch.where(matched, match, torch.where(starts, place, held))
-        new_position = torch.where(matched[..., None], old + (position - old) / sightings[..., None], position)
-        new_sightings = torch.where(confirmed, 0, torch.where(matched, sightings, 1))
-        writes = matched | starts
-        positions = torch.cat([self.tentative_position, self.tentative_position[:, :1]], 1)
-        counts = torch.cat([self.tentative_sightings, self.tentative_sightings[:, :1]], 1)
-        ages = torch.cat([self.tentative_age, self.tentative_age[:, :1]], 1)
-        positions.scatter_(1, target[..., None].expand(batch, k, 2), torch.where(writes[..., None], new_position, 0.0))
-        counts.scatter_(1, target, torch.where(writes, new_sightings, 0))
-        ages.scatter_(1, target, torch.zeros_like(target))
-        self.tentative_position = positions[:, :held].contiguous()
-        self.tentative_sightings = counts[:, :held].contiguous()
-        self.tentative_age = ages[:, :held].contiguous()
-        return confirmed
+    def _count_sightings(self, slots: torch.Tensor) -> None:
+        """One more sighting (capped at ``confirm_sightings``) of each map slot in ``slots`` (B, K);
+        the scratch slot M takes the observations that saw none."""
+        seen = torch.zeros_like(self.sightings).scatter_(1, slots, 1).bool()
+        self.sightings = torch.where(seen, (self.sightings + 1).clamp_max(self.confirm_sightings), self.sightings)
+        self.unseen.masked_fill_(seen, 0)
+        self.sightings[:, -1], self.unseen[:, -1] = 0, 0
 
     def _reanchor(self, n: int) -> None:
         """Move the first estimate of every landmark whose estimate has since moved more than
@@ -582,7 +569,10 @@ class EKFSLAMLocaliser(Localiser):
         s11, s12, s22 = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
         innovation = (z[:, :, None, 0] - z_hat[:, None, :, 0], wrap_angle(z[:, :, None, 1] - z_hat[:, None, :, 1]))
         distance = fs.mahalanobis_squared(innovation, (s11[:, None], s12[:, None], s22[:, None]))
-        used = torch.arange(live, device=z.device)[None, :] < self.slots_used[:, None]
+        if self.tentative:  # a forgotten landmark leaves a hole
+            used = self.sightings[:, :live] > 0
+        else:
+            used = torch.arange(live, device=z.device)[None, :] < self.slots_used[:, None]
         return distance.masked_fill(~used[:, None, :], math.inf)
 
     def correct(self, z, target, known, n: int) -> None:
@@ -666,5 +656,7 @@ class EKFSLAMLocaliser(Localiser):
         """Each env's map: means (B, M, 2) in map-slot order and the mask of used slots (B, M)."""
         slots = self.num_slots
         means = self.mean[:, self.map_start : self.map_start + 2 * slots].reshape(-1, slots, 2).float()
+        if self.tentative:  # the confirmed landmarks: a tentative one is not yet part of the map
+            return means, self.sightings[:, :slots] >= self.confirm_sightings
         used = torch.arange(slots, device=means.device)[None, :] < self.slots_used[:, None]
         return means, used

@@ -263,10 +263,11 @@ class ReferenceEKFSLAM:
     ``"observability_constrained"``: OC-EKF (Huang et al. 2010), the same motion Jacobian and each
     observation Jacobian with its part along the unobservable directions removed. Nearest
     association: one to one under GATE by ascending distance, a new landmark only beyond
-    NEW_GATE from every mapped one, and only at the ``confirm_sightings``-th sighting of a tentative
-    landmark (a list of ``max_tentative`` places, forgotten after ``tentative_timeout`` s unseen).
-    ``odometry_bias_std`` > 0: the relative (v, w) bias in the state after the pose;
-    ``position_noise_std``: isotropic position noise (m/sqrt(s))."""
+    NEW_GATE from every mapped one; a landmark seen fewer than ``confirm_sightings`` times is
+    tentative and, unseen for ``tentative_timeout`` s while its estimate is within ``sensor_range``
+    of the pose's, zeroed out of the state, its slot (a hole)
+    taken by the next new landmark. ``odometry_bias_std`` > 0: the relative (v, w) bias in the
+    state after the pose; ``position_noise_std``: isotropic position noise (m/sqrt(s))."""
 
     def __init__(
         self,
@@ -284,13 +285,14 @@ class ReferenceEKFSLAM:
         position_noise_std=0.0,
         confirm_sightings=3,
         tentative_timeout=2.0,
-        max_tentative=8,
+        sensor_range=5.0,
     ):
         self.bias = odometry_bias_std > 0
-        self.use_tentative = association == "nearest" and confirm_sightings > 1
+        self.tentative = association == "nearest" and confirm_sightings > 1
         self.confirm_sightings = confirm_sightings
         self.tentative_steps = math.floor(tentative_timeout / dt + 1e-9)
-        self.tentative: list[list | None] = [None] * max_tentative  # [position, sightings, age] or free
+        self.sensor_range = sensor_range
+        self.sightings: dict[int, list[int]] = {}  # slot -> [sightings, steps unseen] (tentative only)
         self.map_start = 5 if self.bias else 3
         self.position_variance = position_noise_std**2 * dt
         self.mean = np.concatenate([np.array(start_pose, dtype=np.float64), np.zeros(self.map_start - 3)])
@@ -328,17 +330,13 @@ class ReferenceEKFSLAM:
         self.cov = G @ self.cov @ G.T + V @ self.M @ V.T
         self.cov[0, 0] += self.position_variance
         self.cov[1, 1] += self.position_variance
-        if self.use_tentative:  # one step older; unseen too long: forgotten
-            for place, held in enumerate(self.tentative):
-                if held is not None:
-                    held[2] += 1
-                    if held[2] > self.tentative_steps:
-                        self.tentative[place] = None
+        if self.tentative:
+            self._forget_unconfirmed()
         observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
         known, new = self._associate(observations)
         self._correct(known)
-        for z_r, z_b in new:
-            self._add(z_r, z_b)
+        for z_r, z_b, slot in new:
+            self._add(z_r, z_b, slot)
 
     def _observation(self, slot):
         """Predicted (range, bearing) of map ``slot`` and the dense Jacobian (2, n)."""
@@ -372,71 +370,52 @@ class ReferenceEKFSLAM:
                         known.append((slot, z_r, z_b))
                 elif used < self.max_landmarks:
                     self.slot_of[env_slot] = used
+                    new.append((z_r, z_b, used))
                     used += 1
-                    new.append((z_r, z_b))
         if self.association == "known":
             return known, new
         distance = np.full((len(observations), max(self.landmarks, 1)), math.inf)
         for i, (_, z_r, z_b) in enumerate(observations):
             for slot in range(self.landmarks):
-                distance[i, slot] = self._distance(slot, z_r, z_b)
+                if not self.tentative or slot in self.sightings:  # a forgotten landmark leaves a hole
+                    distance[i, slot] = self._distance(slot, z_r, z_b)
         nearest = distance.min(1) if len(observations) else distance
         free, taken = distance.copy(), {}
         while free.size and free.min() < GATE:
             i, slot = np.unravel_index(int(free.argmin()), free.shape)
             taken[int(i)] = int(slot)
             free[i, :], free[:, slot] = math.inf, math.inf
-        opening = [i for i in range(len(observations)) if i not in taken and nearest[i] > NEW_GATE]
-        confirmed = (
-            self._confirm([observations[i] for i in opening]) if self.use_tentative else set(range(len(opening)))
-        )
+        holes = [slot for slot in range(self.landmarks) if self.tentative and slot not in self.sightings]
+        occupied = self.landmarks - len(holes)
         for i, (_, z_r, z_b) in enumerate(observations):
             if i in taken:
                 known.append((taken[i], z_r, z_b))
+                if self.tentative:
+                    count = self.sightings[taken[i]]
+                    count[0], count[1] = min(count[0] + 1, self.confirm_sightings), 0
             elif nearest[i] <= NEW_GATE:
                 self.dropped += 1
-            elif opening.index(i) in confirmed and used < self.max_landmarks:
-                used += 1
-                new.append((z_r, z_b))
+            elif occupied < self.max_landmarks:
+                slot = holes.pop(0) if holes else used
+                used = max(used, slot + 1)
+                occupied += 1
+                if self.tentative:
+                    self.sightings[slot] = [1, 0]
+                new.append((z_r, z_b, slot))
         return known, new
 
-    def _confirm(self, opening):
-        """Indices into ``opening`` of the observations that confirm a tentative landmark; the
-        others update theirs or start one in the first free place."""
-        x, y, th = self.mean[:3]
-        positions, spreads = [], []
-        for _, z_r, z_b in opening:
-            c, s = math.cos(th + z_b), math.sin(th + z_b)
-            r = max(z_r, 1e-3)
-            G_pose = np.array([[1.0, 0.0, -z_r * s], [0.0, 1.0, z_r * c]])
-            G_z = np.array([[c, -r * s], [s, r * c]])
-            positions.append(np.array([x + z_r * c, y + z_r * s]))
-            spreads.append(2 * (G_pose @ self.cov[:3, :3] @ G_pose.T + G_z @ self.R @ G_z.T))
-        distance = np.full((len(opening), len(self.tentative)), math.inf)
-        for a, position in enumerate(positions):
-            for place, held in enumerate(self.tentative):
-                if held is not None:
-                    gap = position - held[0]
-                    distance[a, place] = float(gap @ np.linalg.solve(spreads[a], gap))
-        taken = {}
-        while distance.size and distance.min() < GATE:
-            a, place = np.unravel_index(int(distance.argmin()), distance.shape)
-            taken[int(a)] = int(place)
-            distance[a, :], distance[:, place] = math.inf, math.inf
-        free = [place for place, held in enumerate(self.tentative) if held is None]
-        confirmed = set()
-        for a, position in enumerate(positions):
-            if a in taken:
-                held = self.tentative[taken[a]]
-                held[1] += 1
-                held[0] = held[0] + (position - held[0]) / held[1]
-                held[2] = 0
-                if held[1] >= self.confirm_sightings:
-                    confirmed.add(a)
-                    self.tentative[taken[a]] = None
-            elif free:
-                self.tentative[free.pop(0)] = [position, 1, 0]
-        return confirmed
+    def _forget_unconfirmed(self):
+        """Every tentative landmark unseen in range for longer than the timeout: zeroed out of the state."""
+        for slot in list(self.sightings):
+            count = self.sightings[slot]
+            estimate = self.mean[self.map_start + 2 * slot : self.map_start + 2 * slot + 2]
+            count[1] += int(np.linalg.norm(estimate - self.mean[:2]) < self.sensor_range)
+            if count[0] < self.confirm_sightings and count[1] > self.tentative_steps:
+                rows = [self.map_start + 2 * slot, self.map_start + 2 * slot + 1]
+                self.mean[rows] = 0.0
+                self.cov[rows, :], self.cov[:, rows] = 0.0, 0.0
+                self.first[slot] = np.zeros(2)
+                del self.sightings[slot]
 
     def _distance(self, slot, z_r, z_b):
         """Squared Mahalanobis distance of (z_r, z_b) to map ``slot``."""
@@ -462,7 +441,7 @@ class ReferenceEKFSLAM:
         I_KH = np.eye(len(self.mean)) - K @ H
         self.cov = I_KH @ self.cov @ I_KH.T + K @ R @ K.T
 
-    def _add(self, z_r, z_b):
+    def _add(self, z_r, z_b, slot):
         x, y, th = self.mean[:3]
         angle = th + z_b
         c, s = math.cos(angle), math.sin(angle)
@@ -471,6 +450,13 @@ class ReferenceEKFSLAM:
         G_z = np.array([[c, -r * s], [s, r * c]])
         cross = G_pose @ self.cov[:3, :]
         block = G_pose @ self.cov[:3, :3] @ G_pose.T + G_z @ self.R @ G_z.T
+        if slot < self.landmarks:  # a hole a forgotten landmark left: its rows and columns are zero
+            rows = [self.map_start + 2 * slot, self.map_start + 2 * slot + 1]
+            self.cov[rows, :], self.cov[:, rows] = cross, cross.T
+            self.cov[np.ix_(rows, rows)] = block
+            self.mean[rows] = [x + z_r * c, y + z_r * s]
+            self.first[slot] = self.mean[rows].copy()
+            return
         n = len(self.mean)
         cov = np.zeros((n + 2, n + 2))
         cov[:n, :n] = self.cov

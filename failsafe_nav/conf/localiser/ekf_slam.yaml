@@ -10,3 +10,4 @@ w_std: ${env.motion_noise.w_std}
 range_std: ${env.sensor_noise.range_std}
 bearing_std: ${env.sensor_noise.bearing_std}
 odometry_bias_std: ${env.world.speed_bias_std}
+sensor_range: ${env.sensor_range}
