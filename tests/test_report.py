@@ -329,3 +329,41 @@ def test_learning_curves_run_on_frames_unless_asked_for_episodes(tmp_path):
     assert frames.tolist() == [256.0, 512.0, 768.0] and returns.tolist() == [-100.0, 50.0, 200.0]
     episodes, _ = learning_curve(run, "episodes")
     assert episodes.tolist() == [10.0, 25.0, 40.0]
+
+
+@pytest.mark.parametrize("arms", [1, 2, 6])
+def test_rliable_panels_keep_their_labels_apart(arms):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from failsafe_nav.reporting.statistics import Comparison, improvement_figure, interval_figure
+
+    names = [f"arm_{i},reward.goal_confidence=0.8" for i in range(arms)]
+    comparison = Comparison(
+        "as_trained",
+        "noise=default,env.max_steps=300,map=route_mix,train.total_frames=400000,agent.lr=0.0001",
+        names[0],
+        seeds=dict.fromkeys(names, 3),
+        iqm={a: (0.5 + 0.05 * i, 0.4 + 0.05 * i, 0.6 + 0.05 * i) for i, a in enumerate(names)},
+        mean=dict.fromkeys(names, (0.975, 0.9731, 0.9962)),  # decimals on the ticks
+        improvement=dict.fromkeys(names[1:], (0.6, 0.5, 0.7)),
+    )
+
+    def boxes(figure, texts):
+        figure.canvas.draw()
+        renderer = figure.canvas.get_renderer()
+        return [t.get_window_extent(renderer) for t in texts if t.get_text() and t.get_visible()]
+
+    def overlap(a, b):
+        return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+    figure = interval_figure(comparison)
+    (label,) = boxes(figure, figure.texts)
+    ticks = boxes(figure, [t for ax in figure.axes for t in ax.get_xticklabels()])
+    assert ticks and not any(overlap(label, tick) for tick in ticks)
+    assert "\n" in next(t.get_text() for t in figure.texts if t.get_text())  # a long context wrapped, not cut
+    if arms > 1:
+        figure = improvement_figure(comparison)
+        (title,) = boxes(figure, [ax.title for ax in figure.axes])
+        headers = boxes(figure, [ax.yaxis.label for ax in figure.axes])  # rliable's "Algorithm X / Y", at the top
+        assert headers and not any(overlap(title, header) for header in headers)

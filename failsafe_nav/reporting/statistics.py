@@ -164,6 +164,51 @@ def markdown(comparisons: list[Comparison], metric: str = "success_rate") -> str
     return "\n".join(lines)
 
 
+ROW_HEIGHT = 0.8  # inches per arm in rliable's interval panels (its default)
+
+
+def interval_figure(c: Comparison):
+    """rliable's aggregate-interval panels (IQM, mean) of ``c``, the x label placed a fixed 0.75
+    inch below the axes whatever the number of arms (rliable's own is a fraction of the figure's
+    height, which on one or two arms lands on the tick labels) and wrapped, never cut."""
+    import textwrap
+
+    import matplotlib.pyplot as plt
+    from rliable import plot_utils
+
+    arms = list(c.iqm)
+    point = {arm: 100 * np.array([c.iqm[arm][0], c.mean[arm][0]]) for arm in arms}
+    interval = {arm: 100 * np.array([[c.iqm[arm][1], c.mean[arm][1]], [c.iqm[arm][2], c.mean[arm][2]]]) for arm in arms}
+    figure, axes = plot_utils.plot_interval_estimates(
+        point, interval, metric_names=["IQM", "Mean"], algorithms=arms, xlabel="", row_height=ROW_HEIGHT
+    )
+    figure.canvas.draw()  # the axes' place after rliable's layout
+    bottom = min(ax.get_position().y0 for ax in axes) - 0.75 / (ROW_HEIGHT * len(arms))
+    label = textwrap.fill(f"success % ({c.context})", 60)
+    figure.text(0.4, bottom, label, ha="center", va="top", fontsize="xx-large")
+    plt.setp(axes, xlabel="")
+    return figure
+
+
+def improvement_figure(c: Comparison):
+    """rliable's probability-of-improvement panel of ``c``, its context as a wrapped title above
+    rliable's "Algorithm X / Algorithm Y" headers (at the default pad it sits on them)."""
+    import textwrap
+
+    import matplotlib.pyplot as plt
+    from rliable import plot_utils
+
+    # an arm's name may hold commas (an agent's own options): pairs are joined by " vs "
+    pairs = {f"{arm} vs {c.reference}": c.improvement[arm][0] for arm in c.improvement}
+    bounds = {
+        f"{arm} vs {c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]]) for arm in c.improvement
+    }
+    figure, ax = plt.subplots(figsize=(4.5, 0.8 + 0.5 * len(pairs)))
+    plot_utils.plot_probability_of_improvement(pairs, bounds, pair_separator=" vs ", ax=ax)
+    ax.set_title(textwrap.fill(c.context, 60), fontsize=9, pad=24)
+    return figure
+
+
 def plot(comparisons: list[Comparison], out_dir: Path, prefix: str) -> list[Path]:
     """rliable's own plots per context: aggregate intervals (IQM and mean) and the probability of
     improvement over the reference, as ``<prefix>_intervals_<context>.png`` and ``..._improvement_...``."""
@@ -173,39 +218,15 @@ def plot(comparisons: list[Comparison], out_dir: Path, prefix: str) -> list[Path
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from rliable import plot_utils
 
     written = []
     for c in comparisons:
         tag = file_tag(c.context)
-        arms = list(c.iqm)
-        point = {arm: 100 * np.array([c.iqm[arm][0], c.mean[arm][0]]) for arm in arms}
-        interval = {
-            arm: 100 * np.array([[c.iqm[arm][1], c.mean[arm][1]], [c.iqm[arm][2], c.mean[arm][2]]]) for arm in arms
-        }
-        figure, _ = plot_utils.plot_interval_estimates(
-            point,
-            interval,
-            metric_names=["IQM", "Mean"],
-            algorithms=arms,
-            xlabel=f"success % ({c.context})",
-            xlabel_y_coordinate=-0.4,
-        )
-        path = out_dir / f"{prefix}_intervals_{tag}.png"
-        figure.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(figure)
-        written.append(path)
+        figures = [("intervals", interval_figure(c))]
         if c.improvement:
-            # an arm's name may hold commas (an agent's own options): pairs are joined by " vs "
-            pairs = {f"{arm} vs {c.reference}": c.improvement[arm][0] for arm in c.improvement}
-            bounds = {
-                f"{arm} vs {c.reference}": np.array([c.improvement[arm][1], c.improvement[arm][2]])
-                for arm in c.improvement
-            }
-            figure, ax = plt.subplots(figsize=(4.5, 0.8 + 0.5 * len(pairs)))
-            plot_utils.plot_probability_of_improvement(pairs, bounds, pair_separator=" vs ", ax=ax)
-            ax.set_title(c.context, fontsize=9)
-            path = out_dir / f"{prefix}_improvement_{tag}.png"
+            figures.append(("improvement", improvement_figure(c)))
+        for kind, figure in figures:
+            path = out_dir / f"{prefix}_{kind}_{tag}.png"
             figure.savefig(path, dpi=110, bbox_inches="tight")
             plt.close(figure)
             written.append(path)
