@@ -2,6 +2,7 @@
 run that keeps only megabytes, and damaged or foreign checkpoints refused in one line."""
 
 import io
+import os
 
 import pytest
 import torch
@@ -149,3 +150,40 @@ def test_a_finished_run_started_again_trains_nothing_and_warns_of_no_missing_buf
         again = Trainer(trainer.cfg, run_dir, resume=state_of(trainer.cfg, run_dir))
     assert again.frames == trainer.frames and not again.agent.continues_training
     assert "replay buffer" not in caplog.text
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (Linux)")
+def test_a_full_disk_during_a_checkpoint_keeps_the_previous_one_and_says_so(tmp_path):
+    from failsafe_nav.training.checkpoint import LATEST, CheckpointWriteError, save_checkpoint
+
+    first = save_checkpoint({"frames": 1024, "weights": torch.arange(4.0)}, tmp_path)
+    before = first.read_bytes()
+    # the temporary file points at /dev/full: every write to it fails with ENOSPC, as on a full disk
+    (tmp_path / "checkpoints" / f"{LATEST}.partial").symlink_to("/dev/full")
+    with pytest.raises(CheckpointWriteError, match=r"latest.pt could not be written \(.*MiB free\): the previous"):
+        save_checkpoint({"frames": 2048, "weights": torch.zeros(100_000)}, tmp_path)
+    assert first.read_bytes() == before and torch.load(first)["frames"] == 1024
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [LATEST]  # no partial left
+
+
+def test_a_training_run_that_cannot_write_its_checkpoint_stops_in_one_line_with_the_last_one_intact(
+    tmp_path, monkeypatch
+):
+    from failsafe_nav.training import trainer as trainer_module
+    from failsafe_nav.training.checkpoint import CheckpointWriteError, save_checkpoint
+
+    calls = []
+
+    def failing_second(state, run_dir, name="latest.pt"):
+        calls.append(name)
+        if len(calls) == 2:
+            raise CheckpointWriteError(f"{run_dir}/checkpoints/{name} could not be written (No space left on device)")
+        return save_checkpoint(state, run_dir, name)
+
+    monkeypatch.setattr(trainer_module, "save_checkpoint", failing_second)
+    trainer = Trainer(load_config(quiet_overrides(tmp_path, "recorder=none")), tmp_path)
+    with pytest.raises(CheckpointWriteError) as caught:
+        trainer.train()
+    trainer.lock.release()
+    assert load_checkpoint(tmp_path / "checkpoints" / "latest.pt", "cpu")["frames"] == 1024
+    assert caught.value.label == "checkpoint error"  # the entry points' one line starts with it

@@ -122,8 +122,10 @@ def test_sigint_writes_a_checkpoint_and_a_rerun_or_resume_continues_in_place(tmp
     assert load_checkpoint(run_dir)["frames"] == frames + 1024
 
 
-def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_path):
-    cfg_for = lambda run_dir: load_config(quiet_overrides(run_dir, *RUN, "localiser=ekf_slam"))  # noqa: E731
+@pytest.mark.parametrize("association", ["known", "nearest"])  # nearest: tentative landmarks in the state
+def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_path, association):
+    overrides = ("localiser=ekf_slam", f"localiser.association={association}")
+    cfg_for = lambda run_dir: load_config(quiet_overrides(run_dir, *RUN, *overrides))  # noqa: E731
     straight_dir, interrupted_dir = tmp_path / "straight", tmp_path / "interrupted"
     straight = Trainer(cfg_for(straight_dir), straight_dir)
     straight_summary = straight.train()
@@ -133,8 +135,14 @@ def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_pa
         first.train()
     state = load_checkpoint(interrupted_dir)
     localiser_state = state["resume"]["env"]["transforms"][0]
-    assert set(localiser_state) == {"mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped"}
+    assert set(localiser_state) == {
+        *("mean", "covariance", "slot_of", "slots_used", "prior_pose", "first_map", "dropped"),
+        *("sightings", "unseen"),
+    }
     assert int(localiser_state["slots_used"].sum()) > 0  # the filter's map was saved mid-episode
+    if association == "nearest":  # tentative and confirmed landmarks both in the saved state
+        sightings = localiser_state["sightings"][:, :-1]
+        assert bool((sightings >= 3).any()) and bool(((sightings > 0) & (sightings < 3)).any())
     resumed = Trainer(cfg_for(interrupted_dir), interrupted_dir, resume=state)
     summary = resumed.train()
     assert torch.equal(

@@ -63,7 +63,7 @@ def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     """One line for a user error: single run exit 2; multirun ``error.txt`` and a failed return."""
     if os.environ.get("FAILSAFE_NAV_DEBUG"):
         raise err
-    kind = "map file error" if isinstance(err, MapFileError) else "config error"
+    kind = "map file error" if isinstance(err, MapFileError) else getattr(err, "label", "config error")
     message = f"{kind}: {err}"
     if hydra_cfg.mode == RunMode.MULTIRUN:
         print(f"job {hydra_cfg.job.num} ({hydra_cfg.job.override_dirname}) failed: {message}", file=sys.stderr)

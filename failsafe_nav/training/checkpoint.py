@@ -3,7 +3,9 @@ from one (:func:`load_policy`)."""
 
 from __future__ import annotations
 
+import io
 import os
+import shutil
 from pathlib import Path
 
 import torch
@@ -23,8 +25,28 @@ class CheckpointError(ConfigError):
     """A checkpoint that is missing, unreadable, or does not fit the configured run."""
 
 
+class CheckpointWriteError(CheckpointError):
+    """A checkpoint that could not be written (a full or read-only disk): the previous one is intact."""
+
+    label = "checkpoint error"  # what the one-line report starts with (not a config error)
+
+
 def checkpoint_dir(run_dir: str | Path) -> Path:
     return Path(run_dir) / "checkpoints"
+
+
+class RecordedFile(io.FileIO):
+    """A file that keeps the ``OSError`` of a failed write (a full disk): ``torch.save`` reports it
+    as a ``RuntimeError`` that no longer says why."""
+
+    error: OSError | None = None
+
+    def write(self, data):
+        try:
+            return super().write(data)
+        except OSError as err:
+            self.error = err
+            raise
 
 
 def save_checkpoint(state: dict, run_dir: str | Path, name: str = LATEST) -> Path:
@@ -34,8 +56,22 @@ def save_checkpoint(state: dict, run_dir: str | Path, name: str = LATEST) -> Pat
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / name
     partial = target.with_suffix(target.suffix + ".partial")
-    torch.save({FORMAT_KEY: FORMAT_VERSION, **state}, partial)
-    os.replace(partial, target)
+    handle = None
+    try:
+        with RecordedFile(partial, "w") as handle:
+            torch.save({FORMAT_KEY: FORMAT_VERSION, **state}, handle)
+        os.replace(partial, target)
+    except (OSError, RuntimeError) as err:
+        failure = handle.error if handle is not None and handle.error else err
+        if not isinstance(failure, OSError):
+            raise  # not the disk: a bug
+        partial.unlink(missing_ok=True)
+        kept = f"the previous {name} is intact" if target.exists() else f"no {name} was written before"
+        free = shutil.disk_usage(folder).free / 2**20
+        raise CheckpointWriteError(
+            f"{target} could not be written ({failure.strerror or failure}; {free:.0f} MiB free): {kept}; "
+            f"free space, then resume={run_dir}"
+        ) from None
     return target
 
 
