@@ -269,3 +269,26 @@ def test_the_sync_free_resampling_path_gives_the_same_filter(proposal):
         for key in ("poses", "log_weights", "landmarks"):
             assert torch.equal(getattr(filters[0], key), getattr(filters[1], key)), key
     assert resampled > 0
+
+
+@pytest.mark.parametrize("proposal", ["fastslam1", "fastslam2"])
+def test_nearest_association_opens_a_landmark_only_beyond_the_outer_gate(proposal):
+    # one landmark at 2 m, then a reading of it 0.4 m long (squared distance about 8 in range alone:
+    # a match), 0.6 m long (about 18: between the 99% and 99.99% gates, ambiguous: unused) and
+    # 1.0 m long (about 50: a new landmark); motion noise too small to matter
+    kwargs = dict(association="nearest", range_std=0.1, bearing_std=0.01, v_std=1e-6, w_std=1e-6, proposal=proposal)
+    for extra, opens in ((0.6, False), (1.0, True)):
+        pf = make_filter(1, 8, 4, torch.zeros(1, 3), **kwargs)
+        for r in (2.0, 2.0 + extra):
+            pf.update(
+                TensorDict(
+                    {
+                        "odometry": torch.zeros(1, 2),
+                        "landmark_range": torch.tensor([[r, 0.0, 0.0, 0.0]]),
+                        "landmark_bearing": torch.zeros(1, 4),
+                        "landmark_visible": torch.tensor([[True, False, False, False]]),
+                    },
+                    [1],
+                )
+            )
+        assert pf.landmark_seen[0, :, :-1].sum(-1).tolist() == [1 + opens] * 8, (extra, proposal)

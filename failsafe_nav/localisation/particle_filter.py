@@ -12,7 +12,7 @@ from torchrl.data import Unbounded
 
 from failsafe_nav.arguments import at_least, checked, non_negative, one_of, probability
 from failsafe_nav.localisation import fastslam as fs
-from failsafe_nav.localisation.base import CHI2_2DOF_99, Localiser, landmark_slots
+from failsafe_nav.localisation.base import CHI2_2DOF_99, CHI2_2DOF_9999, Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import control_jacobian_entries, unicycle_step
 
 PROPOSALS = ("fastslam1", "fastslam2")
@@ -24,7 +24,8 @@ class ParticleFilterLocaliser(Localiser):
 
     Landmarks are not known in advance: each is initialised from its first observation. Data
     association is by landmark slot (``association="known"``) or by maximum likelihood with a
-    Mahalanobis gate (``"nearest"``; a new landmark when none passes). Motion samples each
+    Mahalanobis gate pair (``"nearest"``: a match within the 99% gate, a new landmark only beyond
+    the 99.99% gate from every known one, the ambiguous readings in between unused). Motion samples each
     particle from ``odometry`` with the filter's assumed noise ``v_std`` (m/s), ``w_std`` (rad/s),
     both times ``motion_noise_scale``; weights come from the innovation likelihood (``range_std``
     m, ``bearing_std`` rad) of already-known landmarks, so with nothing in range they do not
@@ -319,8 +320,9 @@ class ParticleFilterLocaliser(Localiser):
     def _associate(self, env, poses, z_r, z_b, first_of_env):
         """Maximum-likelihood association of each observation to each particle's known landmarks.
 
-        Returns target map slots (N, P) and validity; unmatched observations open the next free
-        slots of their particle, and ones beyond its capacity go to the scratch slot."""
+        Returns target map slots (N, P) and validity; an observation matched by none (beyond the
+        99.99% gate from each) opens the next free slot of its particle, an ambiguous one (between
+        the 99% and 99.99% gates) and ones beyond the capacity go to the scratch slot."""
         live, m = self._live, self.num_slots  # as the step began: slots opened now are not candidates
         known = self.landmarks[env, :, :live]  # (N, P, U, 5)
         r_hat, b_hat, H = fs.predict_measurement(poses[:, :, None, :], known[..., :2])
@@ -334,9 +336,11 @@ class ParticleFilterLocaliser(Localiser):
             best = torch.full(poses.shape[:2], float("inf"), device=poses.device)
             match = torch.zeros(poses.shape[:2], dtype=torch.long, device=poses.device)
         matched = best < CHI2_2DOF_99
-        opening = ~matched
+        # a gate pair, as EKF-SLAM's: a new landmark only beyond the 99.99% gate from every known
+        # one; in between the observation is ambiguous and goes nowhere rather than open a duplicate
+        opening = best > CHI2_2DOF_9999
         free = seen.sum(-1) + self._rank_within_env(opening, first_of_env)
-        target = torch.where(matched, match, torch.where(free < m, free, m))
+        target = torch.where(matched, match, torch.where(opening & (free < m), free, m))
         return target, target < m
 
     def resample(self, uniforms: torch.Tensor, live: int | None = None) -> None:

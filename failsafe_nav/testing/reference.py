@@ -170,6 +170,8 @@ class ReferenceFastSLAM:
                     best, best_slot = d, slot
             if best < GATE:
                 out.append((best_slot, False))
+            elif best <= NEW_GATE:  # ambiguous: neither a re-observation nor a new landmark
+                out.append((None, False))
             else:
                 out.append((free, True) if free < self.max_landmarks else (None, True))
                 free += 1
