@@ -292,3 +292,28 @@ def test_nearest_association_opens_a_landmark_only_beyond_the_outer_gate(proposa
                 )
             )
         assert pf.landmark_seen[0, :, :-1].sum(-1).tolist() == [1 + opens] * 8, (extra, proposal)
+
+
+def test_nearest_association_confirms_at_the_third_sighting_and_forgets_a_lone_false_return():
+    pf = make_filter(1, 8, 4, torch.zeros(1, 3), association="nearest", v_std=1e-6, w_std=1e-6)
+
+    def scan(readings):
+        ranges, bearing, visible = torch.zeros(1, 4), torch.zeros(1, 4), torch.zeros(1, 4, dtype=torch.bool)
+        for slot, (r, b) in readings.items():
+            ranges[0, slot], bearing[0, slot], visible[0, slot] = r, b, True
+        keys = ("landmark_range", "landmark_bearing", "landmark_visible")
+        return TensorDict({"odometry": torch.zeros(1, 2), **dict(zip(keys, (ranges, bearing, visible)))}, [1])
+
+    landmark, outlier = (2.0, 0.3), (4.0, -1.2)
+    pf.update(scan({0: landmark, 1: outlier}))  # both known to every particle, both tentative
+    assert pf.landmark_seen[0, :, :2].all() and not pf.estimated_landmarks()[1].any()
+    pf.update(scan({0: landmark}))
+    pf.update(scan({0: landmark}))  # the third sighting: in the map
+    assert pf.estimated_landmarks()[1][0].tolist() == [True, False, False, False]
+    for _ in range(6):  # 9 steps unseen within range after its one sighting (2.25 s > 2 s): forgotten
+        pf.update(scan({0: landmark}))
+    assert pf.landmark_seen[0, :, 1].all()
+    pf.update(scan({0: landmark}))
+    assert not pf.landmark_seen[0, :, 1].any() and pf.landmark_seen[0, :, 0].all()
+    pf.update(scan({0: landmark, 2: (3.0, 1.0)}))  # a new landmark takes the hole
+    assert pf.landmark_seen[0, :, 1].all() and pf.sightings[0, :, 1].tolist() == [1] * 8

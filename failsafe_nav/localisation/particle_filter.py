@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 
-from failsafe_nav.arguments import at_least, checked, non_negative, one_of, probability
+from failsafe_nav.arguments import at_least, checked, non_negative, one_of, positive, probability
 from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.base import CHI2_2DOF_99, CHI2_2DOF_9999, Localiser, landmark_slots
 from failsafe_nav.sim.kinematics import control_jacobian_entries, unicycle_step
@@ -25,7 +25,10 @@ class ParticleFilterLocaliser(Localiser):
     Landmarks are not known in advance: each is initialised from its first observation. Data
     association is by landmark slot (``association="known"``) or by maximum likelihood with a
     Mahalanobis gate pair (``"nearest"``: a match within the 99% gate, a new landmark only beyond
-    the 99.99% gate from every known one, the ambiguous readings in between unused). Motion samples each
+    the 99.99% gate from every known one, the ambiguous readings in between unused; as in EKF-SLAM a
+    new landmark is tentative until its ``confirm_sightings``-th sighting, and forgotten when unseen
+    for ``tentative_timeout`` s while within ``sensor_range`` m of its particle's pose, so a far
+    outlier leaves no landmark behind). Motion samples each
     particle from ``odometry`` with the filter's assumed noise ``v_std`` (m/s), ``w_std`` (rad/s),
     both times ``motion_noise_scale``; weights come from the innovation likelihood (``range_std``
     m, ``bearing_std`` rad) of already-known landmarks, so with nothing in range they do not
@@ -46,7 +49,7 @@ class ParticleFilterLocaliser(Localiser):
     :meth:`estimated_landmarks` gives each env's map from its most likely particle.
     """
 
-    RUNTIME_STATE = ("rng", "poses", "log_weights", "landmarks", "slot_of", "slots_used")
+    RUNTIME_STATE = ("rng", "poses", "log_weights", "landmarks", "slot_of", "slots_used", "sightings", "unseen")
 
     @checked
     def __init__(
@@ -68,6 +71,9 @@ class ParticleFilterLocaliser(Localiser):
         proposal: Annotated[str, one_of(*PROPOSALS)] = "fastslam2",
         motion_noise_scale: Annotated[float, non_negative()] = 1.25,
         sync_free: bool | None = None,
+        confirm_sightings: Annotated[int, at_least(1)] = 3,
+        tentative_timeout: Annotated[float, positive()] = 2.0,
+        sensor_range: Annotated[float, positive()] = 5.0,
     ):
         super().__init__()
         fs.resampling_positions(resampling, torch.zeros(1, 1))  # fail early on a bad scheme name
@@ -80,6 +86,10 @@ class ParticleFilterLocaliser(Localiser):
         self.max_landmarks = int(max_landmarks)
         self.initial_position_std, self.initial_heading_std = float(initial_position_std), float(initial_heading_std)
         self.seed = int(seed)
+        self.confirm_sightings = int(confirm_sightings)
+        self.tentative_steps = math.floor(float(tentative_timeout) / self.dt + 1e-9)  # unseen longer: forgotten
+        self.tentative = association == "nearest" and self.confirm_sightings > 1
+        self.sensor_range = float(sensor_range)
         self.rng: torch.Generator | None = None
         # Fuses the ~150 elementwise kernels of the update (about 3x faster on a CPU) at the
         # price of ~30 s of compilation in the first step.
@@ -90,6 +100,10 @@ class ParticleFilterLocaliser(Localiser):
         # used map slots form a prefix and resampling copies only that prefix
         self.register_buffer("slot_of", torch.zeros(0, 0, dtype=torch.long), persistent=False)
         self.register_buffer("slots_used", torch.zeros(0, dtype=torch.long), persistent=False)
+        # tentative landmarks (nearest association): per particle and slot, sightings (capped at
+        # confirm_sightings; 0 where unknown) and steps unseen within the sensor range since the last
+        self.register_buffer("sightings", torch.zeros(0, 0, 0, dtype=torch.long), persistent=False)
+        self.register_buffer("unseen", torch.zeros(0, 0, 0, dtype=torch.long), persistent=False)
 
     @classmethod
     def memory_per_env(cls, cfg):
@@ -118,6 +132,9 @@ class ParticleFilterLocaliser(Localiser):
         self.landmarks = torch.zeros(batch, p, slots + 1, 5, device=device)
         self.slot_of = torch.full((batch, slots), -1, dtype=torch.long, device=device)
         self.slots_used = torch.zeros(batch, dtype=torch.long, device=device)
+        tracked = slots + 1 if self.tentative else 0
+        self.sightings = torch.zeros(batch, p, tracked, dtype=torch.long, device=device)
+        self.unseen = torch.zeros(batch, p, tracked, dtype=torch.long, device=device)
 
     @property
     def num_slots(self) -> int:
@@ -151,6 +168,8 @@ class ParticleFilterLocaliser(Localiser):
         self.landmarks[rows] = 0.0
         self.slot_of[rows] = -1
         self.slots_used[rows] = 0
+        self.sightings[rows] = 0
+        self.unseen[rows] = 0
 
     # -- one filter step ---------------------------------------------------------------------
     def update(self, tensordict: TensorDictBase) -> None:
@@ -170,6 +189,8 @@ class ParticleFilterLocaliser(Localiser):
         One host read per step, of three integers: the batch's observation count (the flat
         list's length, so ``nonzero_static`` needs no sync), the map slots in use and the most
         landmarks one env sees (their sum bounds the slots in use after the step)."""
+        if self.tentative and len(visible):
+            self._forget_unconfirmed()
         if len(visible):
             count, live, most = torch.stack([visible.sum(), self._live_slots_tensor(), visible.sum(-1).max()]).tolist()
         else:
@@ -216,6 +237,8 @@ class ParticleFilterLocaliser(Localiser):
         contribution, new = self._update_maps(env, target, valid, poses, z_r, z_b)
         if new_loglik is not None:
             contribution = contribution + torch.where(new, new_loglik, 0.0)
+        if self.tentative:
+            self._count_sightings(env, target, valid)
         return gained.index_add_(0, env, contribution)
 
     def _update_maps(self, env, target, valid, poses, z_r, z_b):
@@ -272,7 +295,34 @@ class ParticleFilterLocaliser(Localiser):
             _, new = self._update_maps(env, target, valid, self.poses[env], z_r, z_b)
             if new_loglik is not None:
                 gained = gained.index_add_(0, env, torch.where(new, new_loglik, 0.0))
+            if self.tentative:
+                self._count_sightings(env, target, valid)
         return gained
+
+    def _forget_unconfirmed(self) -> None:
+        """One more step unseen for every known landmark within the sensor range of its particle's
+        pose; a tentative one unseen there for longer than the timeout is forgotten (its entries
+        zeroed: unknown again, its slot free for the next new landmark)."""
+        known = self.landmarks[..., 2] > 0
+        gap = torch.linalg.vector_norm(self.landmarks[..., :2] - self.poses[:, :, None, :2], dim=-1)
+        self.unseen += (known & (gap < self.sensor_range)).long()
+        tentative = known & (self.sightings < self.confirm_sightings)
+        expired = tentative & (self.unseen > self.tentative_steps)
+        self.landmarks.masked_fill_(expired[..., None], 0.0)
+        self.sightings.masked_fill_(expired, 0)
+        self.unseen.masked_fill_(expired, 0)
+
+    def _count_sightings(self, env, target, valid) -> None:
+        """One more sighting (capped at ``confirm_sightings``) of each targeted slot (N, P) of each
+        particle; a new landmark's slot (0 before) gets its first."""
+        p, slots = self.num_particles, self.num_slots + 1
+        particle = torch.arange(p, device=env.device)[None, :]
+        rows = ((env[:, None] * p + particle) * slots + target).reshape(-1)  # invalid ones: the scratch slot
+        seen = torch.zeros(self.sightings.numel(), dtype=torch.long, device=env.device)
+        seen = seen.index_add_(0, rows, valid.reshape(-1).long()).view_as(self.sightings)  # no host read
+        self.sightings = (self.sightings + seen).clamp_max(self.confirm_sightings)
+        self.unseen.masked_fill_(seen > 0, 0)
+        self.sightings[..., -1], self.unseen[..., -1] = 0, 0
 
     def _landmark_update(self, *args):
         """:func:`fastslam.landmark_update`, compiled when ``compile`` is set; if compilation fails
@@ -315,6 +365,9 @@ class ParticleFilterLocaliser(Localiser):
             return self.slots_used.max() if len(self.slots_used) else torch.zeros((), dtype=torch.long)
         if self.landmarks.numel() == 0:
             return torch.zeros((), dtype=torch.long)
+        if self.tentative:  # a forgotten landmark leaves a hole: the highest known slot + 1
+            seen = self.landmark_seen[..., :-1]
+            return (seen * torch.arange(1, seen.shape[-1] + 1, device=seen.device)).amax()
         return self.landmark_seen[..., :-1].sum(-1).max()
 
     def _associate(self, env, poses, z_r, z_b, first_of_env):
@@ -339,7 +392,13 @@ class ParticleFilterLocaliser(Localiser):
         # a gate pair, as EKF-SLAM's: a new landmark only beyond the 99.99% gate from every known
         # one; in between the observation is ambiguous and goes nowhere rather than open a duplicate
         opening = best > CHI2_2DOF_9999
-        free = seen.sum(-1) + self._rank_within_env(opening, first_of_env)
+        rank = self._rank_within_env(opening, first_of_env)
+        if self.tentative:  # the rank-th free slot, holes a forgotten landmark left first
+            free_slots = ~self.landmark_seen[env, :, :-1]  # (N, P, M)
+            order = torch.argsort((~free_slots).to(torch.int8), dim=-1, stable=True)
+            free = torch.where(rank < free_slots.sum(-1), order.gather(-1, rank.clamp_max(m - 1)[..., None])[..., 0], m)
+        else:
+            free = seen.sum(-1) + rank
         target = torch.where(matched, match, torch.where(opening & (free < m), free, m))
         return target, target < m
 
@@ -379,6 +438,10 @@ class ParticleFilterLocaliser(Localiser):
         if live:
             prefix = self.landmarks[rows, :, :live]
             self.landmarks[rows, :, :live] = prefix.gather(1, ancestors[..., None, None].expand(-1, -1, live, 5))
+            if self.tentative:
+                for name in ("sightings", "unseen"):
+                    counts = getattr(self, name)
+                    counts[rows, :, :live] = counts[rows, :, :live].gather(1, ancestors[..., None].expand(-1, -1, live))
         self.log_weights[rows] = -math.log(p)
 
     def _copy_from_ancestors(self, ancestors: torch.Tensor, live: int | None) -> None:
@@ -389,6 +452,10 @@ class ParticleFilterLocaliser(Localiser):
             self.landmarks[:, :, :live] = self.landmarks[:, :, :live].gather(
                 1, ancestors[..., None, None].expand(-1, -1, live, 5)
             )
+            if self.tentative:
+                for name in ("sightings", "unseen"):
+                    counts = getattr(self, name)
+                    counts[:, :, :live] = counts[:, :, :live].gather(1, ancestors[..., None].expand(-1, -1, live))
 
     def _sync_free(self) -> bool:
         """Whether to avoid host reads: ``sync_free`` as given, else on any device but the CPU."""
@@ -414,4 +481,7 @@ class ParticleFilterLocaliser(Localiser):
         best = self.log_weights.argmax(-1)
         rows = torch.arange(len(best), device=best.device)
         best_map = self.landmarks[rows, best, :-1]
-        return best_map[..., :2], best_map[..., 2] > 0
+        known = best_map[..., 2] > 0
+        if self.tentative:  # the confirmed landmarks: a tentative one is not yet part of the map
+            known = known & (self.sightings[rows, best, :-1] >= self.confirm_sightings)
+        return best_map[..., :2], known

@@ -43,6 +43,7 @@ class ReferenceParticle:
         self.pose = np.array(pose, dtype=np.float64)
         self.log_weight = 0.0
         self.landmarks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.sightings: dict[int, list[int]] = {}  # slot -> [sightings, steps unseen in range] (tentative)
 
 
 def _control_jacobian(pose, v, w, dt, step=1e-6):
@@ -66,7 +67,9 @@ def _gaussian_log_pdf(residual, covariance):
 
 
 class ReferenceFastSLAM:
-    """FastSLAM 1.0 or 2.0 (``proposal``) for one env, particle by particle."""
+    """FastSLAM 1.0 or 2.0 (``proposal``) for one env, particle by particle. Nearest association:
+    a gate pair, and a new landmark tentative until its ``confirm_sightings``-th sighting, forgotten
+    when unseen for ``tentative_timeout`` s within ``sensor_range`` of the particle's pose."""
 
     def __init__(
         self,
@@ -82,6 +85,9 @@ class ReferenceFastSLAM:
         association="known",
         max_landmarks=64,
         proposal="fastslam1",
+        confirm_sightings=3,
+        tentative_timeout=2.0,
+        sensor_range=5.0,
     ):
         self.particles = [ReferenceParticle(start_pose) for _ in range(num_particles)]
         for p in self.particles:
@@ -91,10 +97,17 @@ class ReferenceFastSLAM:
         self.threshold, self.resampling, self.association = resample_threshold, resampling, association
         self.max_landmarks = max_landmarks
         self.proposal = proposal
+        self.tentative = association == "nearest" and confirm_sightings > 1
+        self.confirm_sightings = confirm_sightings
+        self.tentative_steps = math.floor(tentative_timeout / dt + 1e-9)
+        self.sensor_range = sensor_range
 
     def step(self, odometry, ranges, bearings, visible, noise, uniforms):
         """``noise`` (P, 2) standard normals for the motion, ``uniforms`` (P,) for resampling."""
         observations = [(j, ranges[j], bearings[j]) for j in range(len(visible)) if visible[j]]
+        if self.tentative and len(visible):
+            for p in self.particles:
+                self._forget_unconfirmed(p)
         for i, p in enumerate(self.particles):
             if self.proposal == "fastslam2":
                 targets = self._fastslam2_move(p, odometry, observations, noise[i])
@@ -106,6 +119,9 @@ class ReferenceFastSLAM:
             for (_slot, z_r, z_b), (target, is_new) in zip(observations, targets):
                 if target is None:
                     continue
+                if self.tentative:
+                    count = p.sightings.setdefault(target, [0, 0])
+                    count[0], count[1] = min(count[0] + 1, self.confirm_sightings), 0
                 if is_new:
                     self._initialise(p, target, z_r, z_b)
                     if self.association == "nearest":
@@ -158,6 +174,7 @@ class ReferenceFastSLAM:
             return [(slot, slot not in particle.landmarks) for slot, _, _ in observations]
         known = dict(particle.landmarks)
         free = len(known)
+        holes = [slot for slot in range(self.max_landmarks) if slot not in known]  # tentative: holes first
         out = []
         for _, z_r, z_b in observations:
             best, best_slot = math.inf, None
@@ -172,10 +189,20 @@ class ReferenceFastSLAM:
                 out.append((best_slot, False))
             elif best <= NEW_GATE:  # ambiguous: neither a re-observation nor a new landmark
                 out.append((None, False))
+            elif self.tentative:
+                out.append((holes.pop(0), True) if holes else (None, True))
             else:
                 out.append((free, True) if free < self.max_landmarks else (None, True))
                 free += 1
         return out
+
+    def _forget_unconfirmed(self, particle):
+        for slot in list(particle.sightings):
+            count = particle.sightings[slot]
+            mean, _ = particle.landmarks[slot]
+            count[1] += int(np.linalg.norm(mean - particle.pose[:2]) < self.sensor_range)
+            if count[0] < self.confirm_sightings and count[1] > self.tentative_steps:
+                del particle.landmarks[slot], particle.sightings[slot]
 
     def _initialise(self, particle, slot, z_r, z_b):
         x, y, th = particle.pose

@@ -124,7 +124,7 @@ def long_run(layout: str, noise: str, world: str, estimator: str, batch: int, st
     if kwargs.get("odometry_bias_std") == WORLD_BIAS:
         kwargs = {**kwargs, "odometry_bias_std": WORLDS[world].get("speed_bias_std", 0.0)}
     extra = {"seed": seed} if cls is ParticleFilterLocaliser else {}  # the particle filter's own draws
-    if cls is EKFSLAMLocaliser:
+    if cls in (EKFSLAMLocaliser, ParticleFilterLocaliser):
         extra["sensor_range"] = scene.sensor_range  # where a tentative landmark should have been seen
     localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, **extra, **kwargs)
     localiser.initialise(

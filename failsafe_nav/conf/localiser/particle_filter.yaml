@@ -12,3 +12,4 @@ w_std: ${env.motion_noise.w_std}
 range_std: ${env.sensor_noise.range_std}
 bearing_std: ${env.sensor_noise.bearing_std}
 seed: ${seed}
+sensor_range: ${env.sensor_range}
