@@ -345,7 +345,7 @@ def test_rliable_panels_keep_their_labels_apart(arms):
         names[0],
         seeds=dict.fromkeys(names, 3),
         iqm={a: (0.5 + 0.05 * i, 0.4 + 0.05 * i, 0.6 + 0.05 * i) for i, a in enumerate(names)},
-        mean=dict.fromkeys(names, (0.975, 0.9731, 0.9962)),  # decimals on the ticks
+        mean={a: (0.26 + 0.04 * i, 0.24 + 0.04 * i, 0.28 + 0.04 * i) for i, a in enumerate(names)},
         improvement=dict.fromkeys(names[1:], (0.6, 0.5, 0.7)),
     )
 
@@ -359,8 +359,16 @@ def test_rliable_panels_keep_their_labels_apart(arms):
 
     figure = interval_figure(comparison)
     (label,) = boxes(figure, figure.texts)
-    ticks = boxes(figure, [t for ax in figure.axes for t in ax.get_xticklabels()])
+    drawn = [  # the tick labels inside each panel's limits (matplotlib keeps others, undrawn)
+        label
+        for ax in figure.axes
+        for label, where in zip(ax.get_xticklabels(), ax.get_xticks())
+        if min(ax.get_xlim()) <= where <= max(ax.get_xlim())
+    ]
+    ticks = boxes(figure, drawn)
     assert ticks and not any(overlap(label, tick) for tick in ticks)
+    ticks.sort(key=lambda box: box.x0)  # both panels' tick labels, left to right: a visible gap between each
+    assert all(right.x0 - left.x1 >= 5 for left, right in zip(ticks, ticks[1:])), [(b.x0, b.x1) for b in ticks]
     assert "\n" in next(t.get_text() for t in figure.texts if t.get_text())  # a long context wrapped, not cut
     if arms > 1:
         figure = improvement_figure(comparison)

@@ -180,7 +180,13 @@ def interval_figure(c: Comparison):
     point = {arm: 100 * np.array([c.iqm[arm][0], c.mean[arm][0]]) for arm in arms}
     interval = {arm: 100 * np.array([[c.iqm[arm][1], c.mean[arm][1]], [c.iqm[arm][2], c.mean[arm][2]]]) for arm in arms}
     figure, axes = plot_utils.plot_interval_estimates(
-        point, interval, metric_names=["IQM", "Mean"], algorithms=arms, xlabel="", row_height=ROW_HEIGHT
+        point,
+        interval,
+        metric_names=["IQM", "Mean"],
+        algorithms=arms,
+        xlabel="",
+        row_height=ROW_HEIGHT,
+        wspace=0.3,  # rliable's 0.11 puts the IQM panel's last tick label against the mean panel's first
     )
     figure.canvas.draw()  # the axes' place after rliable's layout
     bottom = min(ax.get_position().y0 for ax in axes) - 0.75 / (ROW_HEIGHT * len(arms))
