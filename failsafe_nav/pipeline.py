@@ -81,10 +81,13 @@ class RunParts:
     reward_class: type
     map_generator: object
 
-    def env(self, num_envs: int | None = None, seed: int | None = None, device=None) -> TransformedEnv:
+    def env(
+        self, num_envs: int | None = None, seed: int | None = None, device=None, training: bool = False
+    ) -> TransformedEnv:
         """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
         reward -> episode return, then the transforms the agent's modules need (a recurrent policy's
-        primer). ``num_envs``/``seed``/``device`` override the config's."""
+        primer) and, with ``training``, those of its training alone (an asymmetric critic's privileged
+        state). ``num_envs``/``seed``/``device`` override the config's."""
         cfg = self.cfg
         base = make_base_env(cfg, num_envs, seed, device, self.map_generator)
         e = cfg.env
@@ -103,6 +106,7 @@ class RunParts:
             build(self.reward_class, cfg.reward),
             RewardSum(),
             *(self.agent_class.env_transforms(cfg.agent) if self.agent_class is not None else []),
+            *(self.agent_class.training_transforms(cfg.agent) if training and self.agent_class is not None else []),
         )
         return TransformedEnv(base, transforms)
 

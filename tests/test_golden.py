@@ -4,7 +4,8 @@ give the metrics recorded in ``tests/data/golden_metrics.json`` bit for bit (flo
 The record was taken at commit 7ce08a2 (after the declared-arrival work landed, before the config
 house moved). A deliberate change of behaviour rewrites it: ``python -m tests.test_golden --write``,
 and the commit says why. New arguments join the recorded config by hand when the metrics stay
-bit-identical (EKF-SLAM's tentative-landmark keys, issue 28: nearest association only).
+bit-identical (EKF-SLAM's tentative-landmark keys, issue 28: nearest association only; the
+root's `teacher: null` and PPO's `asymmetric_critic`, `privileged_nearest`, issue 26).
 """
 
 import json

@@ -25,6 +25,10 @@ from failsafe_nav.arguments import ConfigError
 # selectable by class, and DQN options written without one
 DEFAULT_AGENT = "failsafe_nav.agents.dqn.DQNAgent"
 
+# what a batch holds for every step while a teacher teaches (training/teacher.py)
+TEACHER_ACTION = "teacher_action"  # (B,) index: the teacher's label of the visited state
+TEACHER_DROVE = "teacher_drove"  # (B,) bool: the DAgger mixture took the teacher's action at this step
+
 
 class Agent(abc.ABC):
     """A learning agent over the env chain's ``observation`` and its index ``action``.
@@ -43,6 +47,10 @@ class Agent(abc.ABC):
     # False while a resume has nothing left to train (set before load_state_dict): no warning then
     # about state the checkpoint left out
     continues_training: bool = True
+    # True where learn() has an imitation term for a privileged teacher's labels (training/teacher.py)
+    learns_from_teacher: bool = False
+    # the teacher whose labels (``teacher_action`` in each batch) learn() imitates: set by teach()
+    teacher = None
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device: torch.device):
         self.config = config
@@ -68,6 +76,19 @@ class Agent(abc.ABC):
         """Transforms the agent's modules need at the end of every env chain it acts in (a recurrent
         policy's primer and ``InitTracker``): training, validation and evaluation alike."""
         return []
+
+    @classmethod
+    def training_transforms(cls, config: DictConfig) -> list[Transform]:
+        """Transforms at the end of the chain the trainer collects from, and there only: keys that
+        training may read and a policy may not (an asymmetric critic's ``privileged_state``)."""
+        return []
+
+    def teach(self, teacher) -> None:
+        """Learn from ``teacher``'s labels (a :class:`~failsafe_nav.training.teacher.Teacher`) from now
+        on: each batch then holds ``teacher_action`` and ``teacher_drove`` for every step."""
+        if not self.learns_from_teacher:
+            raise ConfigError(f"agent={self.config.get('name', '?')} has no imitation term for a teacher")
+        self.teacher = teacher
 
     def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict[str, Any]:
         """Extra arguments of the TorchRL collector, given the ``frames`` already collected."""

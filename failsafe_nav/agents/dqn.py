@@ -17,7 +17,7 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
-from failsafe_nav.agents.base import Agent, whole_batches
+from failsafe_nav.agents.base import TEACHER_ACTION, Agent, whole_batches
 from failsafe_nav.agents.qnet import QNetwork
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, one_of, positive, probability
 
@@ -33,7 +33,7 @@ REPLAY_KEYS = (
 )
 
 
-def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDictBase:
+def n_step_transitions(data: TensorDictBase, multi_step: MultiStep, keys=REPLAY_KEYS) -> TensorDictBase:
     """n-step transitions of a (B, T) collector batch, with the terminal flags of the step each
     one now ends at.
 
@@ -42,11 +42,20 @@ def n_step_transitions(data: TensorDictBase, multi_step: MultiStep) -> TensorDic
     terminal step would bootstrap from a terminal state. We gather those flags from the shifted
     step as well.
     """
-    out = multi_step(data.select(*REPLAY_KEYS, ("collector", "mask"), strict=False))
+    out = multi_step(data.select(*keys, ("collector", "mask"), strict=False))
     last = torch.arange(data.shape[-1], device=data.device) + out.get("steps_to_next_obs") - 1
     for key in ("done", "terminated"):
         out.set(("next", key), data.get(("next", key)).gather(-2, last[..., None]))
     return out
+
+
+def large_margin_loss(action_value: torch.Tensor, teacher_action: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's supervised term (Hester et al. 2018), mean over the batch: max_a [Q(s, a) + margin *
+    (a != a_E)] - Q(s, a_E), zero once the teacher's action a_E leads every other by ``margin``.
+    ``action_value`` (N, A), ``teacher_action`` (N,) indices."""
+    expert = teacher_action.long().unsqueeze(-1)
+    penalty = torch.full_like(action_value, margin).scatter(-1, expert, 0.0)
+    return ((action_value + penalty).amax(-1) - action_value.gather(-1, expert).squeeze(-1)).mean()
 
 
 def make_actor(agent_cfg: DictConfig, observation_size: int, action_spec: Categorical, device=None) -> QValueActor:
@@ -94,9 +103,15 @@ class DQNConfig(QLearningConfig):
 class DQNAgent(Agent):
     """The paper's agent: a greedy ``actor``, an epsilon-greedy ``policy``, a replay buffer filled
     with n-step transitions of each batch, and ``updates_per_batch`` gradient steps per batch once
-    ``init_random_frames`` frames (collected uniformly at random) are in."""
+    ``init_random_frames`` frames (collected uniformly at random) are in.
+
+    With a teacher (:meth:`teach`) the replay buffer also holds its label of every transition (the
+    aggregated DAgger data), each gradient step adds the large-margin term at the teacher's weight
+    (:func:`large_margin_loss`), and the first frames come from the DAgger mixture, not from random
+    actions (learning still starts after ``init_random_frames``)."""
 
     config_class = DQNConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
+    learns_from_teacher = True
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)
@@ -136,38 +151,55 @@ class DQNAgent(Agent):
     def make_actor(cls, config, observation_size, action_spec, device) -> QValueActor:
         return make_actor(config, observation_size, action_spec, device)
 
+    def teach(self, teacher) -> None:
+        super().teach(teacher)
+        self.replay_keys = (*self.replay_keys, TEACHER_ACTION)
+
     def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict:
+        if self.teacher is not None:  # the DAgger mixture drives from the first frame (random actions carry no label)
+            return {}
         random_frames = whole_batches(self.config.init_random_frames, frames_per_batch)
         return {"init_random_frames": max(random_frames - frames, 0)}
 
-    def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """One gradient step on a sampled ``batch``."""
-        losses = self.loss(batch)
-        loss = losses["loss"]
+    def update(self, batch: TensorDictBase, imitation_weight: float = 0.0) -> dict[str, torch.Tensor]:
+        """One gradient step on a sampled ``batch``: the TD loss (unless the teacher's
+        ``reinforcement`` is off) plus ``imitation_weight`` times the large-margin term."""
+        out = {}
+        loss = self.loss(batch)["loss"] if self.teacher is None or self.teacher.reinforcement else 0.0
+        if imitation_weight > 0:
+            # the student's Q-values on the sampled states (a recurrent actor unrolls its sequences)
+            values = self.actor(batch.select(*self.actor.in_keys, strict=False)).get("action_value")
+            out["imitation_loss"] = large_margin_loss(values, batch.get(TEACHER_ACTION), self.teacher.margin)
+            loss = loss + imitation_weight * out["imitation_loss"]
         self.optimiser.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
         self.optimiser.step()
         self.target_updater.step()
-        return {"loss": loss.detach(), "grad_norm": grad_norm.detach()}
+        return {"loss": loss.detach(), "grad_norm": grad_norm.detach(), **{k: v.detach() for k, v in out.items()}}
 
     def store(self, batch: TensorDictBase) -> None:
         """Put a (B, T) collector batch into the replay buffer as (n-step) transitions."""
         if self.multi_step is not None:
             # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
-            batch = n_step_transitions(batch, self.multi_step)
+            batch = n_step_transitions(batch, self.multi_step, self.replay_keys)
         self.buffer.extend(batch.reshape(-1).select(*self.replay_keys))
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
         self.store(batch)
         self.exploration.step(batch.numel())
-        losses = []
+        steps = []
+        weight = self.teacher.weight(frames) if self.teacher is not None else 0.0
         if frames >= self.config.init_random_frames:
             for _ in range(self.config.updates_per_batch):
                 sample = self.buffer.sample()
                 sample.set(("next", "reward"), sample.get(("next", "reward")) * self.config.reward_scale)
-                losses.append(self.update(sample)["loss"])
-        return {"loss": torch.stack(losses).mean()} if losses else {}
+                steps.append(self.update(sample, weight))
+        out = {key: torch.stack([s[key] for s in steps]).mean() for key in (steps[0] if steps else ()) if "loss" in key}
+        if self.teacher is not None:  # the greedy student's agreement with the teacher on the states it visited
+            greedy = batch.get("action_value").argmax(-1)
+            out["teacher_agreement"] = (greedy == batch.get(TEACHER_ACTION)).float().mean()
+        return out
 
     def scalars(self) -> dict[str, float]:
         return {"epsilon": float(self.exploration.eps)}
@@ -212,7 +244,7 @@ class DQNAgent(Agent):
 
         obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
         # observation and next observation (float32), action and steps_to_next_obs (int64), reward, flags
-        frame = 2 * 4 * obs + 8 + 8 + 4 + 2
+        frame = 2 * 4 * obs + 8 + 8 + 4 + 2 + (8 if cfg.get("teacher") else 0)  # and a teacher's label
         size = cfg.agent.buffer_size
         return [("replay buffer", size * frame, f"agent.buffer_size={size}")]
 

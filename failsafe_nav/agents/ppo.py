@@ -16,10 +16,20 @@ from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from failsafe_nav.agents.base import Agent
+from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE, Agent
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
+from failsafe_nav.transforms.privileged import PRIVILEGED_STATE, PrivilegedState, privileged_size
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+LEARN_KEYS = (
+    "observation",
+    "action",
+    "action_log_prob",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
 
 
 def network(config: DictConfig, inputs: int, outputs: int) -> MLP:
@@ -54,6 +64,9 @@ class PPOConfig:
     lr: Annotated[float, positive()] = 0.0003
     grad_clip: Annotated[float, positive()] = 0.5
     reward_scale: Annotated[float, positive()] = 0.01  # applied to the batch's rewards before GAE
+    # the critic also reads the true state (transforms/privileged.py), the actor the observation alone
+    asymmetric_critic: bool = False
+    privileged_nearest: Annotated[int, at_least(1)] = 8  # true landmarks the asymmetric critic sees
 
 
 class PPOAgent(Agent):
@@ -64,15 +77,28 @@ class PPOAgent(Agent):
     The ``actor`` samples actions while collecting (the collector's exploration type is random) and
     takes the most probable one in validation and evaluation (deterministic), so one module is both
     :attr:`actor` and :attr:`policy`.
+
+    With a teacher (:meth:`teach`) each minibatch adds the cross-entropy of the actor's logits against
+    the teacher's labels at the teacher's weight, and the clipped objective and the critic learn from
+    the steps the student drove only: a step the teacher drove has no log-probability under the
+    policy that collected it.
+
+    With ``asymmetric_critic`` the critic reads ``privileged_state`` beside the observation (the
+    true pose error, goal and nearest landmarks: :mod:`failsafe_nav.transforms.privileged`), which
+    only the training chain writes; the actor, and so ``best.pt``, reads the observation alone.
     """
 
     config_class = PPOConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
+    learns_from_teacher = True
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)
         self.actor = self.policy = self.make_actor(config, observation_size, action_spec, self.device)
-        value_network = network(config, observation_size, 1)
-        self.critic = ValueOperator(value_network.to(self.device), in_keys=["observation"])
+        privileged = [PRIVILEGED_STATE] if config.asymmetric_critic else []
+        critic_inputs = observation_size + (privileged_size(config.privileged_nearest) if privileged else 0)
+        self.learn_keys = (*LEARN_KEYS, *privileged, *(("next", key) for key in privileged))
+        value_network = network(config, critic_inputs, 1)  # an MLP concatenates its inputs
+        self.critic = ValueOperator(value_network.to(self.device), in_keys=["observation", *privileged])
         self.advantage = GAE(gamma=config.gamma, lmbda=config.gae_lambda, value_network=self.critic, average_gae=False)
         self.loss = ClipPPOLoss(
             self.actor,
@@ -97,17 +123,14 @@ class PPOAgent(Agent):
             return_log_prob=True,
         )
 
+    @classmethod
+    def training_transforms(cls, config: DictConfig) -> list:
+        return [PrivilegedState(config.privileged_nearest)] if config.asymmetric_critic else []
+
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
-        batch = batch.select(
-            "observation",
-            "action",
-            "action_log_prob",
-            ("next", "observation"),
-            ("next", "reward"),
-            ("next", "done"),
-            ("next", "terminated"),
-            strict=True,
-        )
+        if self.teacher is not None:
+            return self.learn_with_teacher(batch, frames)
+        batch = batch.select(*self.learn_keys, strict=True)
         batch.set(("next", "reward"), batch.get(("next", "reward")) * self.config.reward_scale)
         with torch.no_grad():
             self.advantage(batch)  # over the (envs, steps) batch: time is its last dim
@@ -129,6 +152,39 @@ class PPOAgent(Agent):
             "loss": torch.stack(totals["loss_objective"]).mean(),
             **{key.removeprefix("loss_"): torch.stack(values).float().mean() for key, values in totals.items()},
         }
+
+    def learn_with_teacher(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
+        """:meth:`learn` with the teacher's cross-entropy term; the RL terms on the student's own steps."""
+        batch = batch.select(*self.learn_keys, TEACHER_ACTION, TEACHER_DROVE, strict=True)
+        batch.set(("next", "reward"), batch.get(("next", "reward")) * self.config.reward_scale)
+        with torch.no_grad():
+            self.advantage(batch)  # over whole trajectories, whoever drove
+        flat = batch.reshape(-1)
+        weight = self.teacher.weight(frames)
+        logits_of = self.actor.module[0]  # the TensorDictModule that writes the logits
+        totals: dict[str, list[torch.Tensor]] = {"imitation_loss": []}
+        for _ in range(self.config.epochs):
+            order = torch.randperm(flat.numel(), device=flat.device)
+            for index in order.split(self.config.minibatch_size):
+                minibatch = flat[index]
+                logits = logits_of(minibatch.select("observation")).get("logits")
+                imitation = torch.nn.functional.cross_entropy(logits, minibatch.get(TEACHER_ACTION).long())
+                loss = weight * imitation
+                own = minibatch[~minibatch.get(TEACHER_DROVE)]
+                if self.teacher.reinforcement and own.numel() > 1:
+                    losses = self.loss(own)
+                    loss = loss + losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
+                    totals.setdefault("loss_objective", []).append(losses["loss_objective"].detach())
+                self.optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
+                self.optimiser.step()
+                totals["imitation_loss"].append(imitation.detach())
+        greedy = logits_of(flat.select("observation")).get("logits").argmax(-1)
+        out = {key: torch.stack(values).mean() for key, values in totals.items() if values}
+        out["loss"] = out.get("loss_objective", out["imitation_loss"])
+        out["teacher_agreement"] = (greedy == flat.get(TEACHER_ACTION)).float().mean().detach()
+        return out
 
     def state_dict(self, finished: bool = False) -> dict:
         return {"loss": self.loss.state_dict(), "optimiser": self.optimiser.state_dict()}

@@ -7,6 +7,7 @@ defaults:
   - reward: failsafe
   - train: default
   - agent: dqn      # after train: an agent option may set its own train defaults (agent=ppo)
+  - teacher: none   # or a privileged planner that labels the student's states (DAgger): teacher=coastal_planner
   - logger: csv
   - eval: default
   - recorder: rerun

@@ -153,6 +153,7 @@ class Config:
     localiser: Any = None
     reward: Any = None  # typed by its option's schema, or by its class's (validate.apply_class_schemas)
     agent: Any = None  # typed by its option's schema (dqn, ppo), or by its class's; oracle planners evaluate only
+    teacher: Any = None  # a privileged policy that labels the student's states while training (DAgger); null: none
     train: TrainConfig = field(default_factory=TrainConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -170,7 +171,7 @@ ROOT_SECTIONS = {
 # beyond the schema so that an option inheriting a project option (``defaults: [failsafe]``) can add its
 # own class's arguments; every key is then typed and checked by the class's schema at start-up
 # (validate.apply_class_schemas)
-COMPONENT_GROUPS = ("map", "localiser", "reward", "agent")
+COMPONENT_GROUPS = ("map", "localiser", "reward", "agent", "teacher")
 
 
 def register_schema(group: str, name: str, component: type) -> None:

@@ -13,15 +13,28 @@ from failsafe_nav.config.schema import COMPONENT_GROUPS
 
 # the reward every reward option must extend (its fields drive the endpoint rules and the evaluation)
 REWARD_BASE_PATH = "failsafe_nav.transforms.FailsafeReward"
+# the policy a teacher labels with must be privileged (an oracle planner): a learner teaches nothing
+TEACHER_POLICY_BASE_PATH = "failsafe_nav.agents.planner.PrivilegedPolicy"
 HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
 
 
+def not_privileged(key: str, value: str) -> ConfigError:
+    """A teacher whose policy is not an oracle planner (training/teacher.py says it too)."""
+    return ConfigError(
+        f"{key}={value} is not a privileged policy (an oracle planner such as agent/coastal_planner, a "
+        "subclass of failsafe_nav.agents.planner.PrivilegedPolicy): there is nothing to learn from it"
+    )
+
+
 def component_nodes(cfg: DictConfig):
-    """(group, key, parent, name) of every node built from a class: the four component groups, the
-    localisers of ``eval.under``, the maps of ``eval.maps``, the components of a mixed map."""
+    """(group, key, parent, name) of every node built from a class: the component groups, the
+    teacher's policy, the localisers of ``eval.under``, the maps of ``eval.maps``."""
     for group in COMPONENT_GROUPS:
         if isinstance(cfg.get(group), DictConfig):
             yield group, group, cfg, group
+    teacher = cfg.get("teacher")
+    if isinstance(teacher, DictConfig) and isinstance(teacher.get("policy"), DictConfig):
+        yield "agent", "teacher.policy", teacher, "policy"
     evaluation = cfg.get("eval")
     if isinstance(evaluation, DictConfig):
         for field_name, group in (("under", "localiser"), ("maps", "map")):
@@ -53,6 +66,8 @@ def apply_class_schemas(cfg: DictConfig) -> None:
                 f"{key}._target_={node._target_!r} is not a subclass of failsafe_nav.transforms.FailsafeReward: "
                 "the endpoint rules and the evaluation read its fields (goal_tolerance, min_landmarks)"
             )
+        if key == "teacher.policy" and not issubclass(cls, import_class(TEACHER_POLICY_BASE_PATH, key)):
+            raise not_privileged(f"{key}._target_", repr(node._target_))
         try:
             schema = schema_of(cls) if isinstance(cls, type) else None
         except TypeError:  # **kwargs that no base names: anything goes

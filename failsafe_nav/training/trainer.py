@@ -25,8 +25,8 @@ from torchrl.collectors import Collector
 from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
-from failsafe_nav.agents.base import agent_target, env_sizes_of, learning_agent_class, whole_batches
-from failsafe_nav.arguments import ConfigError
+from failsafe_nav.agents.base import TEACHER_DROVE, agent_target, env_sizes_of, learning_agent_class, whole_batches
+from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
 from failsafe_nav.localisation.base import raise_if_nonfinite
@@ -36,6 +36,7 @@ from failsafe_nav.training.logs import truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
 from failsafe_nav.training.run_lock import SWEEP_PID_ENV, RunLock
 from failsafe_nav.training.snapshot import env_state, load_env_state
+from failsafe_nav.training.teacher import TeacherMixture
 
 log = logging.getLogger(__name__)
 
@@ -114,7 +115,7 @@ class Trainer:
         if cfg.train.cudagraph_policy and self.device.type != "cuda":
             raise ConfigError(f"train.cudagraph_policy=true needs a CUDA device, not device={cfg.device}")
         check_device_memory(cfg, self.device)
-        self.env = parts.env(seed=cfg.seed, device=self.device)
+        self.env = parts.env(seed=cfg.seed, device=self.device, training=True)
         self.validation_env = parts.env(
             num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
         )
@@ -122,6 +123,12 @@ class Trainer:
         observation_size, _ = env_sizes_of(self.env)
         action_spec = self.env.action_spec_unbatched.to(self.device)
         self.agent = parts.agent_class(cfg.agent, observation_size, action_spec, self.device)
+        # a privileged teacher labels the states the student visits (DAgger; training/teacher.py): it
+        # reads this env's true map, and never the validation or evaluation envs
+        self.teacher = build_from(cfg.teacher) if cfg.get("teacher") else None
+        if self.teacher is not None:
+            self.agent.teach(self.teacher)
+            self.teacher.policy.bind(self.env)
         self.best: dict | None = None
         self.validated_at = -1
         self.frames = self.episodes = self.updates = self.batches = 0
@@ -287,6 +294,13 @@ class Trainer:
         raise_if_nonfinite(self.env)  # what the localiser saw, named by key, before the agent learns from it
         check_transitions(data)
         learnt = self.agent.learn(data, self.frames)
+        if self.teacher is not None:  # the schedules are functions of the frames: a resume continues them exactly
+            self.mixture.beta = self.teacher.beta(self.frames)
+            learnt = {
+                **learnt,
+                "teacher_beta": torch.tensor(self.mixture.beta),
+                "teacher_drove": data.get(TEACHER_DROVE).float().mean(),
+            }
         if learnt:
             self.learnt.append(learnt)
             self.updates += 1
@@ -313,9 +327,12 @@ class Trainer:
                 self.frames,
                 cfg.total_frames,
             )
+        policy = self.agent.policy
+        if self.teacher is not None:
+            policy = self.mixture = TeacherMixture(policy, self.teacher, self.teacher.beta(self.frames))
         self.collector = collector = Collector(
             self.env,
-            self.agent.policy,
+            policy,
             frames_per_batch=cfg.frames_per_batch,
             total_frames=max(total - self.frames, cfg.frames_per_batch),
             device=self.device,

@@ -1,0 +1,3 @@
+# @package _global_
+# No teacher: the agent learns from its reward alone.
+teacher: null

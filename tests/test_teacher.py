@@ -1,0 +1,173 @@
+"""The privileged teacher (training/teacher.py): its schedules, the DAgger mixture, the agents'
+imitation terms, bad input, and trainings that imitate, keep the student alone and resume exactly."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from failsafe_nav import load_config, load_policy
+from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE
+from failsafe_nav.agents.dqn import large_margin_loss
+from failsafe_nav.agents.planner import CoastalPlanner
+from failsafe_nav.arguments import ConfigError
+from failsafe_nav.pipeline import make_env
+from failsafe_nav.training.checkpoint import BEST, load_checkpoint
+from failsafe_nav.training.teacher import Teacher, TeacherMixture, linear_schedule
+from failsafe_nav.training.trainer import Trainer
+from tests.helpers import quiet_overrides, read_logs, run_cli
+
+
+def test_schedules_fall_linearly_then_hold():
+    assert [linear_schedule(1.0, 0.0, f, 100) for f in (0, 25, 100, 400)] == [1.0, 0.75, 0.0, 0.0]
+    teacher = Teacher(CoastalPlanner(), beta_init=0.9, beta_end=0.1, beta_anneal_frames=1000, weight_init=2.0)
+    assert teacher.beta(500) == pytest.approx(0.5) and teacher.beta(10**6) == pytest.approx(0.1)
+    assert teacher.weight(150000) == pytest.approx(1.0) and teacher.weight(300000) == 0.0
+
+
+def test_large_margin_loss_is_zero_once_the_teachers_action_leads_by_the_margin():
+    values = torch.tensor([[1.0, 2.0, 0.0], [3.0, 2.0, 0.5]])
+    # row 0: the teacher says 0, action 1 leads: max(1, 2.8, 0.8) - 1 = 1.8; row 1: 0 leads by 1 > 0.8: 0
+    assert float(large_margin_loss(values, torch.tensor([0, 0]), 0.8)) == pytest.approx(0.9)
+    assert float(large_margin_loss(values, torch.tensor([1, 0]), 0.8)) == pytest.approx(0.0)
+
+
+class Constant(torch.nn.Module):
+    """A student that always turns hardest left (action 0)."""
+
+    in_keys, out_keys = ["observation"], ["action"]
+
+    def forward(self, tensordict):
+        return tensordict.set("action", torch.zeros(tensordict.shape, dtype=torch.long))
+
+
+def test_the_mixture_takes_the_teachers_action_with_probability_beta_and_labels_every_step():
+    cfg = load_config(["env.num_envs=512", "train.frames_per_batch=512", "map=scatter"])
+    env = make_env(cfg, seed=3, device="cpu")
+    planner = CoastalPlanner()
+    planner.bind(env)
+    state = env.reset()
+    labels = planner(state.clone()).get("action")
+    assert (labels != 0).float().mean() > 0.5  # the planner seldom wants the student's hard left
+    torch.manual_seed(0)
+    for beta in (0.0, 0.3, 1.0):
+        out = TeacherMixture(Constant(), Teacher(planner), beta)(state.clone())
+        assert torch.equal(out.get(TEACHER_ACTION), labels)
+        drove = out.get(TEACHER_DROVE)
+        assert torch.equal(out.get("action"), torch.where(drove, labels, 0))
+        assert float(drove.float().mean()) == pytest.approx(beta, abs=0.06)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (
+            ["teacher.policy._target_=failsafe_nav.agents.DQNAgent"],
+            "teacher.policy._target_='failsafe_nav.agents.DQNAgent' is not a privileged policy",
+        ),
+        (["agent=coastal_planner"], "with agent=coastal_planner: an oracle planner learns nothing"),
+        (["teacher.beta_init=1.5"], r"teacher.beta_init=1.5 is not allowed: expected a number in \[0, 1\]"),
+        (["teacher.weight_end=-1"], "teacher.weight_end=-1.0 is not allowed: expected a number >= 0"),
+        (["teacher.reinforcement=false", "teacher.weight_init=0"], "the student would learn nothing"),
+        (["teacher.beta_anneal_frames=0"], "teacher.beta_anneal_frames=0 is not allowed"),
+    ],
+)
+def test_a_teacher_the_run_cannot_use_is_refused_in_one_line(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(["teacher=coastal_planner", "teacher.weight_end=0", *overrides])
+
+
+def test_a_users_agent_without_an_imitation_term_is_refused_a_teacher(tmp_path, monkeypatch):
+    (tmp_path / "my_agent.py").write_text("from failsafe_nav.agents import Agent\n\n\nclass Mine(Agent):\n    pass\n")
+    (tmp_path / "conf" / "agent").mkdir(parents=True)
+    (tmp_path / "conf" / "agent" / "mine.yaml").write_text("_target_: my_agent.Mine\nname: mine\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    load_config(["agent=mine"], config_dirs=[tmp_path / "conf"])  # fine without a teacher
+    with pytest.raises(ConfigError, match="agent=mine has no imitation term: a teacher needs agent=dqn"):
+        load_config(["agent=mine", "teacher=coastal_planner"], config_dirs=[tmp_path / "conf"])
+
+
+def test_the_teacher_options_compose_with_their_planners():
+    for name, planner in (("coastal_planner", "CoastalPlanner"), ("belief_planner", "BeliefSpacePlanner")):
+        cfg = load_config([f"teacher={name}", "localiser=ekf_slam"])
+        assert cfg.teacher.policy._target_.endswith(planner) and cfg.teacher.policy.dt == cfg.env.dt
+    assert load_config([]).teacher is None
+
+
+TINY = ["recorder=none", "train.log_every_batches=1", "teacher=coastal_planner"]
+PPO = ["agent=ppo", "agent.minibatch_size=128", "agent.epochs=2", "agent.hidden_sizes=[32,32]"]
+
+
+def ppo_overrides(tmp_path, *extra):
+    dqn_only = ("agent.init_random", "agent.buffer", "agent.batch_size", "agent.hidden")
+    return [o for o in quiet_overrides(tmp_path, *extra) if not o.startswith(dqn_only)] + PPO
+
+
+@pytest.mark.slow
+def test_dqn_with_a_teacher_keeps_its_labels_and_saves_the_student_alone(tmp_path):
+    trainer = Trainer(load_config(quiet_overrides(tmp_path, *TINY)), tmp_path)
+    trainer.train()
+    stored = trainer.agent.buffer[:]
+    assert TEACHER_ACTION in stored.keys() and len(stored) == 2048  # every visited state, labelled
+    assert trainer.agent.actor.in_keys == ["observation"]  # no truth key reaches the student
+    best = torch.load(tmp_path / "checkpoints" / BEST, weights_only=False)
+    assert set(best["actor"]) == set(trainer.agent.actor.state_dict())
+    policy = load_policy(tmp_path)
+    out = policy(TensorDict({"observation": torch.zeros(4, trainer.agent.observation_size)}, [4]))
+    assert out.get("action").shape == (4,)  # the observation alone drives it
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent, floor", [("dqn", 0.35), ("ppo", 0.35), ("drqn", 0.25)])
+def test_dagger_alone_teaches_the_student_the_planners_actions(tmp_path, agent, floor):
+    from tests.test_agents import drqn_overrides
+
+    extra = [*TINY, "teacher.reinforcement=false", "teacher.weight_end=1", "train.total_frames=6144"]
+    overrides = {
+        "dqn": lambda: quiet_overrides(tmp_path, *extra, "agent.lr=0.001"),
+        "ppo": lambda: ppo_overrides(tmp_path, *extra),
+        "drqn": lambda: drqn_overrides(tmp_path, *extra, "agent.lr=0.001"),
+    }[agent]()
+    trainer = Trainer(load_config(overrides), tmp_path)
+    trainer.train()
+    lines = (tmp_path / "logs/train/scalars/train/teacher_agreement.csv").read_text().split()
+    agreement = [float(line.split(",")[1]) for line in lines]
+    # measured (2026-12-21): 0.11-0.14 at first, 0.45 / 0.41 / 0.32 over the last four batches of 24
+    # (dqn / ppo / drqn); the planner reads the true map, so even cloning on many episodes agrees on
+    # only about half the steps (issue 26), and these are 6k-frame runs of tiny networks
+    assert agreement[0] < 0.2 and sum(agreement[-4:]) / 4 > floor, agreement
+
+
+@pytest.mark.slow
+def test_a_teaching_run_interrupted_and_resumed_equals_an_uninterrupted_one(tmp_path):
+    from tests.test_resume import stop_at
+
+    run = [*TINY, "train.total_frames=1536", "train.checkpoint_every_frames=512", "train.validation_every_frames=768"]
+    straight_dir, resumed_dir = tmp_path / "straight", tmp_path / "resumed"
+    straight = Trainer(load_config(quiet_overrides(straight_dir, *run)), straight_dir)
+    expected = straight.train()
+    first = Trainer(load_config(quiet_overrides(resumed_dir, *run)), resumed_dir)
+    stop_at(first, 768)
+    with pytest.raises(Exception, match="SIGTERM at 768 frames"):
+        first.train()
+    state = load_checkpoint(resumed_dir)
+    assert TEACHER_ACTION in state["agent"]["replay"]["data"]["transitions"]
+    resumed = Trainer(load_config(quiet_overrides(resumed_dir, *run)), resumed_dir, resume=state)
+    summary = resumed.train()
+    clock = ("train_seconds", "train_frames_per_s")
+    assert {k: v for k, v in summary.items() if k not in clock} == {k: v for k, v in expected.items() if k not in clock}
+    assert read_logs(resumed_dir) == read_logs(straight_dir)  # teacher_beta and agreement continued
+    for a, b in zip(straight.agent.actor.state_dict().values(), resumed.agent.actor.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+@pytest.mark.slow
+def test_the_command_line_refuses_a_teacher_with_a_planner_agent_in_one_line(tmp_path):
+    result = run_cli(
+        "failsafe_nav.train", "teacher=coastal_planner", "agent=coastal_planner", f"hydra.run.dir={tmp_path}/run"
+    )
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        "config error: teacher=coastal_planner with agent=coastal_planner: an oracle planner learns nothing, so "
+        "there is nothing to teach (teacher=none, or a learning agent: agent=dqn, agent=ppo)"
+    ]
+    assert not (tmp_path / "run").exists()
