@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from failsafe_nav.agents.planner import CoastalPlanner, cost_to_go, planned_blind_length
+from failsafe_nav.agents.planner import CoastalPlanner, cost_to_go, grid_centres, landmark_cover, planned_blind_length
 from failsafe_nav.config import load_config
 from failsafe_nav.evaluation import OUTCOMES, run_episodes
 from failsafe_nav.pipeline import make_env
@@ -240,3 +240,15 @@ def test_an_empty_candidate_set_fails_in_one_line_naming_the_key():
     assert "\n" not in str(err.value)
     with pytest.raises(ValueError, match=r"^candidate_blind_costs=\[\] is not allowed: expected a non-empty list$"):
         BeliefSpacePlanner(EKFSLAMLocaliser(), candidate_blind_costs=[])
+
+
+def test_landmark_cover_equals_the_full_distance_matrix():
+    rng = np.random.default_rng(5)
+    bounds = np.array([-5.0, -4.0, 31.0, 27.5])
+    grid = grid_centres(bounds, 0.25)
+    for count in (0, 1, 40):
+        landmarks = rng.uniform(-8, 34, (count, 2))  # some outside the grid, whose discs reach in
+        seen, near = landmark_cover(grid, bounds[:2], 0.25, landmarks, 5.0, 1.4)
+        distance = np.linalg.norm(grid[:, :, None, :] - landmarks, axis=-1)  # (H, W, L)
+        assert np.array_equal(seen, (distance <= 5.0).sum(-1)) and np.array_equal(near, (distance < 1.4).any(-1))
+    assert seen.max() >= 3 and near.any() and not near.all()

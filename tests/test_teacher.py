@@ -138,20 +138,31 @@ def test_dagger_alone_teaches_the_student_the_planners_actions(tmp_path, agent, 
 
 
 @pytest.mark.slow
-def test_a_teaching_run_interrupted_and_resumed_equals_an_uninterrupted_one(tmp_path):
+@pytest.mark.parametrize("agent", ["dqn", "ppo_asymmetric"])
+def test_a_teaching_run_interrupted_and_resumed_equals_an_uninterrupted_one(tmp_path, agent):
     from tests.test_resume import stop_at
 
     run = [*TINY, "train.total_frames=1536", "train.checkpoint_every_frames=512", "train.validation_every_frames=768"]
+
+    def overrides_of(run_dir):
+        if agent == "dqn":
+            return quiet_overrides(run_dir, *run)
+        # the teacher's labels in the on-policy batch, and a privileged critic in latest.pt
+        return ppo_overrides(run_dir, *run, "agent.asymmetric_critic=true")
+
     straight_dir, resumed_dir = tmp_path / "straight", tmp_path / "resumed"
-    straight = Trainer(load_config(quiet_overrides(straight_dir, *run)), straight_dir)
+    straight = Trainer(load_config(overrides_of(straight_dir)), straight_dir)
     expected = straight.train()
-    first = Trainer(load_config(quiet_overrides(resumed_dir, *run)), resumed_dir)
+    first = Trainer(load_config(overrides_of(resumed_dir)), resumed_dir)
     stop_at(first, 768)
     with pytest.raises(Exception, match="SIGTERM at 768 frames"):
         first.train()
     state = load_checkpoint(resumed_dir)
-    assert TEACHER_ACTION in state["agent"]["replay"]["data"]["transitions"]
-    resumed = Trainer(load_config(quiet_overrides(resumed_dir, *run)), resumed_dir, resume=state)
+    if agent == "dqn":  # the aggregated labels
+        assert TEACHER_ACTION in state["agent"]["replay"]["data"]["transitions"]
+    else:
+        assert any(key.startswith("critic_network_params") for key in state["agent"]["loss"])
+    resumed = Trainer(load_config(overrides_of(resumed_dir)), resumed_dir, resume=state)
     summary = resumed.train()
     clock = ("train_seconds", "train_frames_per_s")
     assert {k: v for k, v in summary.items() if k not in clock} == {k: v for k, v in expected.items() if k not in clock}
