@@ -194,6 +194,20 @@ def test_oracle_planner_rows_sit_beside_the_learned_arms_of_their_noise(tmp_path
     assert c.improvement["shortest_planner"] == (0.0, 0.0, 0.0)
 
 
+def test_teacher_arms_are_compared_with_the_reference_named_by_its_override(tmp_path):
+    from failsafe_nav.reporting.aggregate import find_runs
+    from failsafe_nav.reporting.statistics import compare
+
+    for teacher, values in (("none", [0.4, 0.5, 0.45]), ("coastal_planner", [0.6, 0.65, 0.7])):
+        for seed, success in enumerate(values):
+            overrides = ["+experiment=teacher_study", f"teacher={teacher}", "agent=dqn", f"seed={seed}"]
+            write_run(tmp_path, overrides, metrics(success, 0.1))
+    # the command line's --reference teacher=none reaches compare as its value (report.py)
+    (c,) = compare(find_runs(tmp_path).complete, "as trained", reference="none", reps=200)
+    assert c.seeds == {"coastal_planner": 3, "none": 3}
+    assert c.improvement["coastal_planner"] == (1.0, 1.0, 1.0)
+
+
 @pytest.mark.slow
 def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path):
     from failsafe_nav.reporting import statistics

@@ -20,8 +20,9 @@ import numpy as np
 from failsafe_nav.config.overrides import override_key, override_value, without_keys
 from failsafe_nav.reporting.aggregate import Run
 
-# the override that names an arm, first found wins: an oracle planner's agent=, else the reward's arm= or reward=
-COMPARED_KEYS = ("agent", "arm", "reward")
+# the override that names an arm, first found wins: an oracle planner's agent=, else a teacher= (the
+# teacher study), else the reward's arm= or reward=
+COMPARED_KEYS = ("agent", "teacher", "arm", "reward")
 # an agent= arm is compared with the learned arms of the same context: the stop rule it runs under is not context
 CONTEXT_FREE_UNDER_AGENT = ("arm", "reward")
 REFERENCE = "baseline"
