@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Annotated
 
@@ -128,63 +129,50 @@ class PPOAgent(Agent):
         return [PrivilegedState(config.privileged_nearest)] if config.asymmetric_critic else []
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
-        if self.teacher is not None:
-            return self.learn_with_teacher(batch, frames)
-        batch = batch.select(*self.learn_keys, strict=True)
+        """``epochs`` passes over the batch; with a teacher, its cross-entropy term on every step and
+        the RL terms on the student's own steps only."""
+        teaching = self.teacher is not None
+        batch = batch.select(*self.learn_keys, *((TEACHER_ACTION, TEACHER_DROVE) if teaching else ()), strict=True)
         batch.set(("next", "reward"), batch.get(("next", "reward")) * self.config.reward_scale)
         with torch.no_grad():
-            self.advantage(batch)  # over the (envs, steps) batch: time is its last dim
+            self.advantage(batch)  # over the (envs, steps) batch, whoever drove: time is its last dim
         flat = batch.reshape(-1)
-        totals = {"loss_objective": [], "loss_critic": [], "entropy": [], "clip_fraction": []}
+        weight = self.teacher.weight(frames) if teaching else 0.0
+        reinforce = not teaching or self.teacher.reinforcement
+        totals: dict[str, list[torch.Tensor]] = defaultdict(list)
         for _ in range(self.config.epochs):
             order = torch.randperm(flat.numel(), device=flat.device)
             for index in order.split(self.config.minibatch_size):
-                losses = self.loss(flat[index])
-                loss = losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
-                self.optimiser.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
-                self.optimiser.step()
-                for key, values in totals.items():
-                    values.append(losses[key].detach())
-        # entropy in nats (at most log |A|), clip_fraction: share of ratios the clip cut
-        return {
-            "loss": torch.stack(totals["loss_objective"]).mean(),
-            **{key.removeprefix("loss_"): torch.stack(values).float().mean() for key, values in totals.items()},
-        }
-
-    def learn_with_teacher(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
-        """:meth:`learn` with the teacher's cross-entropy term; the RL terms on the student's own steps."""
-        batch = batch.select(*self.learn_keys, TEACHER_ACTION, TEACHER_DROVE, strict=True)
-        batch.set(("next", "reward"), batch.get(("next", "reward")) * self.config.reward_scale)
-        with torch.no_grad():
-            self.advantage(batch)  # over whole trajectories, whoever drove
-        flat = batch.reshape(-1)
-        weight = self.teacher.weight(frames)
-        logits_of = self.actor.module[0]  # the TensorDictModule that writes the logits
-        totals: dict[str, list[torch.Tensor]] = {"imitation_loss": []}
-        for _ in range(self.config.epochs):
-            order = torch.randperm(flat.numel(), device=flat.device)
-            for index in order.split(self.config.minibatch_size):
-                minibatch = flat[index]
-                logits = logits_of(minibatch.select("observation")).get("logits")
-                imitation = torch.nn.functional.cross_entropy(logits, minibatch.get(TEACHER_ACTION).long())
-                loss = weight * imitation
-                own = minibatch[~minibatch.get(TEACHER_DROVE)]
-                if self.teacher.reinforcement and own.numel() > 1:
+                minibatch = own = flat[index]
+                terms = []
+                if teaching:
+                    imitation = torch.nn.functional.cross_entropy(
+                        self.logits(minibatch), minibatch.get(TEACHER_ACTION).long()
+                    )
+                    terms.append(weight * imitation)
+                    totals["imitation_loss"].append(imitation.detach())
+                    own = minibatch[~minibatch.get(TEACHER_DROVE)]
+                if reinforce and (not teaching or own.numel() > 1):
                     losses = self.loss(own)
-                    loss = loss + losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
-                    totals.setdefault("loss_objective", []).append(losses["loss_objective"].detach())
+                    terms += [losses["loss_objective"], losses["loss_critic"], losses["loss_entropy"]]
+                    for key in ("loss_objective", "loss_critic", "entropy", "clip_fraction"):
+                        totals[key].append(losses[key].detach())
+                loss = sum(terms[1:], terms[0])
                 self.optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
                 self.optimiser.step()
-                totals["imitation_loss"].append(imitation.detach())
-        greedy = logits_of(flat.select("observation")).get("logits").argmax(-1)
-        out = {key: torch.stack(values).mean() for key, values in totals.items() if values}
-        out["loss"] = out.get("loss_objective", out["imitation_loss"])
-        out["teacher_agreement"] = (greedy == flat.get(TEACHER_ACTION)).float().mean().detach()
+        # entropy in nats (at most log |A|), clip_fraction: share of ratios the clip cut
+        out = {key.removeprefix("loss_"): torch.stack(values).float().mean() for key, values in totals.items()}
+        out = {"loss": out.get("objective", out.get("imitation_loss")), **out}
+        if teaching:  # the greedy student's agreement with the teacher on the states it visited
+            greedy = self.logits(flat).argmax(-1)
+            out["teacher_agreement"] = (greedy == flat.get(TEACHER_ACTION)).float().mean().detach()
         return out
+
+    def logits(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The actor's logits on ``tensordict``'s observations (its first module writes them)."""
+        return self.actor.module[0](tensordict.select("observation")).get("logits")
 
     def state_dict(self, finished: bool = False) -> dict:
         return {"loss": self.loss.state_dict(), "optimiser": self.optimiser.state_dict()}
