@@ -11,19 +11,8 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, open_dict
 
 from failsafe_nav.config import validate
-from failsafe_nav.config.cli import EXIT_USAGE, USER_ERRORS
+from failsafe_nav.config.cli import EXIT_USAGE, exit_on_user_error
 from failsafe_nav.run_dirs import check_writable, failed_jobs
-
-
-def _exit_on_user_error(check, *args) -> None:
-    """Run ``check(*args)``; a user error prints its one line and exits with status 2."""
-    try:
-        check(*args)
-    except USER_ERRORS as err:
-        if os.environ.get("FAILSAFE_NAV_DEBUG"):
-            raise
-        print(f"config error: {err}", file=sys.stderr)
-        sys.exit(EXIT_USAGE)
 
 
 def _task_config(config: DictConfig) -> DictConfig:
@@ -38,11 +27,11 @@ class OutputDirCheck(Callback):
     (single run) or the dir cannot be written, so a failed start leaves no dir behind."""
 
     def on_run_start(self, config: DictConfig, **kwargs) -> None:
-        _exit_on_user_error(lambda: validate(_task_config(config)))
-        _exit_on_user_error(check_writable, config.hydra.run.dir, "hydra.run.dir")
+        exit_on_user_error(lambda: validate(_task_config(config)))
+        exit_on_user_error(check_writable, config.hydra.run.dir, "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
-        _exit_on_user_error(check_writable, config.hydra.sweep.dir, "hydra.sweep.dir")
+        exit_on_user_error(check_writable, config.hydra.sweep.dir, "hydra.sweep.dir")
         # the jobs a launcher spawns (joblib) stop when this process dies (Trainer.orphaned)
         os.environ["FAILSAFE_NAV_SWEEP_PID"] = str(os.getpid())
 

@@ -77,6 +77,17 @@ def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     sys.exit(EXIT_USAGE)
 
 
+def exit_on_user_error(check, *args):
+    """``check(*args)``; a user error prints its one line and exits with status 2."""
+    try:
+        return check(*args)
+    except USER_ERRORS as err:
+        if os.environ.get("FAILSAFE_NAV_DEBUG"):
+            raise
+        print(f"config error: {err}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
 def command_line_overrides(argv: list[str]) -> list[str]:
     """The overrides in ``argv``, read by Hydra's own argument parser: every Hydra flag in both forms
     (``--cfg job``, ``-c job``, ``--info defaults``, ``-cd DIR``, ``--config-dir=DIR``...) keeps its value.
@@ -131,11 +142,7 @@ def hydra_main(config_name: str):
 
         @functools.wraps(task)
         def main():
-            try:
-                check_renamed_keys(command_line_overrides(sys.argv[1:]))
-            except ConfigError as err:
-                print(f"config error: {err}", file=sys.stderr)
-                sys.exit(EXIT_USAGE)
+            exit_on_user_error(lambda: check_renamed_keys(command_line_overrides(sys.argv[1:])))
             register_all()
             import hydra._internal.utils as hydra_internal
 

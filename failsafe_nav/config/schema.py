@@ -1,18 +1,14 @@
 """The root sections' schemas (env, train, eval, logger, recorder) and the registration of every
-option's schema in Hydra's ConfigStore.
-
-A component's own schema is not written here: it is generated from its class
-(:func:`failsafe_nav.arguments.schema_of`: the constructor's signature, or a learning agent's
-``config_class``). The option's YAML names the class (``_target_``), sets what differs from the
-signature's defaults (interpolations such as ``dt: ${env.dt}``) and lists
-``/schema/<group>/<name>@_here_`` first in its defaults, so Hydra types it and every argument can be
-overridden by name. The schemas live in their own ``schema/`` groups so that they are never offered, or
-selectable, as options of a group.
+option's schema in Hydra's ConfigStore. A component's schema is generated from its class
+(:func:`failsafe_nav.arguments.schema_of`); its option's YAML names the class (``_target_``), sets what
+differs from the signature (``dt: ${env.dt}``) and lists ``/schema/<group>/<name>@_here_`` first in its
+defaults. The schemas live in ``schema/`` groups, so they are never offered as options.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -28,6 +24,8 @@ from failsafe_nav.arguments import (
     non_negative,
     one_of,
     positive,
+    resolve_class,
+    schema_of,
     unit_interval_open,
 )
 
@@ -162,11 +160,6 @@ class Config:
     resume: str | None = None  # failsafe_nav.train: a run dir to continue in place
 
 
-# env, train, logger, eval, recorder: the sections with a schema of their own (closed to new keys)
-ROOT_SECTIONS = {
-    f.name: f.default_factory for f in dataclasses.fields(Config) if dataclasses.is_dataclass(f.default_factory)
-}
-
 # groups built from a class: their options' schemas come from the classes, and their nodes accept keys
 # beyond the schema so that an option inheriting a project option (``defaults: [failsafe]``) can add its
 # own class's arguments; every key is then typed and checked by the class's schema at start-up
@@ -178,8 +171,6 @@ def register_schema(group: str, name: str, component: type) -> None:
     """Register ``schema/<group>/<name>``, the schema of ``component`` (a class, or a config dataclass):
     how a plugin adds a new option's schema (its YAML option then lists ``/schema/<group>/<name>@_here_``
     first in its defaults). An option without a schema entry is typed by its class at start-up anyway."""
-    from failsafe_nav.arguments import schema_of
-
     schema = component if dataclasses.is_dataclass(component) else schema_of(component)
     node = OmegaConf.structured(schema)
     OmegaConf.set_struct(node, False)  # open to new keys (see COMPONENT_GROUPS)
@@ -187,33 +178,24 @@ def register_schema(group: str, name: str, component: type) -> None:
 
 
 def shipped_options(conf_dir: Path):
-    """(group, name, class path) of every shipped option that declares its own schema entry
-    (``/schema/<group>/<name>@...`` in its defaults) and names its class (``_target_``, or
-    ``<group>._target_`` in a ``@package _global_`` option)."""
+    """(group, name, class path) of every shipped option that lists its own schema entry and names its
+    class (``_target_``, or ``<group>._target_`` in a ``@package _global_`` option)."""
     for group in COMPONENT_GROUPS:
         for path in sorted((conf_dir / group).glob("*.yaml")):
             option = OmegaConf.load(path)
-            entry = f"/schema/{group}/{path.stem}@"
             target = option.get("_target_") or (option.get(group) or {}).get("_target_")
-            if target and any(str(d).startswith(entry) for d in option.get("defaults", [])):
+            if target and any(str(d).startswith(f"/schema/{group}/{path.stem}@") for d in option.get("defaults", [])):
                 yield group, path.stem, target
 
 
-_registered = False
-
-
+@functools.cache
 def register_all() -> None:
     """Store the root schema and every shipped option's schema (once; before any compose). Lazy, not at
     import, because it imports the component classes, which import this package's neighbours."""
-    global _registered
-    if _registered:
-        return
-    from failsafe_nav.arguments import resolve_class
-
     cs = ConfigStore.instance()
     cs.store(name="config_schema", node=Config)
-    for name, schema in ROOT_SECTIONS.items():
-        cs.store(group=f"schema/{name}", name="default", node=schema)
+    for section in dataclasses.fields(Config):  # env, train, eval, logger, recorder: closed to new keys
+        if dataclasses.is_dataclass(section.default_factory):
+            cs.store(group=f"schema/{section.name}", name="default", node=section.default_factory)
     for group, name, target in shipped_options(Path(__file__).resolve().parents[1] / "conf"):
         register_schema(group, name, resolve_class(target))
-    _registered = True

@@ -45,12 +45,6 @@ def component_nodes(cfg: DictConfig):
                         yield group, f"eval.{field_name}.{name}", options, name
 
 
-def _one_line(err: OmegaConfBaseException, key: str) -> ConfigError:
-    """OmegaConf's error on typing a node by its class's schema, as the project's one line."""
-    where = f"{key}.{err.key}" if getattr(err, "key", None) else key
-    return ConfigError(f"{where}: {getattr(err, 'msg', str(err)).splitlines()[0]}")
-
-
 def apply_class_schemas(cfg: DictConfig) -> None:
     """Type every component node by its class's schema (:func:`failsafe_nav.arguments.schema_of`), in
     place: a misspelt or unknown key, or a value of the wrong type, fails here in one line, also in a
@@ -71,7 +65,7 @@ def apply_class_schemas(cfg: DictConfig) -> None:
         try:
             schema = schema_of(cls) if isinstance(cls, type) else None
         except TypeError:  # **kwargs that no base names: anything goes
-            schema = None
+            continue
         if schema is None:
             continue
         accepted = [f.name for f in dataclasses.fields(schema)]
@@ -90,8 +84,9 @@ def apply_class_schemas(cfg: DictConfig) -> None:
         try:
             # from a plain container: a subclass's schema is not a subclass of its parent's schema
             typed.merge_with(OmegaConf.to_container(node, resolve=False))
-        except OmegaConfBaseException as err:
-            raise _one_line(err, key) from None
+        except OmegaConfBaseException as err:  # OmegaConf's error, as the project's one line
+            where = f"{key}.{err.key}" if getattr(err, "key", None) else key
+            raise ConfigError(f"{where}: {getattr(err, 'msg', str(err)).splitlines()[0]}") from None
         with open_dict(parent):
             parent[name] = typed
 
