@@ -317,14 +317,14 @@ def test_drqn_sequences_must_fit_the_episodes_and_the_batches():
 
 @pytest.mark.slow
 def test_the_evaluate_command_rebuilds_the_agent_of_a_checkpoint_and_refuses_another(ppo_run, tmp_path):
-    from tests.helpers import run_cli
+    from tests.helpers import run_cli, run_main
 
     run_dir, _, _ = ppo_run
     common = [f"checkpoint={run_dir}", "eval.episodes=4", "recorder=none", "device=cpu"]
     done = run_cli("failsafe_nav.evaluate", *common, f"hydra.run.dir={tmp_path / 'eval'}")
     assert done.returncode == 0, done.stderr
     assert json.loads((tmp_path / "eval" / "metrics.json").read_text())["config"]["agent"]["name"] == "ppo"
-    refused = run_cli("failsafe_nav.evaluate", *common, "agent=dqn", f"hydra.run.dir={tmp_path / 'other'}")
+    refused = run_main("failsafe_nav.evaluate", *common, "agent=dqn", f"hydra.run.dir={tmp_path / 'other'}")
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines()[-1].startswith("config error: checkpoint=")
     assert "holds a ppo agent (failsafe_nav.agents.PPOAgent), not the agent=dqn" in refused.stderr

@@ -2,9 +2,9 @@
 
 import pytest
 
-from tests.helpers import run_cli
+from tests.helpers import run_main
 
-pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
+pytestmark = pytest.mark.slow  # many composed configs: the slow tier
 
 
 @pytest.mark.parametrize(
@@ -36,7 +36,7 @@ def test_bad_input_fails_fast_with_one_clear_message(tmp_path, override, expecte
     args = override.split()
     if not override.startswith("hydra.run.dir"):
         args.append(f"hydra.run.dir={tmp_path / 'run'}")
-    result = run_cli("failsafe_nav.train", *args)
+    result = run_main("failsafe_nav.train", *args)
     assert result.returncode == 2, result.stderr
     assert result.stderr.startswith(expected) and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "Traceback" not in result.stderr
@@ -73,7 +73,7 @@ def test_every_hydra_flag_works_in_both_forms(tmp_path, user_conf, module, flags
     flags = [f.format(user_conf=user_conf) for f in flags]
     # overrides before the flags, as Hydra's parser wants; --hydra-help composes no app config
     overrides = [] if "--hydra-help" in flags else ["seed=3"]
-    done = run_cli(module, *overrides, *flags, cwd=tmp_path)
+    done = run_main(module, *overrides, *flags, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert expected in done.stdout
     assert not (tmp_path / "outputs").exists()  # nothing ran
@@ -90,7 +90,7 @@ def test_every_hydra_flag_works_in_both_forms(tmp_path, user_conf, module, flags
     ],
 )
 def test_a_flag_without_its_value_or_a_bad_root_key_fails_in_one_line(tmp_path, module, args, message):
-    done = run_cli(module, *args, cwd=tmp_path)
+    done = run_main(module, *args, cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().startswith(message) and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert not (tmp_path / "outputs").exists()

@@ -105,13 +105,47 @@ def test_each_option_picks_its_class_and_the_env_has_the_observation_size_it_imp
             assert td["pose_estimate"].shape == (2, 3) and td["pose_covariance"].shape == (2, 3, 3)
 
 
+def all_pairs(*groups: list[str]) -> list[tuple[str, ...]]:
+    """Combinations with every pair of options from any two groups in at least one (a pairwise
+    covering array, built greedily and deterministically): a fault between two groups' options
+    shows in one of them, at a tenth of the full product's compositions (each ~0.3 s)."""
+
+    def pairs(combo) -> set:
+        return {
+            (i, combo[i], j, combo[j])
+            for i, j in itertools.combinations(range(len(combo)), 2)
+            if combo[i] is not None and combo[j] is not None
+        }
+
+    uncovered = set().union(*(pairs(c) for c in itertools.product(*groups)))
+    combos = []
+    while uncovered:
+        i, a, j, b = min(uncovered)
+        combo = [None] * len(groups)
+        combo[i], combo[j] = a, b
+        for k, options in enumerate(groups):  # each free slot: the option that covers most new pairs
+            if combo[k] is None:
+                combo[k] = max(options, key=lambda o: len(pairs([*combo[:k], o, *combo[k + 1 :]]) & uncovered))
+        combos.append(tuple(combo))
+        uncovered -= pairs(combo)
+    return combos
+
+
+def test_all_pairs_covers_every_pair_in_fewer_combinations():
+    groups = [["a", "b", "c"], ["x", "y"], ["1", "2", "3", "4"]]
+    combos = all_pairs(*groups)
+    for (i, gi), (j, gj) in itertools.combinations(enumerate(groups), 2):
+        assert {(c[i], c[j]) for c in combos} == set(itertools.product(gi, gj))
+    assert 12 <= len(combos) < 24
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("names", [("map", "localiser", "reward", "logger"), ("arm", "localiser", "reward", "noise")])
-def test_every_combination_of_group_options_composes_with_its_classes(names, map_file):
+def test_every_pair_of_group_options_composes_with_its_classes(names, map_file):
     from failsafe_nav.transforms.binning import observation_size
 
-    combos = list(itertools.product(*(options(g) for g in names)))
-    assert len(combos) >= 3 * 5 * 3 * 3
+    combos = all_pairs(*(options(g) for g in names))
+    assert len(combos) >= max(len(options(a)) * len(options(b)) for a, b in itertools.combinations(names, 2))
     for combo in combos:
         cfg = load_config(with_map_file([f"{g}={o}" for g, o in zip(names, combo)], map_file))
         for group, option in zip(names, combo):

@@ -5,7 +5,7 @@ import pytest
 
 from failsafe_nav import load_config
 from failsafe_nav.training.trainer import Trainer
-from tests.helpers import quiet_overrides, run_cli
+from tests.helpers import quiet_overrides, run_cli, run_main
 
 pytestmark = pytest.mark.slow  # trainings, subprocesses or sweeps: the slow tier
 
@@ -96,7 +96,7 @@ def test_evaluate_errors_are_one_line(trained_run, tmp_path, args, message):
     run_dir, _ = trained_run
     if args == ["env.n_bins=12"]:
         args = [f"checkpoint={run_dir}", *args]
-    result = run_cli("failsafe_nav.evaluate", *args, f"hydra.run.dir={tmp_path / 'eval'}")
+    result = run_main("failsafe_nav.evaluate", *args, f"hydra.run.dir={tmp_path / 'eval'}")
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1

@@ -13,7 +13,7 @@ from hydra.errors import ConfigCompositionException
 
 from failsafe_nav import ConfigError, load_config, make_env
 from failsafe_nav.sim.maps.file import FileMap, MapFileError, resolve_map_path
-from tests.helpers import quiet_overrides, run_cli
+from tests.helpers import quiet_overrides, run_cli, run_main
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -186,7 +186,7 @@ def test_schema_entries_are_not_options():
 
 @pytest.mark.slow
 def test_help_lists_every_group_with_its_options_and_the_main_keys():
-    result = run_cli("failsafe_nav.train", "--help")
+    result = run_main("failsafe_nav.train", "--help")
     assert result.returncode == 0
     text = result.stdout
     assert text.startswith("failsafe-nav-train (python -m failsafe_nav.train)")
@@ -196,8 +196,8 @@ def test_help_lists_every_group_with_its_options_and_the_main_keys():
     assert set(groups) >= {"env", "map", "agent", "train", "logger", "eval", "recorder", "noise", "arm", "experiment"}
     assert not set(groups) & {"schema", "hydra"} and "_schema" not in text and "schema/" not in text
     assert "train.total_frames=1000000" in text and "env.num_envs=32" in text
-    assert "train.total_frames=5000" in run_cli("failsafe_nav.train", "train.total_frames=5000", "--help").stdout
-    evaluate = run_cli("failsafe_nav.evaluate", "--help").stdout
+    assert "train.total_frames=5000" in run_main("failsafe_nav.train", "train.total_frames=5000", "--help").stdout
+    evaluate = run_main("failsafe_nav.evaluate", "--help").stdout
     assert evaluate.startswith("failsafe-nav-evaluate") and "checkpoint=RUN_DIR_OR_FILE" in evaluate
 
 
@@ -222,7 +222,7 @@ def test_map_path_without_map_file_gets_a_hint(tmp_path):
     with pytest.raises(ConfigError, match=r"^map.path needs map=file \(failsafe_nav.sim.maps.MixedMap generates"):
         load_config(["map.path=bay"])
     assert load_config(["map=file", "map.path=bay"]).map.path == "bay"
-    result = run_cli("failsafe_nav.train", "map.path=bay", f"hydra.run.dir={tmp_path / 'run'}")
+    result = run_main("failsafe_nav.train", "map.path=bay", f"hydra.run.dir={tmp_path / 'run'}")
     assert result.returncode == 2 and result.stderr.strip().endswith("add map=file")
     assert not (tmp_path / "run").exists()
 

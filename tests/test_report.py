@@ -227,24 +227,40 @@ def test_agents_are_compared_by_name_and_plumbing_overrides_make_no_arm(tmp_path
     )
 
 
-def test_an_agents_own_options_make_another_agent_arm_compared_with_the_others(tmp_path):
+@pytest.mark.parametrize(
+    "arms, reference, expected",
+    [  # (overrides, success) per arm; the arm names the comparison gives and each one's P(arm > reference)
+        (
+            [(["agent=dqn"], 0.8), (["agent=ppo"], 0.9), (["agent=ppo", "agent.hidden_sizes=[128,128]"], 0.7)],
+            "dqn",
+            {"ppo": 1.0, "ppo,agent.hidden_sizes=[128,128]": 0.0},
+        ),
+        (
+            [
+                (["teacher=none"], 0.5),
+                (["teacher=coastal_planner"], 0.4),
+                (["teacher=coastal_planner", "teacher.policy.clearance=2.0"], 0.6),
+            ],
+            "none",
+            {"coastal_planner": 0.0, "coastal_planner,teacher.policy.clearance=2.0": 1.0},
+        ),
+    ],
+)
+def test_an_agents_or_teachers_own_options_make_another_arm_compared_with_the_others(
+    tmp_path, arms, reference, expected
+):
     from failsafe_nav.reporting import statistics
     from failsafe_nav.reporting.aggregate import AS_TRAINED, Run
 
-    def run(overrides, seed, success):
-        return Run(
-            tmp_path / f"{len(overrides)}{seed}", [*overrides, f"seed={seed}"], {AS_TRAINED: {"success_rate": success}}
-        )
-
-    runs = [run(["agent=dqn"], s, 0.8) for s in range(3)]
-    runs += [run(["agent=ppo"], s, 0.9) for s in range(3)]
-    runs += [run(["agent=ppo", "agent.hidden_sizes=[128,128]"], s, 0.7) for s in range(3)]
-    (comparison,) = statistics.compare(runs, AS_TRAINED, reference="dqn")
+    runs = [
+        Run(tmp_path / f"{i}{s}", [*overrides, f"seed={s}"], {AS_TRAINED: {"success_rate": success}})
+        for i, (overrides, success) in enumerate(arms)
+        for s in range(3)
+    ]
+    (comparison,) = statistics.compare(runs, AS_TRAINED, reference=reference)
     assert comparison.context == "all runs"
-    assert set(comparison.seeds) == {"dqn", "ppo", "ppo,agent.hidden_sizes=[128,128]"}
-    assert (
-        comparison.improvement["ppo"][0] == 1.0 and comparison.improvement["ppo,agent.hidden_sizes=[128,128]"][0] == 0.0
-    )
+    assert set(comparison.seeds) == {reference, *expected}
+    assert {arm: comparison.improvement[arm][0] for arm in expected} == expected
 
 
 def stop_rules_section(plain: float, strict: float, fg_strict: float, ece_bins: tuple[int, int]) -> dict:

@@ -14,7 +14,7 @@ from failsafe_nav.pipeline import make_env
 from failsafe_nav.training.checkpoint import BEST, load_checkpoint
 from failsafe_nav.training.teacher import Teacher, TeacherMixture, linear_schedule
 from failsafe_nav.training.trainer import Trainer
-from tests.helpers import quiet_overrides, read_logs, run_cli
+from tests.helpers import quiet_overrides, read_logs, run_main
 
 
 def test_schedules_fall_linearly_then_hold():
@@ -173,7 +173,7 @@ def test_a_teaching_run_interrupted_and_resumed_equals_an_uninterrupted_one(tmp_
 
 @pytest.mark.slow
 def test_the_command_line_refuses_a_teacher_with_a_planner_agent_in_one_line(tmp_path):
-    result = run_cli(
+    result = run_main(
         "failsafe_nav.train", "teacher=coastal_planner", "agent=coastal_planner", f"hydra.run.dir={tmp_path}/run"
     )
     assert result.returncode == 2, result.stderr

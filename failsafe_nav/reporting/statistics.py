@@ -25,6 +25,7 @@ from failsafe_nav.reporting.aggregate import Run
 COMPARED_KEYS = ("agent", "teacher", "arm", "reward")
 # an agent= arm is compared with the learned arms of the same context: the stop rule it runs under is not context
 CONTEXT_FREE_UNDER_AGENT = ("arm", "reward")
+OWN_OPTIONS_MAKE_AN_ARM = ("agent", "teacher")
 REFERENCE = "baseline"
 BOOTSTRAP_REPS = (
     2000  # rliable's default is 50,000; 2,000 moves a 95% bound by < 0.01 here and takes a tenth of the time
@@ -60,8 +61,10 @@ def split_arm(run: Run, shared: set[str] = frozenset()) -> tuple[str, str, str]:
                 value = override_value(override)
                 if key == "agent":
                     rest = without_keys(rest, CONTEXT_FREE_UNDER_AGENT)
-                    # the agent's own options (agent.hidden_sizes=...) make another agent arm, not a context
-                    own = [o for o in rest if override_key(o).startswith("agent.")]
+                if key in OWN_OPTIONS_MAKE_AN_ARM:
+                    # its own options (agent.hidden_sizes=..., teacher.policy.clearance=...) make another
+                    # arm, not a context (a context without the reference arm would drop it from the table)
+                    own = [o for o in rest if override_key(o).startswith(f"{key}.")]
                     rest = [o for o in rest if o not in own]
                     value = ",".join([value, *own])
                 return key, value, ",".join(rest) or "all runs"
