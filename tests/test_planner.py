@@ -137,18 +137,44 @@ def test_planned_blind_length_follows_the_descent_of_the_field():
 
 
 @pytest.mark.slow
-def test_the_follower_keeps_to_its_planned_route_under_the_true_pose():
+@pytest.mark.parametrize(
+    "agent, scene, least_planned",
+    [
+        ("coastal_planner", ["map=strait"], 2.0),  # a strait scene: its route must cross some open water
+        ("coastal_planner", ["map=file", "map.path=crossing"], 0.0),  # the plan rides the range's edge
+        ("shortest_planner", ["map=file", "map.path=crossing"], 4.5),  # 5 m of open water on the line
+    ],
+)
+def test_the_follower_keeps_to_its_planned_route_under_the_true_pose(agent, scene, least_planned):
     """Issue 25: the robot under the true pose drives no more blind metres than its plan has (within
-    10% or 0.5 m, on average over the episodes of a route family)."""
+    10% or 0.5 m, on average over the episodes of a scene). On ``crossing`` the follower scoring its
+    rollouts on the cell staircase drove 0.69 / 0.64 m more than planned (coastal / shortest, these
+    episodes); on the interpolated field 0.03 / 0.26 m."""
     from hydra.utils import instantiate
 
-    cfg = load_config(["agent=coastal_planner", "map=strait", "arm=belief_stop", "localiser=ground_truth"])
+    cfg = load_config([f"agent={agent}", *scene, "arm=belief_stop", "localiser=ground_truth"])
     env = make_env(cfg, num_envs=24, seed=54321, device="cpu")
     records = run_episodes(env, instantiate(cfg.agent), seed=54321, max_steps=cfg.env.max_steps)
     planned, driven = float(records["planned_blind_length"].mean()), float(records["blind_length"].mean())
-    assert planned > 2.0  # a strait scene: its route must cross some open water
+    assert planned >= least_planned
     assert abs(driven - planned) <= max(0.1 * planned, 0.5), (planned, driven)
     assert (records["outcome"] == OUTCOMES.index("success")).all()
+
+
+def test_the_follower_reads_the_cost_to_go_bilinearly_between_cell_centres():
+    """A field linear in the cell indices is reproduced exactly between cell centres; next to a
+    blocked cell the follower falls back to the cell's own value, and a blocked cell stays inf."""
+    planner = CoastalPlanner(resolution=0.5)
+    rows, cols = torch.meshgrid(torch.arange(6.0), torch.arange(8.0), indexing="ij")
+    planner.field = (2.0 * rows + 3.0 * cols)[None]  # (1, H, W): value 2 per row (y), 3 per column (x)
+    planner.field[0, 5, 7] = torch.inf
+    planner.origin = torch.tensor([[-1.0, 2.0]])
+    points = torch.tensor([[[0.1, 3.3], [-0.75, 2.25], [1.2, 4.05], [2.3, 4.6], [2.9, 4.9]]])
+    value = planner.interpolated_cost_to_go(points)
+    x, y = (points[0, :3, 0] + 1.0) / 0.5 - 0.5, (points[0, :3, 1] - 2.0) / 0.5 - 0.5  # cell-centre units
+    torch.testing.assert_close(value[0, :3], 2.0 * y + 3.0 * x)
+    assert value[0, 3] == planner.lookup(points)[0, 3] == 2.0 * 5 + 3.0 * 6  # its corners include the blocked cell
+    assert torch.isinf(value[0, 4])  # in it
 
 
 def test_the_belief_margin_never_blocks_the_goal():
@@ -252,3 +278,13 @@ def test_landmark_cover_equals_the_full_distance_matrix():
         distance = np.linalg.norm(grid[:, :, None, :] - landmarks, axis=-1)  # (H, W, L)
         assert np.array_equal(seen, (distance <= 5.0).sum(-1)) and np.array_equal(near, (distance < 1.4).any(-1))
     assert seen.max() >= 3 and near.any() and not near.all()
+
+
+def test_the_oracle_rows_read_the_field_bilinearly_and_the_teachers_as_measured():
+    """The evaluation planners use the mended follower; the teachers keep the per-cell follower the
+    teacher study measured (docs/teacher.md), unless told otherwise."""
+    assert load_config(["agent=coastal_planner"]).agent.smooth_field is True
+    for teacher in ("coastal_planner", "coastal_planner_advisor", "shortest_planner", "belief_planner"):
+        assert load_config(["agent=dqn", f"teacher={teacher}"]).teacher.policy.smooth_field is False
+    cfg = load_config(["agent=dqn", "teacher=coastal_planner", "teacher.policy.smooth_field=true"])
+    assert cfg.teacher.policy.smooth_field is True

@@ -206,6 +206,7 @@ class CoastalPlanner(PrivilegedPolicy):
         blind_cost: Annotated[float, non_negative()] = 1.0,
         lookahead_steps: Annotated[int, at_least(1)] = 4,
         belief_margin: Annotated[float, non_negative()] = 2.0,
+        smooth_field: bool = True,
         name: str = "coastal_planner",
     ):
         v = torch.tensor(list(linear_velocities), dtype=torch.float32)
@@ -215,6 +216,7 @@ class CoastalPlanner(PrivilegedPolicy):
         self.visibility_range, self.min_landmarks = float(visibility_range), int(min_landmarks)
         self.blind_cost, self.lookahead_steps, self.name = float(blind_cost), int(lookahead_steps), name
         self.belief_margin = float(belief_margin)
+        self.smooth_field = bool(smooth_field)
         self.base = None
 
     def bind(self, env) -> None:
@@ -307,6 +309,30 @@ class CoastalPlanner(PrivilegedPolicy):
         values = field.reshape(field.shape[0], -1).gather(1, flat)
         return torch.where(on_grid, values, torch.inf)
 
+    def interpolated_cost_to_go(self, points: torch.Tensor) -> torch.Tensor:
+        """Cost-to-go (B, N) at ``points`` (B, N, 2), bilinear between the four nearest cell centres
+        where all four are free, else the cell's own value (inf where blocked or off the grid).
+        The cell's value is a staircase of 0.25 m steps: a follower scoring its rollouts on it turns
+        to whichever cell edge a rollout happens to cross, and zig-zags about its route."""
+        cell_value = self.lookup(points)
+        field, origin = self.field, self.origin
+        height, width = field.shape[1:]
+        where = (points - origin[:, None]) / self.resolution - 0.5  # in cell-centre units
+        low = where.floor()
+        frac = where - low
+        low = low.long()
+        flat = field.reshape(field.shape[0], -1)
+        corners = []
+        for di, dj in ((0, 0), (0, 1), (1, 0), (1, 1)):  # (row, column) offsets: y, x
+            j, i = low[..., 0] + dj, low[..., 1] + di
+            inside = (j >= 0) & (j < width) & (i >= 0) & (i < height)
+            index = i.clamp(0, height - 1) * width + j.clamp(0, width - 1)
+            corners.append(torch.where(inside, flat.gather(1, index), torch.inf))
+        fx, fy = frac[..., 0], frac[..., 1]
+        blend = (corners[0] * (1 - fx) + corners[1] * fx) * (1 - fy) + (corners[2] * (1 - fx) + corners[3] * fx) * fy
+        free = torch.isfinite(torch.stack(corners)).all(0)
+        return torch.where(free & torch.isfinite(cell_value), blend, cell_value)
+
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.base is None:
             raise RuntimeError(f"{self.name} reads the true map: bind(env) before the first step")
@@ -333,7 +359,7 @@ class CoastalPlanner(PrivilegedPolicy):
             command = self.action_table[first if step == 0 else held].repeat(b, 1)
             poses = unicycle_step(poses, command[:, 0], command[:, 1], self.dt)
             points = poses[:, :2].reshape(b, -1, 2)
-            value = self.lookup(points)
+            value = self.interpolated_cost_to_go(points) if self.smooth_field else self.lookup(points)
             blocked |= ~torch.isfinite(value)
             if self.belief_margin > 0:
                 nearest = torch.cdist(points, base.landmarks).masked_fill(~base.landmark_mask[:, None], torch.inf)
