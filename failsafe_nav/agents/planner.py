@@ -311,27 +311,28 @@ class CoastalPlanner(PrivilegedPolicy):
 
     def interpolated_cost_to_go(self, points: torch.Tensor) -> torch.Tensor:
         """Cost-to-go (B, N) at ``points`` (B, N, 2), bilinear between the four nearest cell centres
-        where all four are free, else the cell's own value (inf where blocked or off the grid).
-        The cell's value is a staircase of 0.25 m steps: a follower scoring its rollouts on it turns
-        to whichever cell edge a rollout happens to cross, and zig-zags about its route."""
-        cell_value = self.lookup(points)
+        where all four are free, else the cell's own value (inf where blocked or off the grid, as
+        :meth:`lookup`). The cell's value is a staircase of 0.25 m steps: a follower scoring its
+        rollouts on it turns to whichever cell edge a rollout happens to cross, and zig-zags about
+        its route."""
         field, origin = self.field, self.origin
+        b, n = points.shape[:2]
         height, width = field.shape[1:]
         where = (points - origin[:, None]) / self.resolution - 0.5  # in cell-centre units
         low = where.floor()
         frac = where - low
-        low = low.long()
-        flat = field.reshape(field.shape[0], -1)
-        corners = []
-        for di, dj in ((0, 0), (0, 1), (1, 0), (1, 1)):  # (row, column) offsets: y, x
-            j, i = low[..., 0] + dj, low[..., 1] + di
-            inside = (j >= 0) & (j < width) & (i >= 0) & (i < height)
-            index = i.clamp(0, height - 1) * width + j.clamp(0, width - 1)
-            corners.append(torch.where(inside, flat.gather(1, index), torch.inf))
+        j = low[..., 0].long()[..., None] + torch.tensor([0, 1, 0, 1], device=points.device)  # (B, N, 4)
+        i = low[..., 1].long()[..., None] + torch.tensor([0, 0, 1, 1], device=points.device)
+        inside = (j >= 0) & (j < width) & (i >= 0) & (i < height)
+        index = (i.clamp(0, height - 1) * width + j.clamp(0, width - 1)).reshape(b, -1)
+        corners = field.reshape(b, -1).gather(1, index).reshape(b, n, 4)  # one gather for all four
+        corners = torch.where(inside, corners, torch.inf)
         fx, fy = frac[..., 0], frac[..., 1]
-        blend = (corners[0] * (1 - fx) + corners[1] * fx) * (1 - fy) + (corners[2] * (1 - fx) + corners[3] * fx) * fy
-        free = torch.isfinite(torch.stack(corners)).all(0)
-        return torch.where(free & torch.isfinite(cell_value), blend, cell_value)
+        c00, c01, c10, c11 = corners.unbind(-1)
+        blend = (c00 * (1 - fx) + c01 * fx) * (1 - fy) + (c10 * (1 - fx) + c11 * fx) * fy
+        cell_value = self.lookup(points)
+        free = torch.isfinite(corners).all(-1) & torch.isfinite(cell_value)
+        return torch.where(free, blend, cell_value)
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.base is None:
