@@ -191,6 +191,9 @@ class CoastalPlanner(PrivilegedPolicy):
             sigma`` to a landmark is blocked, sigma the belief's largest position std (m): the
             obstacles grown by how far off the robot may be; never grown over the goal (the margin is
             capped at the goal's own clearance), and dropped when it blocks every rollout.
+        smooth_field: score rollouts on the cost-to-go read bilinearly between cell centres
+            (:meth:`interpolated_cost_to_go`); false reads it per cell (the follower before
+            2026-12-21, which the teachers keep).
     """
 
     @checked
