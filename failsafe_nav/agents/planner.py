@@ -220,12 +220,15 @@ class CoastalPlanner(PrivilegedPolicy):
         self.blind_cost, self.lookahead_steps, self.name = float(blind_cost), int(lookahead_steps), name
         self.belief_margin = float(belief_margin)
         self.smooth_field = bool(smooth_field)
+        # (column, row) offsets of the four cell centres around a point, for the bilinear read
+        self.corner_offsets = torch.tensor([[0, 1, 0, 1], [0, 0, 1, 1]])
         self.base = None
 
     def bind(self, env) -> None:
         self.base = env.base_env
         b, device = self.base.num_envs, self.base.device
         self.action_table = self.action_table.to(device)
+        self.corner_offsets = self.corner_offsets.to(device)
         self.field = torch.full((b, 1, 1), float("inf"), device=device)  # cost-to-go, padded to the largest grid
         self.origin = torch.zeros(b, 2, device=device)
         self.cell_cost = torch.full((b, 1, 1), float("inf"), device=device)  # per m driven through a cell
@@ -299,6 +302,15 @@ class CoastalPlanner(PrivilegedPolicy):
             grids[row] = torch.from_numpy(padded).to(grids.device)
         return grids
 
+    @staticmethod
+    def _cell_values(grids: torch.Tensor, column: torch.Tensor, row: torch.Tensor) -> torch.Tensor:
+        """``grids`` (B, H, W) at the integer cells (``column``, ``row``) (B, M); inf off the grid."""
+        height, width = grids.shape[1:]
+        on_grid = (column >= 0) & (column < width) & (row >= 0) & (row < height)
+        flat = row.clamp(0, height - 1) * width + column.clamp(0, width - 1)
+        values = grids.reshape(grids.shape[0], -1).gather(1, flat)
+        return torch.where(on_grid, values, torch.inf)
+
     def lookup(
         self, points: torch.Tensor, rows: torch.Tensor | slice = slice(None), grids: torch.Tensor | None = None
     ) -> torch.Tensor:
@@ -306,11 +318,7 @@ class CoastalPlanner(PrivilegedPolicy):
         field of the same layout such as ``cell_cost``); inf off the grid."""
         field, origin = (self.field if grids is None else grids)[rows], self.origin[rows]
         cell = ((points - origin[:, None]) / self.resolution).floor().long()
-        height, width = field.shape[1:]
-        on_grid = (cell[..., 0] >= 0) & (cell[..., 0] < width) & (cell[..., 1] >= 0) & (cell[..., 1] < height)
-        flat = cell[..., 1].clamp(0, height - 1) * width + cell[..., 0].clamp(0, width - 1)
-        values = field.reshape(field.shape[0], -1).gather(1, flat)
-        return torch.where(on_grid, values, torch.inf)
+        return self._cell_values(field, cell[..., 0], cell[..., 1])
 
     def interpolated_cost_to_go(self, points: torch.Tensor) -> torch.Tensor:
         """Cost-to-go (B, N) at ``points`` (B, N, 2), bilinear between the four nearest cell centres
@@ -318,18 +326,13 @@ class CoastalPlanner(PrivilegedPolicy):
         :meth:`lookup`). The cell's value is a staircase of 0.25 m steps: a follower scoring its
         rollouts on it turns to whichever cell edge a rollout happens to cross, and zig-zags about
         its route."""
-        field, origin = self.field, self.origin
         b, n = points.shape[:2]
-        height, width = field.shape[1:]
-        where = (points - origin[:, None]) / self.resolution - 0.5  # in cell-centre units
+        where = (points - self.origin[:, None]) / self.resolution - 0.5  # in cell-centre units
         low = where.floor()
         frac = where - low
-        j = low[..., 0].long()[..., None] + torch.tensor([0, 1, 0, 1], device=points.device)  # (B, N, 4)
-        i = low[..., 1].long()[..., None] + torch.tensor([0, 0, 1, 1], device=points.device)
-        inside = (j >= 0) & (j < width) & (i >= 0) & (i < height)
-        index = (i.clamp(0, height - 1) * width + j.clamp(0, width - 1)).reshape(b, -1)
-        corners = field.reshape(b, -1).gather(1, index).reshape(b, n, 4)  # one gather for all four
-        corners = torch.where(inside, corners, torch.inf)
+        column = (low[..., 0].long()[..., None] + self.corner_offsets[0]).reshape(b, -1)  # (B, 4 N)
+        row = (low[..., 1].long()[..., None] + self.corner_offsets[1]).reshape(b, -1)
+        corners = self._cell_values(self.field, column, row).reshape(b, n, 4)  # one gather for all four
         fx, fy = frac[..., 0], frac[..., 1]
         c00, c01, c10, c11 = corners.unbind(-1)
         blend = (c00 * (1 - fx) + c01 * fx) * (1 - fy) + (c10 * (1 - fx) + c11 * fx) * fy

@@ -364,6 +364,29 @@ def teaching_rate(frames: int) -> dict[str, float]:
     }
 
 
+def follower_figures(calls: int, batch: int = 256) -> dict[str, float]:
+    """ms per call of the coastal planner's follower (5 x 5 rollouts of 4 steps per env, ``batch``
+    envs of ``map=strait``, plans made beforehand), its cost-to-go read per cell and bilinearly
+    (``agent.smooth_field``)."""
+    from hydra.utils import instantiate
+
+    figures = {}
+    for smooth in (False, True):
+        cfg = load_config(["agent=coastal_planner", "map=strait", f"agent.smooth_field={str(smooth).lower()}"])
+        env = make_env(cfg, num_envs=batch, seed=1, device="cpu")
+        planner = instantiate(cfg.agent)
+        planner.bind(env)
+        state = env.reset()
+        planner(state.clone())  # plans every env's episode: not the per-step cost
+        start = time.perf_counter()
+        for _ in range(calls):
+            planner(state.clone())
+        figures[f"{'bilinear' if smooth else 'per_cell'}_ms_per_call_B{batch}"] = (
+            (time.perf_counter() - start) / calls * 1e3
+        )
+    return figures
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
@@ -371,7 +394,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--skip-training", action="store_true")
     parser.add_argument(
         "--only",
-        choices=("env", "particle_filter", "localisers", "host_reads", "accuracy", "training", "teacher"),
+        choices=("env", "particle_filter", "localisers", "host_reads", "accuracy", "follower", "training", "teacher"),
         help="one group of figures",
     )
     parser.add_argument(
@@ -417,6 +440,8 @@ def main(argv=None) -> dict:
             "ekf_slam_mean_error_m": errors.ekf_slam,
             "fastslam2_default_mean_error_m": errors.fastslam2,
         }
+    if args.only in (None, "follower"):
+        figures["follower"] = follower_figures(10 if args.quick else 50)
     if args.only in (None, "training") and not args.skip_training:
         figures["training"] = training_rate(20_480 if args.quick else 102_400)
     if args.only in (None, "teacher") and not args.skip_training:

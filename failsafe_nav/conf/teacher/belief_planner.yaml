@@ -6,8 +6,6 @@ defaults:
 
 _target_: failsafe_nav.training.teacher.Teacher
 name: belief_planner
-# the follower as the teacher study measured it: cost-to-go read per cell (the oracle rows read it
-# bilinearly since 2026-12-21; imitating that follower, the DAgger test's 6k-frame DRQN student stayed
-# at its first agreement, 0.14 -> 0.13, against 0.32 here; docs/teacher.md). teacher.policy.smooth_field=true to try it.
+# the per-cell follower, as teacher/coastal_planner says why
 policy:
   smooth_field: false
