@@ -170,6 +170,10 @@ def test_bad_agent_configs_fail_in_one_line_naming_the_key(tmp_path):
     with pytest.raises(ConfigError, match=r"agent._target_ is missing \(agent=untargeted\)") as err:
         load_config(["agent=untargeted"], config_dirs=[tmp_path])
     assert "\n" not in str(err.value)
+    (tmp_path / "localiser").mkdir()  # every group the same way: an option that names no class
+    (tmp_path / "localiser" / "untargeted.yaml").write_text("name: untargeted\n")
+    with pytest.raises(ConfigError, match=r"^localiser._target_ is missing \(localiser=untargeted\): name the"):
+        load_config(["localiser=untargeted"], config_dirs=[tmp_path])
     (tmp_path / "agent" / "not_an_agent.yaml").write_text("_target_: collections.OrderedDict\nname: odd\n")
     cfg = load_config(["agent=not_an_agent"], config_dirs=[tmp_path])
     with pytest.raises(ConfigError, match=r"agent._target_='collections.OrderedDict' is not a subclass of .*Agent"):

@@ -190,7 +190,7 @@ def test_help_lists_every_group_with_its_options_and_the_main_keys():
     assert result.returncode == 0
     text = result.stdout
     assert text.startswith("failsafe-nav-train (python -m failsafe_nav.train)")
-    groups = dict(re.findall(r"^  (\w+)\s{2,}(.+)$", text, flags=re.M))
+    groups = dict(re.findall(r"^  ([\w/]+): (.+)$", text, flags=re.M))  # Hydra's own "group: options" lines
     assert groups["localiser"] == "dead_reckoning, ekf_slam, ground_truth, particle_filter, particle_filter_paper"
     assert groups["reward"] == "baseline, belief, failsafe"
     assert set(groups) >= {"env", "map", "agent", "train", "logger", "eval", "recorder", "noise", "arm", "experiment"}

@@ -53,9 +53,9 @@ hydra:
     subdir: ${sweep_subdir:${hydra.job.override_dirname}}
   callbacks:
     output_dir_check:
-      _target_: failsafe_nav.config.callbacks.OutputDirCheck
+      _target_: failsafe_nav.config.cli.OutputDirCheck
     sweep_summary:
-      _target_: failsafe_nav.config.callbacks.SweepSummary
+      _target_: failsafe_nav.config.cli.SweepSummary
   job:
     config:
       override_dirname:

@@ -1,8 +1,7 @@
-"""Configuration and all the Hydra plumbing: the root sections' schemas and their registration
-(``schema``; a component's schema comes from its class, ``failsafe_nav.arguments``), validation
-(``validate``), composition (``load_config``), Hydra's override parser (``overrides``), resolvers and
-help (``resolvers``), the entry-point decorator with its one-line errors (``cli``) and the Hydra
-callbacks (``callbacks``).
+"""Configuration: the root sections' schemas and their registration (``schema``; a
+component's schema comes from its class, ``failsafe_nav.arguments``), validation (``validate``),
+composition (``load_config``), Hydra's override parser (``overrides``), and the Hydra app (``cli``: the
+entry-point decorator, its one-line errors, the callbacks, the resolvers and ``--help``).
 
 The configs ship inside the package (``failsafe_nav/conf``), so a wheel install has them; a user's
 own config dirs join Hydra's search path (``hydra.searchpath=[file://DIR]`` on the command line,
@@ -17,8 +16,8 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from failsafe_nav.arguments import ConfigError
+from failsafe_nav.config.cli import register_resolvers
 from failsafe_nav.config.overrides import check_renamed_keys
-from failsafe_nav.config.resolvers import register_resolvers
 from failsafe_nav.config.schema import register_all, register_schema
 from failsafe_nav.config.validate import validate
 

@@ -1,36 +1,39 @@
-"""What every Hydra entry point shares: validation up front and one-line errors.
+"""The Hydra app every entry point shares: validation up front, one-line errors, and the callbacks.
 
 A bad value, a bad map file or a missing checkpoint prints one line naming the key or the file and
 exits with status 2, before any work starts (a single run's config is validated before Hydra
-creates its output dir: :class:`failsafe_nav.config.callbacks.OutputDirCheck`); ``FAILSAFE_NAV_DEBUG=1``
-shows the traceback too. A crash leaves ``error.txt`` (the traceback) beside the run's log.
-In a multirun the failing job writes its message to ``error.txt`` in its own dir and returns, so
-the other jobs still run; :class:`failsafe_nav.config.callbacks.SweepSummary` lists the failures at the end
-and makes the sweep exit non-zero.
+creates its output dir: :class:`OutputDirCheck`); ``FAILSAFE_NAV_DEBUG=1`` shows the traceback too.
+A crash leaves ``error.txt`` (the traceback) beside the run's log. In a multirun the failing job
+writes its message to ``error.txt`` in its own dir and returns, so the other jobs still run;
+:class:`SweepSummary` lists the failures at the end and makes the sweep exit non-zero.
 """
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import functools
 import os
 import sys
+import textwrap
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import InstantiationException
+from hydra.experimental.callback import Callback
 from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf, open_dict
 
-from failsafe_nav.config import ConfigError, validate
+from failsafe_nav import run_dirs
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.config.overrides import check_renamed_keys
 from failsafe_nav.config.schema import register_all
-from failsafe_nav.run_dirs import ERROR_FILE, check_writable, remove_unused_run_dir, write_crash_report
-from failsafe_nav.sim.maps.file import MapFileError
+from failsafe_nav.config.validate import validate
 
+# a user's mistake (a ConfigError, or one of its kinds with its own label: a map file's
+# MapFileError, a checkpoint's CheckpointError) prints one line and exits with this status
 EXIT_USAGE = 2
-
-
-USER_ERRORS = (ConfigError, MapFileError)
 
 
 def hydra_task(task):
@@ -42,38 +45,36 @@ def hydra_task(task):
         hydra_cfg = HydraConfig.get()
         output_dir = hydra_cfg.runtime.output_dir
         try:
-            try:
-                validate(cfg)
-                check_writable(output_dir)
-                return task(cfg, output_dir)
-            except InstantiationException as err:  # a user error raised by a config's _target_
-                if isinstance(err.__cause__, USER_ERRORS):
-                    raise err.__cause__ from None
-                raise
-        except USER_ERRORS as err:
-            return report_user_error(err, hydra_cfg, output_dir)
-        except Exception:
-            write_crash_report(output_dir)
+            validate(cfg)
+            run_dirs.check_writable(output_dir)
+            return task(cfg, output_dir)
+        except Exception as err:
+            user_error = err.__cause__ if isinstance(err, InstantiationException) else err  # raised by a _target_
+            if isinstance(user_error, ConfigError):
+                return report_user_error(user_error, hydra_cfg, output_dir)
+            run_dirs.write_crash_report(output_dir)
             raise
 
     return run
+
+
+def user_error_line(err: Exception) -> str:
+    """``config error: ...``, or the error's own ``label`` (``map file error``, ``checkpoint error``)."""
+    return f"{getattr(err, 'label', 'config error')}: {err}"
 
 
 def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     """One line for a user error: single run exit 2; multirun ``error.txt`` and a failed return."""
     if os.environ.get("FAILSAFE_NAV_DEBUG"):
         raise err
-    kind = "map file error" if isinstance(err, MapFileError) else getattr(err, "label", "config error")
-    message = f"{kind}: {err}"
+    message = user_error_line(err)
     if hydra_cfg.mode == RunMode.MULTIRUN:
         print(f"job {hydra_cfg.job.num} ({hydra_cfg.job.override_dirname}) failed: {message}", file=sys.stderr)
-        try:
-            (Path(output_dir) / ERROR_FILE).write_text(message + "\n")
-        except OSError:
-            pass
+        with contextlib.suppress(OSError):  # an unwritable job dir: the message is printed anyway
+            (Path(output_dir) / run_dirs.ERROR_FILE).write_text(message + "\n")
         return {"error": message}
     print(message, file=sys.stderr)
-    remove_unused_run_dir(output_dir)
+    run_dirs.remove_unused_run_dir(output_dir)
     sys.exit(EXIT_USAGE)
 
 
@@ -81,10 +82,10 @@ def exit_on_user_error(check, *args):
     """``check(*args)``; a user error prints its one line and exits with status 2."""
     try:
         return check(*args)
-    except USER_ERRORS as err:
+    except ConfigError as err:
         if os.environ.get("FAILSAFE_NAV_DEBUG"):
             raise
-        print(f"config error: {err}", file=sys.stderr)
+        print(user_error_line(err), file=sys.stderr)
         sys.exit(EXIT_USAGE)
 
 
@@ -156,3 +157,49 @@ def hydra_main(config_name: str):
         return main
 
     return decorate
+
+
+def help_groups() -> str:
+    """Every config group with its options, one per line, as Hydra's ``$APP_CONFIG_GROUPS`` lists them
+    (for ``--help``: the user's groups on the search path included), without the schema entries."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    listed = GlobalHydra.instance().hydra.format_config_groups(lambda g: g.split("/")[0] not in ("hydra", "schema"))
+    return textwrap.indent(listed.rstrip(), "  ")
+
+
+def register_resolvers() -> None:
+    """The resolvers the configs use: ``help_groups`` (``--help``), ``sweep_subdir`` (a sweep job's dir)."""
+    for name, resolver in (("help_groups", help_groups), ("sweep_subdir", run_dirs.sweep_subdir)):
+        if not OmegaConf.has_resolver(name):
+            OmegaConf.register_new_resolver(name, resolver)
+
+
+class OutputDirCheck(Callback):
+    """Before Hydra creates the run (or sweep) dir: fail with one line if the config is invalid
+    (single run) or the dir cannot be written, so a failed start leaves no dir behind."""
+
+    def on_run_start(self, config: DictConfig, **kwargs) -> None:
+        task_config = copy.deepcopy(config)  # typed like the task's (a masked copy drops the root's schema)
+        with open_dict(task_config):
+            del task_config["hydra"]
+        exit_on_user_error(validate, task_config)
+        exit_on_user_error(run_dirs.check_writable, config.hydra.run.dir, "hydra.run.dir")
+
+    def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        exit_on_user_error(run_dirs.check_writable, config.hydra.sweep.dir, "hydra.sweep.dir")
+        # the jobs a launcher spawns (joblib) stop when this process dies (Trainer.orphaned)
+        os.environ["FAILSAFE_NAV_SWEEP_PID"] = str(os.getpid())
+
+
+class SweepSummary(Callback):
+    """At the end of a multirun, list the failed jobs and exit with status 2 if there were any."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        failed = run_dirs.failed_jobs(config.hydra.sweep.dir)
+        if not failed:
+            return
+        print(f"{len(failed)} job(s) of the sweep failed (the others finished):", file=sys.stderr)
+        for job_dir, message in failed.items():
+            print(f"  {job_dir}: {message}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)

@@ -85,9 +85,8 @@ class TrainConfig:
     total_frames: Annotated[int, at_least(1)] = 1000000
     frames_per_batch: Annotated[int, at_least(1)] = 256
     validation_every_frames: Annotated[int, at_least(0)] = 125000  # 0: only at the end
-    validation_episodes: Annotated[int, at_least(1)] = 200  # validation episodes
-    # validation episodes: periodic evaluation and the choice of best.pt
-    validation_seed: Annotated[int, at_least(0)] = 12345
+    validation_episodes: Annotated[int, at_least(1)] = 200  # periodic evaluation and the choice of best.pt
+    validation_seed: Annotated[int, at_least(0)] = 12345  # those episodes (eval.seed: the held-out ones)
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
     checkpoint_every_frames: Annotated[int, at_least(0)] = 250000
     auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
@@ -192,10 +191,8 @@ def shipped_options(conf_dir: Path):
 def register_all() -> None:
     """Store the root schema and every shipped option's schema (once; before any compose). Lazy, not at
     import, because it imports the component classes, which import this package's neighbours."""
-    cs = ConfigStore.instance()
-    cs.store(name="config_schema", node=Config)
-    for section in dataclasses.fields(Config):  # env, train, eval, logger, recorder: closed to new keys
-        if dataclasses.is_dataclass(section.default_factory):
-            cs.store(group=f"schema/{section.name}", name="default", node=section.default_factory)
+    # the root schema, first in config.yaml's defaults, types the root sections (env, train, eval, logger,
+    # recorder) for every option of their groups, a user's own included
+    ConfigStore.instance().store(name="config_schema", node=Config)
     for group, name, target in shipped_options(Path(__file__).resolve().parents[1] / "conf"):
         register_schema(group, name, resolve_class(target))

@@ -35,25 +35,31 @@ def component_nodes(cfg: DictConfig):
     teacher = cfg.get("teacher")
     if isinstance(teacher, DictConfig) and isinstance(teacher.get("policy"), DictConfig):
         yield "agent", "teacher.policy", teacher, "policy"
-    evaluation = cfg.get("eval")
-    if isinstance(evaluation, DictConfig):
-        for field_name, group in (("under", "localiser"), ("maps", "map")):
-            options = evaluation.get(field_name)
-            if isinstance(options, DictConfig):
-                for name in options:
-                    if isinstance(options[name], DictConfig):
-                        yield group, f"eval.{field_name}.{name}", options, name
+    for field_name, group in (("under", "localiser"), ("maps", "map")):
+        options = cfg.eval.get(field_name) if isinstance(cfg.get("eval"), DictConfig) else None
+        for name in options if isinstance(options, DictConfig) else ():
+            if isinstance(options[name], DictConfig):
+                yield group, f"eval.{field_name}.{name}", options, name
+
+
+def unknown_keys(node: DictConfig, schema) -> list[str]:
+    """The keys of ``node`` that are not fields of the dataclass ``schema`` (nor Hydra's own)."""
+    names = [f.name for f in dataclasses.fields(schema)]
+    return [k for k in node if k not in names and k not in HYDRA_KEYS]
 
 
 def apply_class_schemas(cfg: DictConfig) -> None:
     """Type every component node by its class's schema (:func:`failsafe_nav.arguments.schema_of`), in
-    place: a misspelt or unknown key, or a value of the wrong type, fails here in one line, also in a
-    user's option that inherits a project option and adds its own class's arguments (the component
-    groups' schema nodes accept new keys, see ``schema.COMPONENT_GROUPS``)."""
+    place: a missing class, a misspelt or unknown key, or a value of the wrong type fails here in one
+    line, also in a user's option that inherits a project option and adds its own class's arguments
+    (the component groups' schema nodes accept new keys, see ``schema.COMPONENT_GROUPS``)."""
     for group, key, parent, name in component_nodes(cfg):
         node = parent[name]
         if "_target_" not in node:
-            continue
+            raise ConfigError(
+                f"{key}._target_ is missing ({key}={node.get('name', '?')}): name the option's class, or list "
+                f"/schema/{group}/<a shipped option>@_here_ first in the option's defaults"
+            )
         cls = import_class(node._target_, key)
         if group == "reward" and not (isinstance(cls, type) and issubclass(cls, import_class(REWARD_BASE_PATH, key))):
             raise ConfigError(
@@ -68,17 +74,16 @@ def apply_class_schemas(cfg: DictConfig) -> None:
             continue
         if schema is None:
             continue
-        accepted = [f.name for f in dataclasses.fields(schema)]
-        unknown = [k for k in node if k not in accepted and k not in HYDRA_KEYS]
+        unknown = unknown_keys(node, schema)
         if unknown and group == "map" and unknown[0] == "path":
             raise ConfigError(
                 f"{key}.path needs map=file ({node._target_} generates maps, it reads no file): add map=file"
             )
         if unknown:
-            takes = ", ".join(sorted(set(accepted) - {"_target_"})) or "no arguments"
+            takes = ", ".join(sorted(f.name for f in dataclasses.fields(schema) if f.name != "_target_"))
             raise ConfigError(
-                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes {takes}): check the "
-                "spelling, or add the argument to the class (to its config_class, for a learning agent)"
+                f"{key}.{unknown[0]} is not an argument of {node._target_} (it takes {takes or 'no arguments'}): "
+                "check the spelling, or add the argument to the class (to its config_class, for a learning agent)"
             )
         typed = OmegaConf.structured(schema)
         try:
@@ -97,10 +102,10 @@ def _check_node(node: DictConfig, path: str) -> None:
     if dataclasses.is_dataclass(schema):
         # a root section is closed: Hydra's ``+train.foo=1`` adds a key even to a typed node (the root
         # itself stays open to ``+tag=...``)
-        names = [f.name for f in dataclasses.fields(schema)]
-        unknown = [k for k in node if k not in names and k not in HYDRA_KEYS]
+        unknown = unknown_keys(node, schema)
         if unknown and path:
-            raise ConfigError(f"{path}.{unknown[0]} is not a key of {path} (it has {', '.join(names)})")
+            names = ", ".join(f.name for f in dataclasses.fields(schema))
+            raise ConfigError(f"{path}.{unknown[0]} is not a key of {path} (it has {names})")
         values = {}
         for f in dataclasses.fields(schema):
             if f.name in node and not OmegaConf.is_missing(node, f.name):
@@ -113,38 +118,22 @@ def _check_node(node: DictConfig, path: str) -> None:
             continue  # checked where it points
         if isinstance(child, DictConfig):
             _check_node(child, key)
-        elif isinstance(child, ListConfig):
-            values = list(child)
-            if any(isinstance(v, float) and not math.isfinite(v) for v in values):
-                raise ConfigError(f"{key}={values!r} is not allowed: expected finite numbers")
-        elif isinstance(child, float) and not math.isfinite(child):
-            raise ConfigError(f"{key}={child!r} is not allowed: expected a finite number")
+            continue
+        values = list(child) if isinstance(child, ListConfig) else [child]
+        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            raise ConfigError(f"{key}={child!r} is not allowed: expected finite numbers")
 
 
 def check_options(cfg: DictConfig) -> None:
-    """Each map, localiser and reward option's own rules that span groups (the class's
-    ``check_option(node, cfg, key)``: a scene generator's route fits the episode, a map file is
-    named, a localiser's own map holds the map's landmarks)."""
+    """Each option's own rules that span groups: a map's, localiser's, reward's or teacher's classmethod
+    ``check_option(node, cfg, key)`` (a scene generator's route fits the episode, a map file is named,
+    a localiser's own map holds the map's landmarks) and the learning agent's ``check_config(cfg)``."""
     for group, key, parent, name in component_nodes(cfg):
-        node = parent[name]
-        if group != "agent" and "_target_" in node:
-            check = getattr(import_class(node._target_, key), "check_option", None)
-            if check is not None:
-                check(node, cfg, key)
-
-
-def check_agent(cfg: DictConfig) -> None:
-    """The agent option names an importable class; a learning agent's own cross-group rules hold."""
-    agent = cfg.get("agent")
-    if not isinstance(agent, DictConfig) or "_target_" not in agent:
-        name = agent.get("name", "?") if isinstance(agent, DictConfig) else agent
-        raise ConfigError(
-            f"agent._target_ is missing (agent={name}): name the agent's class (a subclass of "
-            "failsafe_nav.agents.Agent), or list /schema/agent/dqn@_here_ first in the option's defaults"
-        )
-    check = getattr(import_class(agent._target_, "agent"), "check_config", None)
-    if check is not None:  # a learning agent's own rules (Agent.check_config)
-        check(cfg)
+        cls = import_class(parent[name]._target_, key)
+        if key == "agent" and hasattr(cls, "check_config"):
+            cls.check_config(cfg)
+        elif group != "agent" and hasattr(cls, "check_option"):
+            cls.check_option(parent[name], cfg, key)
 
 
 def validate(cfg: DictConfig) -> DictConfig:
@@ -157,7 +146,6 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"train.frames_per_batch={cfg.train.frames_per_batch} is not a multiple of "
             f"env.num_envs={cfg.env.num_envs}: every batch must hold whole env steps"
         )
-    check_agent(cfg)
     if cfg.eval.stop_confidences and cfg.eval.stop_validation_seed == cfg.eval.seed:
         raise ConfigError(
             f"eval.stop_validation_seed={cfg.eval.stop_validation_seed} equals eval.seed: the stop rule's "

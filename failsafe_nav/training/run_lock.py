@@ -21,7 +21,7 @@ from failsafe_nav.arguments import ConfigError
 log = logging.getLogger(__name__)
 
 LOCK_FILE = ".failsafe-nav.lock"
-# set by a sweep's process for the jobs it spawns (config.callbacks.OutputDirCheck.on_multirun_start)
+# set by a sweep's process for the jobs it spawns (config.cli.OutputDirCheck.on_multirun_start)
 SWEEP_PID_ENV = "FAILSAFE_NAV_SWEEP_PID"
 
 

@@ -1,3 +1,1 @@
-defaults:
-  - /schema/env/default@_here_
-  - _self_
+# The env section as failsafe_nav/config/schema.py's EnvConfig declares it (typed by the root schema).

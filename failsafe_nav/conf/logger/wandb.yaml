@@ -1,5 +1,1 @@
-defaults:
-  - /schema/logger/default@_here_
-  - _self_
-
 backend: wandb

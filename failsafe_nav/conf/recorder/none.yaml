@@ -1,7 +1,3 @@
 # No recordings.
-defaults:
-  - /schema/recorder/default@_here_
-  - _self_
-
 backend: none
 episodes: 0

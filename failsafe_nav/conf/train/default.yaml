@@ -1,3 +1,1 @@
-defaults:
-  - /schema/train/default@_here_
-  - _self_
+# The train section as failsafe_nav/config/schema.py's TrainConfig declares it (typed by the root schema).

@@ -13,8 +13,10 @@ from failsafe_nav.arguments import ConfigError
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 
 
-class MapFileError(ValueError):
+class MapFileError(ConfigError):
     """A map file that cannot be used; the message names the file and the problem."""
+
+    label = "map file error"  # what the one-line report starts with (not a config error)
 
 
 def _numbers(path: Path, name: str, value, length: int | None = None) -> list[float]:
