@@ -5,7 +5,8 @@ The record was taken at commit 7ce08a2 (after the declared-arrival work landed, 
 house moved). A deliberate change of behaviour rewrites it: ``python -m tests.test_golden --write``,
 and the commit says why. New arguments join the recorded config by hand when the metrics stay
 bit-identical (EKF-SLAM's tentative-landmark keys, issue 28: nearest association only; the
-root's `teacher: null` and PPO's `asymmetric_critic`, `privileged_nearest`, issue 26).
+root's `teacher: null` and PPO's `asymmetric_critic`, `privileged_nearest`, issue 26); the stop rules'
+`validation_rules` (2026-12-23) were added with ``--write``, every other value unchanged.
 """
 
 import json

@@ -9,8 +9,10 @@ from failsafe_nav.evaluation import OUTCOMES, run_episodes
 from failsafe_nav.evaluation.episodes import reward_of
 from failsafe_nav.evaluation.stop_rules import (
     operating_point,
+    rechosen_operating_points,
     reliability,
     rule_names,
+    rule_rates,
     score_stop_rules,
     summarise_stop_rules,
 )
@@ -67,6 +69,23 @@ def _scored(outcomes, probabilities, confidences, gaps=None):
     }
 
 
+@pytest.mark.slow
+def test_a_finer_grid_rechosen_on_fewer_confidences_gives_that_grids_own_points():
+    env, policy, _, cfg = _real_run(0.5)
+    validation_env = make_env(cfg, num_envs=EPISODES, seed=SEED + 1, device="cpu")
+
+    def section(confidences):
+        held_out = score_stop_rules(env, policy, SEED, cfg.env.max_steps, confidences)
+        validation = score_stop_rules(validation_env, policy, SEED + 1, cfg.env.max_steps, confidences)
+        return summarise_stop_rules(held_out, 0.5, validation, budgets=[0.05, 0.1, 0.3])
+
+    fine, coarse = section([0.5, 0.6, 0.7, 0.8, 0.9]), section([0.5, 0.9])
+    assert {name: fine["rules"][name] for name in coarse["rules"]} == coarse["rules"]
+    assert rechosen_operating_points(fine, [0.5, 0.9], [0.05, 0.1, 0.3]) == coarse["operating_points"]
+    # the finer grid chose another rule for some budget here, or the test shows nothing
+    assert [p["rule"] for p in fine["operating_points"]] != [p["rule"] for p in coarse["operating_points"]]
+
+
 def test_operating_points_are_chosen_on_validation_and_reported_on_held_out_episodes():
     nan = float("nan")
     # 4 episodes, rules plain / c=0.5 / c=0.9
@@ -93,6 +112,16 @@ def test_operating_points_are_chosen_on_validation_and_reported_on_held_out_epis
     assert tight["rule"] == loose["rule"] == "c=0.5" and tight["chosen_on"] == "validation"
     assert tight["success_rate"] == 0.75 and tight["false_goal_rate"] == 0.25
     assert summary["stop_ceiling"] == 0.75  # three of four closest approaches truly inside 0.5 m
+    # the validation rules are kept: the stored points come back, and another grid is chosen after the fact
+    assert summary["validation_rules"]["c=0.5"] == {"confidence": 0.5, **rule_rates(validation["outcome"][:, 1])}
+    assert rechosen_operating_points(summary, budgets=[0.05, 0.5]) == summary["operating_points"]
+    tight_09, loose_09 = rechosen_operating_points(summary, [0.9], budgets=[0.05, 0.5])
+    # without c=0.5: c=0.9 (validation: 50% success, no false goals) for both, the plain rule's tie
+    # (50% at 50% false goals) losing on false goals; reported on held-out: 2 of 4
+    assert tight_09["rule"] == loose_09["rule"] == "c=0.9" and tight_09["success_rate"] == 0.5
+    assert rechosen_operating_points({"rules": summary["rules"]}, [0.9], [0.05])[0]["chosen_on"] == "held_out"
+    with pytest.raises(ValueError, match=r"holds no rule c=0.7 \(it has plain, c=0.5, c=0.9\)"):
+        rechosen_operating_points(summary, [0.7])
     # without validation episodes the held-out ones choose, and say so; a budget nobody meets gives None
     alone = operating_point(summary["rules"], None, 0.0)
     assert alone["rule"] == "c=0.9" and alone["chosen_on"] == "held_out" and alone["success_rate"] == 0.5

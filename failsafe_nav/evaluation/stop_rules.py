@@ -204,7 +204,9 @@ def summarise_stop_rules(
     budgets: Sequence[float] = FALSE_GOAL_BUDGETS,
 ) -> dict:
     """The stop-rule section of an evaluation's metrics: ``rules`` (name -> confidence and rates),
-    ``operating_points`` (one per false-goal budget), ``reliability`` (declarations of the
+    ``validation_rules`` (the same on the validation episodes, with ``validation``: what the operating
+    points were chosen on, kept so that :func:`rechosen_operating_points` can choose them again on
+    another grid or budget), ``operating_points`` (one per false-goal budget), ``reliability`` (declarations of the
     confidence rules pooled), ``stop_ceiling`` (share of episodes whose closest believed approach
     was truly within ``tolerance``) and ``non_psd_declarations`` (steps, summed)."""
 
@@ -223,11 +225,33 @@ def summarise_stop_rules(
     return {
         "episodes": int(scored["outcome"].shape[0]),
         "rules": rules,
+        **({"validation_rules": chooser} if chooser is not None else {}),
         "operating_points": [operating_point(rules, chooser, budget) for budget in budgets],
         "reliability": reliability(declared.flatten(), success.flatten()),
         "stop_ceiling": float((ceiling < tolerance).double().mean()),
         "non_psd_declarations": int(scored["non_psd_declarations"].sum()),
     }
+
+
+def rechosen_operating_points(
+    section: dict, confidences: Sequence[float] | None = None, budgets: Sequence[float] = FALSE_GOAL_BUDGETS
+) -> list[dict]:
+    """The operating points of a stored stop-rule section (``metrics.json``'s ``stop_rules``) chosen
+    again, with no new rollout: on the plain rule and the rules of ``confidences`` alone (None: every
+    stored rule), at ``budgets``. The same episodes scored with only those confidences give the same
+    points, since each rule is scored on its own; a section without ``validation_rules`` (written
+    before they were kept) is chosen on its held-out rules and says so."""
+    keep = None if confidences is None else set(rule_names(confidences))
+    missing = keep - set(section["rules"]) if keep is not None else set()
+    if missing:
+        raise ValueError(f"the section holds no rule {sorted(missing)[0]} (it has {', '.join(section['rules'])})")
+
+    def subset(rules: dict | None) -> dict | None:
+        return None if rules is None else {name: r for name, r in rules.items() if keep is None or name in keep}
+
+    return [
+        operating_point(subset(section["rules"]), subset(section.get("validation_rules")), budget) for budget in budgets
+    ]
 
 
 def pool_stop_rules(sections: list[dict]) -> dict:
