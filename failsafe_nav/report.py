@@ -93,8 +93,16 @@ def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
 
 
 def write_report(
-    sweep_dir: Path, out_dir: Path, runs, episode: int, reference: str = "baseline", curves_by: str = "frames"
+    sweep_dir: Path,
+    out_dir: Path,
+    runs,
+    episode: int,
+    reference: str = "baseline",
+    curves_by: str = "frames",
+    stop_confidences: list[float] | None = None,
 ) -> list[Path]:
+    """``report.md``, ``report.csv`` and the figures of ``runs`` in ``out_dir``; ``stop_confidences``:
+    the confidences the runs' operating points were chosen again on (:func:`find_runs`), said in the text."""
     from failsafe_nav.reporting import statistics
     from failsafe_nav.reporting.plots import plot_learning_curves, plot_trajectories
 
@@ -116,7 +124,13 @@ def write_report(
         "too wide), false goal (declared arrival, truly not there), timeout (never declared; inside at timeout: "
         "those that ended truly inside the radius); lost steps: share of all steps on which that rule held. "
         "Stop rules (one rollout with the arrival test off, every confidence scored): success at <= 5% and "
-        "<= 10% false goals with the confidence chosen on validation episodes, ECE: expected calibration "
+        "<= 10% false goals with the confidence chosen on validation episodes"
+        + (
+            f" (chosen again on the plain rule and c = {', '.join(f'{c:g}' for c in stop_confidences)} alone)"
+            if stop_confidences is not None
+            else ""
+        )
+        + ", ECE: expected calibration "
         "error of the declared arrival probability, stop ceiling: share of episodes whose closest believed "
         "approach was truly within the tolerance (n/a: runs evaluated before the stop rules existed).",
         "",
@@ -159,6 +173,17 @@ def write_report(
     return [out_dir / "report.md", *written]
 
 
+def confidence_list(text: str) -> list[float]:
+    """``0.7,0.8`` as [0.7, 0.8]; argparse's one-line error for anything else."""
+    try:
+        values = [float(c) for c in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of confidences") from None
+    if not all(0.0 <= c < 1.0 for c in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: every confidence must be in [0, 1)")
+    return values
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m failsafe_nav.report", description=__doc__.splitlines()[0])
     parser.add_argument("sweep_dir", type=Path, help="a multirun sweep dir (or any dir holding training runs)")
@@ -175,11 +200,20 @@ def main(argv: list[str] | None = None) -> int:
         default="frames",
         help="the learning curves' x axis (default: frames, which compares arms at equal cost)",
     )
+    parser.add_argument(
+        "--stop-confidences",
+        type=confidence_list,
+        default=None,
+        metavar="C,C,...",
+        help="choose the <= 5%% and <= 10%% false-goal points again on these confidences alone (a subset of "
+        "each run's eval.stop_confidences; the plain rule always): a sweep scored on a fine grid reported "
+        "on a coarser one, with no new rollout (default: the points each run chose)",
+    )
     args = parser.parse_args(argv)
     if not args.sweep_dir.is_dir():
         print(f"report: {args.sweep_dir} is not a directory", file=sys.stderr)
         return 2
-    found = find_runs(args.sweep_dir)
+    found = find_runs(args.sweep_dir, args.stop_confidences)
     if found.incomplete:
         print(f"report: {len(found.incomplete)} incomplete run(s), left out:", file=sys.stderr)
         for path, why in found.incomplete.items():
@@ -190,7 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     out_dir = args.out or args.sweep_dir / ("report_partial" if found.incomplete else "report")
     try:
         reference = override_value(args.reference) if "=" in args.reference else args.reference
-        written = write_report(args.sweep_dir, out_dir, found.complete, args.episode, reference, args.curves_by)
+        written = write_report(
+            args.sweep_dir, out_dir, found.complete, args.episode, reference, args.curves_by, args.stop_confidences
+        )
     except IndexError as err:
         print(f"report: {err}", file=sys.stderr)
         return 2

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
+from failsafe_nav.evaluation.stop_rules import rechosen_operating_points
 from failsafe_nav.report import main as report
 
 RATES = {"success_rate": 0.0, "collision_rate": 0.0, "lost_rate": 0.0, "false_goal_rate": 0.0, "timeout_rate": 0.0}
@@ -301,6 +302,40 @@ def test_reports_show_each_arms_stop_rules_and_operating_points(tmp_path):
     assert float(rows["arm=baseline"]["success_at_10pct_false_goals_mean"]) == pytest.approx(0.25)
     assert float(rows["arm=baseline"]["calibration_error_mean"]) == pytest.approx(0.06)
     assert "50.0 ± 14.1" in text  # success at <= 5% false goals of belief_stop, in %
+
+
+def test_stop_confidences_choose_the_points_again_on_a_coarser_grid_and_refuse_runs_that_cannot(tmp_path, capsys):
+    def rule(confidence, success, false_goals):
+        return {"confidence": confidence, "success_rate": success, "false_goal_rate": false_goals,
+                "success_rate_ci95": [success - 0.05, success + 0.05]}  # fmt: skip
+
+    section = stop_rules_section(0.6, 0.3, 0.02, (10, 30))
+    section["rules"] = {"plain": rule(0.0, 0.6, 0.3), "c=0.5": rule(0.5, 0.55, 0.08), "c=0.9": rule(0.9, 0.3, 0.02)}
+    # on validation c=0.5 meets both budgets with more success than c=0.9: the run chose it
+    section["validation_rules"] = {
+        "plain": rule(0.0, 0.6, 0.3), "c=0.5": rule(0.5, 0.5, 0.04), "c=0.9": rule(0.9, 0.35, 0.01)
+    }  # fmt: skip
+    section["operating_points"] = rechosen_operating_points(section, None, [0.05, 0.1])
+    assert [p["rule"] for p in section["operating_points"]] == ["c=0.5", "c=0.5"]
+    write_run(tmp_path, ["arm=belief_stop", "seed=0"], {**metrics(0.5, 0.1), "stop_rules": section})
+    assert report([str(tmp_path), "--out", str(tmp_path / "all")]) == 0
+    assert report([str(tmp_path), "--out", str(tmp_path / "coarse"), "--stop-confidences", "0.9"]) == 0
+    for out, expected in (("all", 0.55), ("coarse", 0.3)):  # held-out success of c=0.5, then of c=0.9
+        (row,) = csv.DictReader((tmp_path / out / "report.csv").open())
+        assert float(row["success_at_5pct_false_goals_mean"]) == float(row["success_at_10pct_false_goals_mean"])
+        assert float(row["success_at_10pct_false_goals_mean"]) == pytest.approx(expected)
+    assert "(chosen again on the plain rule and c = 0.9 alone)" in (tmp_path / "coarse" / "report.md").read_text()
+    # a run without validation rules, or without the confidence asked for, is left out with the reason
+    del section["validation_rules"]
+    write_run(tmp_path, ["arm=baseline", "seed=0"], {**metrics(0.5, 0.1), "stop_rules": section})
+    assert report([str(tmp_path), "--out", str(tmp_path / "old"), "--stop-confidences", "0.9"]) == 1
+    assert "keep no validation rates" in capsys.readouterr().err
+    # no run holds c=0.7: every run left out, nothing written
+    assert report([str(tmp_path), "--out", str(tmp_path / "other"), "--stop-confidences", "0.7"]) == 2
+    assert "holds no rule c=0.7" in capsys.readouterr().err and not (tmp_path / "other").exists()
+    with pytest.raises(SystemExit) as exit_:
+        report([str(tmp_path), "--stop-confidences", "0.7,high"])
+    assert exit_.value.code == 2 and "is not a comma-separated list of confidences" in capsys.readouterr().err
 
 
 def test_pooling_seeds_averages_the_rules_and_pools_the_reliability_bins():

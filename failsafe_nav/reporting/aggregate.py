@@ -67,9 +67,11 @@ class SweepRuns:
     incomplete: dict[Path, str]  # run dir -> why
 
 
-def find_runs(sweep_dir: str | Path) -> SweepRuns:
+def find_runs(sweep_dir: str | Path, stop_confidences: list[float] | None = None) -> SweepRuns:
     """Every training run below ``sweep_dir`` (a Hydra job dir, or a dir with ``config.yaml`` and
-    ``checkpoints/``); complete ones have a ``metrics.json`` and no ``error.txt``."""
+    ``checkpoints/``); complete ones have a ``metrics.json`` and no ``error.txt``. With
+    ``stop_confidences`` the operating points are chosen again on those confidences alone (see
+    :func:`with_stop_rule_metrics`); a run that cannot be is left out with the reason."""
     sweep_dir = Path(sweep_dir)
     candidates = {p.parent.parent for p in sweep_dir.rglob(".hydra/overrides.yaml")}
     candidates |= {p.parent for p in sweep_dir.rglob("config.yaml") if (p.parent / "checkpoints").is_dir()}
@@ -85,20 +87,29 @@ def find_runs(sweep_dir: str | Path) -> SweepRuns:
         overrides = (yaml.safe_load(overrides_file.read_text()) or []) if overrides_file.is_file() else [path.name]
         run = Run(path, list(overrides))
         try:
-            run.evaluations[AS_TRAINED] = with_stop_rule_metrics(json.loads((path / METRICS).read_text()))
+            run.evaluations[AS_TRAINED] = with_stop_rule_metrics(
+                json.loads((path / METRICS).read_text()), stop_confidences
+            )
             for metrics in sorted((path / UNDER).glob(f"*/{METRICS}")):
-                run.evaluations[metrics.parent.name] = with_stop_rule_metrics(json.loads(metrics.read_text()))
+                run.evaluations[metrics.parent.name] = with_stop_rule_metrics(
+                    json.loads(metrics.read_text()), stop_confidences
+                )
         except json.JSONDecodeError as err:
             incomplete[path] = f"unreadable metrics ({err})"
+            continue
+        except ValueError as err:  # operating points that cannot be chosen again (with_stop_rule_metrics)
+            incomplete[path] = str(err)
             continue
         complete.append(run)
     return SweepRuns(complete, incomplete)
 
 
-def with_stop_rule_metrics(metrics: dict) -> dict:
+def with_stop_rule_metrics(metrics: dict, stop_confidences: list[float] | None = None) -> dict:
     """``metrics`` with the headline figures of its ``stop_rules`` section as flat keys: success at
     <= 5% and <= 10% false goals (None where no rule meets the budget), the expected calibration
-    error of the declared probability and the stop ceiling; untouched where there is no section."""
+    error of the declared probability and the stop ceiling; untouched where there is no section.
+    With ``stop_confidences`` the two operating points are chosen again on the plain rule and those
+    confidences alone, from the stored validation rules (ValueError naming what is missing)."""
     rules = metrics.get("stop_rules")
     if not rules:
         return metrics
@@ -106,7 +117,17 @@ def with_stop_rule_metrics(metrics: dict) -> dict:
         "stop_ceiling": rules["stop_ceiling"],
         "calibration_error": rules["reliability"]["expected_calibration_error"],
     }
-    for point in rules["operating_points"]:
+    points = rules["operating_points"]
+    if stop_confidences is not None:
+        from failsafe_nav.evaluation.stop_rules import rechosen_operating_points
+
+        if "validation_rules" not in rules:
+            raise ValueError(
+                "its stop rules keep no validation rates (evaluated before they were kept): the points "
+                "cannot be chosen again without choosing on the held-out episodes"
+            )
+        points = rechosen_operating_points(rules, stop_confidences, [0.05, 0.1])
+    for point in points:
         budget = round(100 * point["false_goal_budget"])
         if budget in (5, 10):
             flat[f"success_at_{budget}pct_false_goals"] = point["success_rate"]
