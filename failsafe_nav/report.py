@@ -174,14 +174,18 @@ def write_report(
 
 
 def confidence_list(text: str) -> list[float]:
-    """``0.7,0.8`` as [0.7, 0.8]; argparse's one-line error for anything else."""
+    """``0.7,0.8`` as [0.7, 0.8] (each in [0, 1): the stop rules' own check); argparse's one-line error
+    for anything else."""
+    from failsafe_nav.evaluation.stop_rules import check_confidences
+
     try:
         values = [float(c) for c in text.split(",")]
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of confidences") from None
-    if not all(0.0 <= c < 1.0 for c in values):
-        raise argparse.ArgumentTypeError(f"{text!r}: every confidence must be in [0, 1)")
-    return values
+    try:
+        return check_confidences(values, repr(text))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def main(argv: list[str] | None = None) -> int:

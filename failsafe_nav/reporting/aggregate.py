@@ -126,7 +126,7 @@ def with_stop_rule_metrics(metrics: dict, stop_confidences: list[float] | None =
                 "its stop rules keep no validation rates (evaluated before they were kept): the points "
                 "cannot be chosen again without choosing on the held-out episodes"
             )
-        points = rechosen_operating_points(rules, stop_confidences, [0.05, 0.1])
+        points = rechosen_operating_points(rules, stop_confidences)  # at the 5% and 10% budgets
     for point in points:
         budget = round(100 * point["false_goal_budget"])
         if budget in (5, 10):
