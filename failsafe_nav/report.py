@@ -14,7 +14,7 @@ from pathlib import Path
 
 from failsafe_nav.config.overrides import override_value
 from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
-from failsafe_nav.reporting.aggregate import AS_TRAINED, REPORTED, aggregate, find_runs
+from failsafe_nav.reporting.aggregate import AS_TRAINED, aggregate, budgets_of, find_runs, reported_keys, stop_rule_key
 from failsafe_nav.reporting.markdown import pipe_table
 
 EXIT_INCOMPLETE = 1
@@ -24,51 +24,56 @@ PERCENT = {
     "spl",
     "nees_within_95_fraction",
     "inside_at_timeout_rate",
-    "stop_ceiling",
-    "success_at_5pct_false_goals",
-    "success_at_10pct_false_goals",
     "duplicate_fraction",
 }
+HEADERS = {
+    **{f"{outcome}_rate": f"{outcome.replace('_', ' ')} %" for outcome in OUTCOMES},
+    "lost_step_fraction": "lost steps %",
+    "position_error_rmse": "RMSE m",
+    "position_error_max": "max err m",
+    "path_length": "path m",
+    "spl": "SPL %",
+    "mean_return": "return",
+    "heading_error_rmse": "heading RMSE rad",
+    "position_nees_mean": "NEES mean",
+    "position_nees_median": "NEES median",
+    "nees_within_95_fraction": "NEES <= 5.99 %",
+    "inside_at_timeout_rate": "inside at timeout %",
+    "spread_at_goal_median": "spread at goal m",
+    "landmarks_mapped_mean": "landmarks mapped",
+    "duplicate_fraction": "duplicates %",
+    "landmark_error_mean": "landmark error m",
+}
+STOP_RULE_HEADERS = {"success": "success at <= {}% false goals %", "declarable": "declarable at <= {}% %",
+                     "calibration_error": "ECE at <= {}%"}  # fmt: skip
 
 
-def cell(row: dict, key: str) -> str:
+def header(key: str, budgets: list[float]) -> tuple[str, bool]:
+    """A reported key's column header, and whether its cells are percentages."""
+    if key in HEADERS:
+        return HEADERS[key], key in PERCENT
+    for budget in budgets:
+        for figure, text in STOP_RULE_HEADERS.items():
+            if key == stop_rule_key(figure, budget):
+                return text.format(f"{100 * budget:g}"), figure != "calibration_error"
+    raise KeyError(f"no header for the reported metric {key}")
+
+
+def cell(row: dict, key: str, percent: bool) -> str:
     mean, std = row[f"{key}_mean"], row[f"{key}_std"]
     if mean is None:
         return "n/a"
-    if key in PERCENT:
+    if percent:
         return f"{100 * mean:.1f} ± {100 * std:.1f}"
     return f"{mean:.2f} ± {std:.2f}"
 
 
-def markdown_table(rows: list[dict], evaluation: str) -> str:
+def markdown_table(rows: list[dict], evaluation: str, budgets: list[float]) -> str:
     chosen = [row for row in rows if row["evaluation"] == evaluation]
-    headers = [
-        "arm",
-        "seeds",
-        *(f"{outcome.replace('_', ' ')} %" for outcome in OUTCOMES),
-        "lost steps %",
-        "RMSE m",
-        "max err m",
-        "path m",
-        "SPL %",
-        "return",
-        "heading RMSE rad",
-        "NEES mean",
-        "NEES median",
-        "NEES <= 5.99 %",
-        "inside at timeout %",
-        "spread at goal m",
-        "stop ceiling %",
-        "success at <= 5% false goals %",
-        "success at <= 10% false goals %",
-        "ECE",
-        "landmarks mapped",
-        "duplicates %",
-        "landmark error m",
-    ]
-    assert len(headers) == 2 + len(REPORTED), "one header per reported metric"
+    columns = [(key, *header(key, budgets)) for key in reported_keys(budgets)]
     return pipe_table(
-        headers, ([row["arm"], str(row["seeds"]), *(cell(row, key) for key in REPORTED)] for row in chosen)
+        ["arm", "seeds", *(text for _, text, _ in columns)],
+        ([row["arm"], str(row["seeds"]), *(cell(row, key, percent) for key, _, percent in columns)] for row in chosen),
     )
 
 
@@ -108,6 +113,7 @@ def write_report(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = aggregate(runs)
+    budgets = budgets_of(runs)
     with (out_dir / "report.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -123,16 +129,16 @@ def write_report(
         "lost (ended by the reward's lost rule: too few landmarks in view, or with reward=belief the belief "
         "too wide), false goal (declared arrival, truly not there), timeout (never declared; inside at timeout: "
         "those that ended truly inside the radius); lost steps: share of all steps on which that rule held. "
-        "Stop rules (one rollout with the arrival test off, every confidence scored): success at <= 5% and "
-        "<= 10% false goals with the confidence chosen on validation episodes"
+        "Stop rules (one rollout with the arrival test off, every confidence scored): success at each "
+        "false-goal budget with the confidence chosen on validation episodes"
         + (
             f" (chosen again on the plain rule and c = {', '.join(f'{c:g}' for c in stop_confidences)} alone)"
             if stop_confidences is not None
             else ""
         )
-        + ", ECE: expected calibration "
-        "error of the declared arrival probability, stop ceiling: share of episodes whose closest believed "
-        "approach was truly within the tolerance (n/a: runs evaluated before the stop rules existed).",
+        + "; declarable: share of episodes with a step truly inside the radius at which that rule's test "
+        "passes, the bound no stop at that confidence can beat; ECE: expected calibration error of that "
+        "rule's own declarations (n/a: runs evaluated before these were kept).",
         "",
     ]
     for evaluation in evaluations:
@@ -141,7 +147,7 @@ def write_report(
             if evaluation == AS_TRAINED
             else f"Evaluated under {evaluation}"
         )
-        lines += [f"## {title}", "", markdown_table(rows, evaluation), ""]
+        lines += [f"## {title}", "", markdown_table(rows, evaluation, budgets), ""]
         comparisons = statistics.compare(runs, evaluation, reference=reference)
         if comparisons:
             lines += [

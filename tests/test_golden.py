@@ -6,7 +6,9 @@ house moved). A deliberate change of behaviour rewrites it: ``python -m tests.te
 and the commit says why. New arguments join the recorded config by hand when the metrics stay
 bit-identical (EKF-SLAM's tentative-landmark keys, issue 28: nearest association only; the
 root's `teacher: null` and PPO's `asymmetric_critic`, `privileged_nearest`, issue 26); the stop rules'
-`validation_rules` (2026-12-23) were added with ``--write``, every other value unchanged.
+`validation_rules` (2026-12-23) were added with ``--write``, every other value unchanged; so were the
+per-rule `declarable_rate`, `calibration_error` and `reliability` (issue 38), which replace the pooled
+`reliability`, and `stop_ceiling` renamed `closest_believed_approach_inside` (same values).
 """
 
 import json

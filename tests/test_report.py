@@ -265,27 +265,27 @@ def test_an_agents_or_teachers_own_options_make_another_arm_compared_with_the_ot
 
 
 def stop_rules_section(plain: float, strict: float, fg_strict: float, ece_bins: tuple[int, int]) -> dict:
-    """A metrics.json stop_rules section: the plain rule and c=0.9, two reliability bins (0.5, 0.9)."""
-    rules = {
-        "plain": {"confidence": 0.0, "success_rate": plain, "false_goal_rate": 0.3},
-        "c=0.9": {"confidence": 0.9, "success_rate": strict, "false_goal_rate": fg_strict},
-    }
+    """A metrics.json stop_rules section: the plain rule and c=0.9, c=0.9's two reliability bins (0.5, 0.9)."""
     count = [0] * 10
     count[5], count[9] = ece_bins
+    diagram = {
+        "count": count,
+        "mean_probability": [0.55 if c and i == 5 else 0.92 if c else None for i, c in enumerate(count)],
+        "success_rate": [0.5 if c and i == 5 else 1.0 if c else None for i, c in enumerate(count)],
+        "expected_calibration_error": 0.06,
+        "declarations": sum(count),
+    }
+    rules = {
+        "plain": {"confidence": 0.0, "success_rate": plain, "false_goal_rate": 0.3, "declarable_rate": 0.9},
+        "c=0.9": {"confidence": 0.9, "success_rate": strict, "false_goal_rate": fg_strict, "declarable_rate": 0.7,
+                  "calibration_error": 0.06, "reliability": diagram},
+    }  # fmt: skip
+    point = {"rule": "c=0.9", "success_rate": strict, "false_goal_rate": fg_strict, "declarable_rate": 0.7,
+             "calibration_error": 0.06}  # fmt: skip
     return {
         "rules": rules,
-        "operating_points": [
-            {"false_goal_budget": 0.05, "rule": "c=0.9", "success_rate": strict, "false_goal_rate": fg_strict},
-            {"false_goal_budget": 0.1, "rule": "c=0.9", "success_rate": strict, "false_goal_rate": fg_strict},
-        ],
-        "reliability": {
-            "count": count,
-            "mean_probability": [0.55 if c and i == 5 else 0.92 if c else None for i, c in enumerate(count)],
-            "success_rate": [0.5 if c and i == 5 else 1.0 if c else None for i, c in enumerate(count)],
-            "expected_calibration_error": 0.06,
-            "declarations": sum(count),
-        },
-        "stop_ceiling": 0.8,
+        "operating_points": [{"false_goal_budget": 0.05, **point}, {"false_goal_budget": 0.1, **point}],
+        "closest_believed_approach_inside": 0.8,
     }
 
 
@@ -300,8 +300,10 @@ def test_reports_show_each_arms_stop_rules_and_operating_points(tmp_path):
     rows = {row["arm"]: row for row in csv.DictReader((tmp_path / "report" / "report.csv").open())}
     assert float(rows["arm=belief_stop"]["success_at_5pct_false_goals_mean"]) == pytest.approx(0.5)
     assert float(rows["arm=baseline"]["success_at_10pct_false_goals_mean"]) == pytest.approx(0.25)
-    assert float(rows["arm=baseline"]["calibration_error_mean"]) == pytest.approx(0.06)
+    assert float(rows["arm=baseline"]["calibration_error_at_10pct_false_goals_mean"]) == pytest.approx(0.06)
+    assert float(rows["arm=baseline"]["declarable_at_5pct_false_goals_mean"]) == pytest.approx(0.7)
     assert "50.0 ± 14.1" in text  # success at <= 5% false goals of belief_stop, in %
+    assert "| declarable at <= 5% % |" in text and "| ECE at <= 10% |" in text
 
 
 def test_stop_confidences_choose_the_points_again_on_a_coarser_grid_and_refuse_runs_that_cannot(tmp_path, capsys):
@@ -338,7 +340,7 @@ def test_stop_confidences_choose_the_points_again_on_a_coarser_grid_and_refuse_r
     assert exit_.value.code == 2 and "is not a comma-separated list of confidences" in capsys.readouterr().err
 
 
-def test_pooling_seeds_averages_the_rules_and_pools_the_reliability_bins():
+def test_pooling_seeds_averages_the_rules_and_pools_each_rules_own_reliability_bins():
     from failsafe_nav.evaluation.stop_rules import pool_stop_rules
 
     pooled = pool_stop_rules(
@@ -346,10 +348,22 @@ def test_pooling_seeds_averages_the_rules_and_pools_the_reliability_bins():
     )
     assert pooled["rules"]["c=0.9"]["success_rate"] == pytest.approx(0.5)
     assert pooled["rules"]["c=0.9"]["false_goal_rate"] == pytest.approx(0.03)
-    reliability = pooled["reliability"]
+    assert pooled["shown_rule"] == "c=0.9" and "reliability" not in pooled["rules"]["plain"]
+    reliability = pooled["rules"]["c=0.9"]["reliability"]
     assert reliability["count"][5] == 40 and reliability["count"][9] == 40 and reliability["declarations"] == 80
     # both bins: |0.5 - 0.55| and |1.0 - 0.92|, half the declarations each
     assert reliability["expected_calibration_error"] == pytest.approx(0.5 * 0.05 + 0.5 * 0.08)
+
+
+def test_report_columns_follow_the_false_goal_budgets(tmp_path):
+    section = stop_rules_section(0.6, 0.4, 0.02, (10, 30))
+    section["operating_points"][0]["false_goal_budget"] = 0.025
+    write_run(tmp_path, ["arm=belief_stop", "seed=0"], {**metrics(0.5, 0.1), "stop_rules": section})
+    assert report([str(tmp_path)]) == 0
+    (row,) = csv.DictReader((tmp_path / "report" / "report.csv").open())
+    assert float(row["success_at_2.5pct_false_goals_mean"]) == pytest.approx(0.4)
+    assert "success_at_5pct_false_goals_mean" not in row
+    assert "success at <= 2.5% false goals %" in (tmp_path / "report" / "report.md").read_text()
 
 
 @pytest.mark.slow

@@ -40,7 +40,8 @@ def test_one_rollout_scores_each_rule_as_a_real_run_at_that_rule_ends():
     confidences = [0.5, 0.9]
     env, policy, _, cfg = _real_run(0.5)
     scored = score_stop_rules(env, policy, SEED, cfg.env.max_steps, confidences)
-    assert rule_names(confidences) == ["plain", "c=0.5", "c=0.9"]
+    names = rule_names(confidences)
+    assert names == ["plain", "c=0.5", "c=0.9"]
     for column, confidence in enumerate([0.0, *confidences]):
         _, _, real, _ = _real_run(confidence)
         assert scored["outcome"][:, column].tolist() == real["outcome"].tolist(), confidence
@@ -55,6 +56,15 @@ def test_one_rollout_scores_each_rule_as_a_real_run_at_that_rule_ends():
     assert (scored["declared_step"][:, 0] > 0).sum() > (scored["declared_step"][:, 2] > 0).sum()
     # the reward declares again after the scoring
     assert reward_of(env).declares_arrival
+    # declarable bounds every rule: a success is a declarable episode, and some declarable ones are lost
+    success = scored["outcome"] == OUTCOMES.index("success")
+    assert (success <= scored["declarable"]).all()
+    assert (scored["declarable"] & ~success).any(), "the bound is reached everywhere: the test shows nothing"
+    summary = summarise_stop_rules(scored, 0.5, None, [0.1])
+    for name, rule in summary["rules"].items():
+        assert rule["success_rate"] <= rule["declarable_rate"], name
+        # the rule's own declarations only: as many as its declared episodes
+        assert rule["reliability"]["declarations"] == int((scored["declared_step"][:, names.index(name)] > 0).sum())
 
 
 def _scored(outcomes, probabilities, confidences, gaps=None):
@@ -63,7 +73,8 @@ def _scored(outcomes, probabilities, confidences, gaps=None):
         "outcome": outcome,
         "declared_probability": torch.tensor(probabilities, dtype=torch.float32),
         "declared_step": torch.ones_like(outcome),
-        "gap_at_closest_belief": torch.tensor(gaps if gaps is not None else [0.1] * len(outcomes)),
+        "declarable": outcome != OUTCOMES.index("false_goal"),  # every other episode was declarable here
+        "closest_believed_approach_gap": torch.tensor(gaps if gaps is not None else [0.1] * len(outcomes)),
         "non_psd_declarations": torch.zeros(len(outcomes), dtype=torch.long),
         "confidences": torch.tensor([0.0, *confidences]),
     }
@@ -77,7 +88,7 @@ def test_a_finer_grid_rechosen_on_fewer_confidences_gives_that_grids_own_points(
     def section(confidences):
         held_out = score_stop_rules(env, policy, SEED, cfg.env.max_steps, confidences)
         validation = score_stop_rules(validation_env, policy, SEED + 1, cfg.env.max_steps, confidences)
-        return summarise_stop_rules(held_out, 0.5, validation, budgets=[0.05, 0.1, 0.3])
+        return summarise_stop_rules(held_out, 0.5, validation, [0.05, 0.1, 0.3])
 
     fine, coarse = section([0.5, 0.6, 0.7, 0.8, 0.9]), section([0.5, 0.9])
     assert {name: fine["rules"][name] for name in coarse["rules"]} == coarse["rules"]
@@ -105,15 +116,26 @@ def test_operating_points_are_chosen_on_validation_and_reported_on_held_out_epis
         [[0.6, 0.6, 0.95], [0.2, 0.6, nan]] * 2,
         [0.5, 0.9],
     )
-    summary = summarise_stop_rules(held_out, 0.5, validation, budgets=[0.05, 0.5])
+    summary = summarise_stop_rules(held_out, 0.5, validation, [0.05, 0.5])
     assert summary["rules"]["plain"]["success_rate"] == 0.5 and summary["rules"]["c=0.5"]["false_goal_rate"] == 0.25
     tight, loose = summary["operating_points"]
     # validation: c=0.5 has 100% success and no false goals: chosen for both budgets; reported on held-out
     assert tight["rule"] == loose["rule"] == "c=0.5" and tight["chosen_on"] == "validation"
     assert tight["success_rate"] == 0.75 and tight["false_goal_rate"] == 0.25
-    assert summary["stop_ceiling"] == 0.75  # three of four closest approaches truly inside 0.5 m
+    assert summary["closest_believed_approach_inside"] == 0.75  # three of four closest approaches truly inside
+    # each rule's own declarations: c=0.9 declared twice (0.95, 0.92), both successes
+    strict = summary["rules"]["c=0.9"]
+    # no c=0.9 episode was a false goal, so in this fixture every one was declarable
+    assert strict["reliability"]["declarations"] == 2 and strict["declarable_rate"] == 1.0
+    assert strict["calibration_error"] == pytest.approx(1 - (0.95 + 0.92) / 2)
+    assert tight["declarable_rate"] == summary["rules"]["c=0.5"]["declarable_rate"] == 0.75
+    assert tight["calibration_error"] == summary["rules"]["c=0.5"]["calibration_error"]
     # the validation rules are kept: the stored points come back, and another grid is chosen after the fact
-    assert summary["validation_rules"]["c=0.5"] == {"confidence": 0.5, **rule_rates(validation["outcome"][:, 1])}
+    kept = summary["validation_rules"]["c=0.5"]
+    assert {key: kept[key] for key in rule_rates(validation["outcome"][:, 1])} == rule_rates(
+        validation["outcome"][:, 1]
+    )
+    assert kept["confidence"] == 0.5 and kept["declarable_rate"] == 1.0
     assert rechosen_operating_points(summary, budgets=[0.05, 0.5]) == summary["operating_points"]
     tight_09, loose_09 = rechosen_operating_points(summary, [0.9], budgets=[0.05, 0.5])
     # without c=0.5: c=0.9 (validation: 50% success, no false goals) for both, the plain rule's tie
@@ -127,6 +149,45 @@ def test_operating_points_are_chosen_on_validation_and_reported_on_held_out_epis
     assert alone["rule"] == "c=0.9" and alone["chosen_on"] == "held_out" and alone["success_rate"] == 0.5
     empty = operating_point({"plain": {"false_goal_rate": 0.5, "success_rate": 0.5, "confidence": 0.0}}, None, 0.1)
     assert empty["rule"] is None
+
+
+def test_a_no_path_episode_is_no_declaration_and_not_declarable():
+    from failsafe_nav.evaluation.stop_rules import rules_of
+
+    scored = _scored([["no_path", "no_path"], ["success", "success"]], [[float("nan")] * 2, [0.9, 0.9]], [0.5])
+    scored["declarable"][0] = False  # as score_stop_rules writes a no_path row
+    rule = rules_of(scored)["c=0.5"]
+    assert rule["reliability"]["declarations"] == 1 and rule["declarable_rate"] == 0.5
+    assert rule["no_path_rate"] == 0.5 and rule["success_rate"] == 0.5
+
+
+def test_the_reward_and_the_scoring_share_one_stop_rule():
+    from tensordict import TensorDict
+
+    from failsafe_nav.transforms import FailsafeReward, StopRule
+
+    # believed distances 0.1 / 0.4 / 0.6 m; beliefs 0.05 m wide and one 0.4 m wide
+    td = TensorDict(
+        {
+            "goal_distance": torch.tensor([[0.1], [0.4], [0.1]]),
+            "pose_estimate": torch.tensor([[0.1, 0.0, 0.0], [0.4, 0.0, 0.0], [0.1, 0.0, 0.0]]),
+            "goal": torch.zeros(3, 2),
+            "pose_covariance": torch.diag_embed(
+                torch.tensor([[0.05, 0.05, 0.0], [0.05, 0.05, 0.0], [0.4, 0.4, 0.0]]) ** 2
+            ),
+        },
+        batch_size=[3],
+    )
+    confidences = torch.tensor([0.0, 0.5, 0.9])
+    for test in ("exact", "bound"):
+        at, _ = StopRule(0.5, 0.5, test).passes_at(td, confidences)
+        for column, confidence in enumerate(confidences.tolist()):
+            reward = FailsafeReward(goal_confidence=confidence, arrival_test=test)
+            assert at[:, column].tolist() == reward.has_arrived(td)[:, 0].tolist(), (test, confidence)
+    # the plain rule reads no belief; 0.9 refuses the wide belief and the one near the edge
+    assert at[:, 0].tolist() == [True, True, True] and at[:, 2].tolist() == [True, False, False]
+    with pytest.raises(ValueError, match="^a stop confidence must be in \\[0, 1\\), got 1$"):
+        StopRule(0.5, 1.0)
 
 
 def test_reliability_bins_and_expected_calibration_error():

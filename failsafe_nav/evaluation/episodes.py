@@ -13,8 +13,8 @@ from failsafe_nav.localisation.base import CHI2_2DOF_95, Localiser, position_nee
 from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.sim.kinematics import wrap_angle
-from failsafe_nav.transforms.arrival import arrival_probability
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES, FailsafeReward
+from failsafe_nav.transforms.stop_rule import StopRule
 
 # no_path: an oracle planner found no free route from start to goal (the episode still runs, as the
 # planner drives on, but is counted apart)
@@ -129,11 +129,6 @@ def blind_mask(env: TransformedEnv, position: torch.Tensor, min_landmarks: int) 
     return (near & sim.landmark_mask).sum(-1) < min_landmarks
 
 
-def believed_arrival_probability(now: TensorDictBase, tolerance: float) -> torch.Tensor:
-    """(B,): the belief's P(true distance < ``tolerance``) at this step (NaN: covariance not PSD)."""
-    return arrival_probability(now["pose_estimate"][:, :2] - now["goal"], now["pose_covariance"], tolerance)
-
-
 @torch.no_grad()
 def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None) -> dict[str, torch.Tensor]:
     """One episode per env row from seed ``seed``; per-episode records (B,) on the CPU.
@@ -171,7 +166,8 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
     final_spread = torch.full((batch,), torch.nan, device=device)
     start, goal = td["pose"][:, :2].clone(), td["goal"].clone()
     reward = reward_of(env)
-    tolerance = reward.goal_tolerance if reward is not None else 0.5
+    stop_rule = reward.stop_rule if reward is not None else StopRule()
+    tolerance = stop_rule.goal_tolerance
     min_landmarks = reward.min_landmarks if reward is not None else 2
     spread_at_goal = torch.full((batch,), torch.inf, device=device)
     localiser = next((t for t in env.transform if isinstance(t, Localiser)), None)
@@ -203,7 +199,7 @@ def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=N
         final_gap = torch.where(done, gap, final_gap)
         declared = done & (now["termination"].squeeze(-1) == TERMINATION_CAUSES.index("goal_believed"))
         # computed for every row (no host read to skip the steps where nobody declares)
-        declared_probability = torch.where(declared, believed_arrival_probability(now, tolerance), declared_probability)
+        declared_probability = torch.where(declared, stop_rule.arrival_probability(now), declared_probability)
         spread = position_std(now["pose_covariance"])[:, 0]
         final_spread = torch.where(done, spread, final_spread)
         spread_at_goal = torch.where((gap < tolerance) & running, torch.minimum(spread_at_goal, spread), spread_at_goal)

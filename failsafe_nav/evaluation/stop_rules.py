@@ -2,38 +2,32 @@
 
 Up to a stop rule's first firing the trajectory does not depend on the rule (the policy acts on
 its observation, which holds no confidence), so one rollout with the robot never declaring scores
-them all: a rule's episode ends at the first step where the belief is within ``goal_tolerance``
-and the belief's arrival probability reaches the rule's confidence (and no collision or terminal
-lost holds at that step, which the reward's case order puts first); an episode where it never
-fires ends as the rollout did (collision, lost or timeout). ``tests/test_stop_rules.py`` checks
-the outcomes are those of real runs.
+them all: a rule's episode ends at the first step where the reward's own
+:class:`~failsafe_nav.transforms.stop_rule.StopRule` passes at the rule's confidence and no terminal
+case that comes first in the reward's case order holds (:meth:`FailsafeReward.overrides_arrival`);
+an episode where it never fires ends as the rollout did (collision, lost or timeout).
+``tests/test_stop_rules.py`` checks the outcomes are those of real runs.
 
-Reported per evaluation: each rule's outcome rates, success at <= 5% and <= 10% false goals (the
-confidence chosen on validation episodes, a seed other than the held-out one), a reliability
-diagram of the declared probability against realised success with its expected calibration error,
-and the ceiling a stop can reach (the true distance at the step the belief was closest to the goal).
+Reported per evaluation, per rule: its outcome rates; its **declarable** share, the episodes with a
+step truly inside the radius at which the rule's test passes (and no terminal case overrides it),
+which no rule at that confidence can beat; and the reliability diagram of its own declarations with
+their expected calibration error. Then success at each false-goal budget (the confidence chosen on
+validation episodes, a seed other than the held-out one). An episode an oracle planner found no
+route for (``no_path``) is counted apart, never as a declaration.
 """
 
 from __future__ import annotations
 
 import contextlib
+from collections import Counter
 from collections.abc import Sequence
 
 import torch
 from torchrl.envs import TransformedEnv
 
-from failsafe_nav.evaluation.episodes import (
-    OUTCOMES,
-    believed_arrival_probability,
-    classify,
-    episode_steps,
-    reward_of,
-    wilson_interval,
-)
+from failsafe_nav.evaluation.episodes import OUTCOMES, classify, episode_steps, reward_of, wilson_interval
 
 PLAIN = "plain"  # the paper's rule: declare as soon as the believed distance is below goal_tolerance
-DEFAULT_CONFIDENCES = (0.3, 0.5, 0.7, 0.8, 0.9, 0.95)
-FALSE_GOAL_BUDGETS = (0.05, 0.10)
 RELIABILITY_BINS = 10
 
 
@@ -67,29 +61,31 @@ def never_declaring(env: TransformedEnv):
 
 @torch.no_grad()
 def score_stop_rules(
-    env: TransformedEnv, policy, seed: int, max_steps: int, confidences: Sequence[float] = DEFAULT_CONFIDENCES
+    env: TransformedEnv, policy, seed: int, max_steps: int, confidences: Sequence[float]
 ) -> dict[str, torch.Tensor]:
     """One rollout from ``seed`` with the arrival test off, scored under the plain rule and the
-    exact test at each of ``confidences``. Returns, on the CPU:
+    reward's own test at each of ``confidences``. Returns, on the CPU:
 
     - ``outcome`` (B, R) index into OUTCOMES, R = 1 + len(confidences) (:func:`rule_names` order);
-    - ``declared_probability`` (B, R): the belief's arrival probability where the rule declared, else NaN;
+    - ``declared_probability`` (B, R): the belief's arrival probability where the rule declared, else
+      NaN (NaN in a ``no_path`` episode too: it is counted apart);
     - ``declared_step`` (B, R): the step it declared (1-based), 0 where it did not;
-    - ``gap_at_closest_belief`` (B,) m: the true goal distance at the step the believed distance was
-      smallest: a stop that fired exactly there would succeed where it is below ``goal_tolerance``;
+    - ``declarable`` (B, R) bool: some step was truly inside ``goal_tolerance`` with the rule's test
+      passing there and no overriding terminal case: a rule that fired there would have succeeded;
+    - ``closest_believed_approach_gap`` (B,) m: the true goal distance at the step the believed
+      distance was smallest (a timing diagnostic, not a bound: it ignores whether any test passes);
     - ``non_psd_declarations`` (B,): steps inside the believed radius whose covariance was not
       positive semi-definite (no confidence accepts them; counted, never silently accepted);
     - ``confidences`` (R,), 0 for the plain rule.
     """
     thresholds = torch.tensor([0.0, *check_confidences(confidences)])
     with never_declaring(env) as reward:
-        tolerance = reward.goal_tolerance
+        rule, tolerance = reward.stop_rule, reward.goal_tolerance
         steps = episode_steps(env, policy, seed, max_steps)
         td, _, _ = next(steps)
-        b, device = env.batch_size[0], td.device
-        rules = len(thresholds)
-        threshold = thresholds.to(device)
+        b, device, rules = env.batch_size[0], td.device, len(thresholds)
         decided = torch.zeros(b, rules, dtype=torch.bool, device=device)
+        declarable = torch.zeros_like(decided)
         outcome = torch.zeros(b, rules, dtype=torch.long, device=device)
         probability_at = torch.full((b, rules), torch.nan, device=device)
         step_at = torch.zeros(b, rules, dtype=torch.long, device=device)
@@ -98,9 +94,7 @@ def score_stop_rules(
         closest = torch.full((b,), torch.inf, device=device)
         gap_at_closest = torch.full((b,), torch.nan, device=device)
         non_psd = torch.zeros(b, dtype=torch.long, device=device)
-        step = 0
-        for td, now, running in steps:
-            step += 1
+        for step, (td, now, running) in enumerate(steps, start=1):
             if "no_path" in td.keys():
                 no_path |= td["no_path"].squeeze(-1) & running
             believed = now["goal_distance"].squeeze(-1)
@@ -108,16 +102,11 @@ def score_stop_rules(
             nearer = running & (believed < closest)
             closest = torch.where(nearer, believed, closest)
             gap_at_closest = torch.where(nearer, gap, gap_at_closest)
-            inside = believed < tolerance
-            probability = believed_arrival_probability(now, tolerance)
-            non_psd += (running & inside & torch.isnan(probability)).long()
-            # the reward's case order: a collision or a terminal lost at this step wins over arrival
-            overridden = now["collision"].squeeze(-1)
-            if reward.terminate_on_lost:
-                overridden = overridden | now["lost"].squeeze(-1)
-            passes = probability[:, None] >= threshold  # NaN passes no confidence ...
-            passes[:, 0] = True  # ... and the plain rule reads no belief
-            fires = (running & inside & ~overridden)[:, None] & passes & ~decided
+            passes, probability = rule.passes_at(now, thresholds)
+            non_psd += (running & (believed < tolerance) & torch.isnan(probability)).long()
+            can_fire = passes & (running & ~reward.overrides_arrival(now))[:, None]
+            declarable |= can_fire & (gap < tolerance)[:, None]
+            fires = can_fire & ~decided
             reached = torch.where(gap < tolerance, OUTCOMES.index("success"), OUTCOMES.index("false_goal"))
             outcome = torch.where(fires, reached[:, None], outcome)
             probability_at = torch.where(fires, probability[:, None], probability_at)
@@ -131,9 +120,10 @@ def score_stop_rules(
         key: value.cpu()
         for key, value in {
             "outcome": outcome,
-            "declared_probability": probability_at,
+            "declared_probability": torch.where(no_path[:, None], torch.nan, probability_at),
             "declared_step": step_at,
-            "gap_at_closest_belief": gap_at_closest,
+            "declarable": declarable & ~no_path[:, None],
+            "closest_believed_approach_gap": gap_at_closest,
             "non_psd_declarations": non_psd,
             "confidences": thresholds,
         }.items()
@@ -174,7 +164,8 @@ def reliability(probability: torch.Tensor, success: torch.Tensor, bins: int = RE
 def operating_point(held_out: dict, validation: dict | None, budget: float) -> dict:
     """Success at <= ``budget`` false goals: the rule with the highest success among those whose
     false-goal rate is within the budget on the ``validation`` rules (the held-out ones themselves
-    where there are none, flagged), reported on the held-out rules. None where no rule meets it."""
+    where there are none, flagged), reported on the held-out rules with its declarable share and
+    calibration error. None where no rule meets it."""
     chooser = validation if validation is not None else held_out
     eligible = [r for r in chooser if chooser[r]["false_goal_rate"] <= budget + 1e-12]
     point = {"false_goal_budget": budget, "chosen_on": "validation" if validation is not None else "held_out"}
@@ -185,66 +176,83 @@ def operating_point(held_out: dict, validation: dict | None, budget: float) -> d
         eligible,
         key=lambda r: (chooser[r]["success_rate"], -chooser[r]["false_goal_rate"], chooser[r]["confidence"]),
     )
+    chosen = held_out[best]
     return {
         **point,
         "rule": best,
-        "confidence": held_out[best]["confidence"],
-        "success_rate": held_out[best]["success_rate"],
-        "false_goal_rate": held_out[best]["false_goal_rate"],
-        "success_rate_ci95": held_out[best]["success_rate_ci95"],
+        "confidence": chosen["confidence"],
+        "success_rate": chosen["success_rate"],
+        "false_goal_rate": chosen["false_goal_rate"],
+        "success_rate_ci95": chosen["success_rate_ci95"],
         "validation_success_rate": chooser[best]["success_rate"],
         "validation_false_goal_rate": chooser[best]["false_goal_rate"],
+        # absent from sections written before they were kept
+        **{key: chosen[key] for key in ("declarable_rate", "calibration_error") if key in chosen},
     }
+
+
+def budget_label(budget: float) -> str:
+    """The column suffix of a false-goal budget: ``5pct`` for 0.05, ``2.5pct`` for 0.025."""
+    return f"{100 * budget:g}pct"
+
+
+def rules_of(scored: dict[str, torch.Tensor]) -> dict[str, dict]:
+    """Each rule of a scoring (:func:`score_stop_rules`): name -> its confidence, outcome rates,
+    declarable share and the reliability diagram of its own declarations."""
+    names = rule_names(scored["confidences"][1:].tolist())
+    success = scored["outcome"] == OUTCOMES.index("success")
+    rules = {}
+    for i, name in enumerate(names):
+        diagram = reliability(scored["declared_probability"][:, i], success[:, i])
+        rules[name] = {
+            "confidence": float(scored["confidences"][i]),
+            **rule_rates(scored["outcome"][:, i]),
+            "declarable_rate": float(scored["declarable"][:, i].double().mean()),
+            "calibration_error": diagram["expected_calibration_error"],
+            "reliability": diagram,
+        }
+    return rules
 
 
 def summarise_stop_rules(
     scored: dict[str, torch.Tensor],
     tolerance: float,
-    validation: dict[str, torch.Tensor] | None = None,
-    budgets: Sequence[float] = FALSE_GOAL_BUDGETS,
+    validation: dict[str, torch.Tensor] | None,
+    budgets: Sequence[float],
 ) -> dict:
-    """The stop-rule section of an evaluation's metrics: ``rules`` (name -> confidence and rates),
-    ``validation_rules`` (the same on the validation episodes, with ``validation``: what the operating
-    points were chosen on, kept so that :func:`rechosen_operating_points` can choose them again on
-    another grid or budget), ``operating_points`` (one per false-goal budget), ``reliability`` (declarations of the
-    confidence rules pooled), ``stop_ceiling`` (share of episodes whose closest believed approach
-    was truly within ``tolerance``) and ``non_psd_declarations`` (steps, summed)."""
-
-    def rules_of(s: dict[str, torch.Tensor]) -> dict[str, dict]:
-        names = rule_names(s["confidences"][1:].tolist())
-        return {
-            name: {"confidence": float(s["confidences"][i]), **rule_rates(s["outcome"][:, i])}
-            for i, name in enumerate(names)
-        }
-
+    """The stop-rule section of an evaluation's metrics: ``rules`` (name -> :func:`rules_of`),
+    ``validation_rules`` (the same on the validation episodes, what the operating points were chosen
+    on, kept so that :func:`rechosen_operating_points` can choose them again on another grid or
+    budget), ``operating_points`` (one per false-goal budget), ``closest_believed_approach_inside``
+    (share of episodes whose closest believed approach was truly inside the radius: a timing
+    diagnostic that ignores the belief's test, so no bound) and ``non_psd_declarations`` (steps)."""
     rules = rules_of(scored)
     chooser = rules_of(validation) if validation is not None else None
-    declared = scored["declared_probability"][:, 1:]
-    success = scored["outcome"][:, 1:] == OUTCOMES.index("success")
-    ceiling = scored["gap_at_closest_belief"]
+    closest_gap = scored["closest_believed_approach_gap"]
     return {
         "episodes": int(scored["outcome"].shape[0]),
         "rules": rules,
         **({"validation_rules": chooser} if chooser is not None else {}),
         "operating_points": [operating_point(rules, chooser, budget) for budget in budgets],
-        "reliability": reliability(declared.flatten(), success.flatten()),
-        "stop_ceiling": float((ceiling < tolerance).double().mean()),
+        "closest_believed_approach_inside": float((closest_gap < tolerance).double().mean()),
         "non_psd_declarations": int(scored["non_psd_declarations"].sum()),
     }
 
 
 def rechosen_operating_points(
-    section: dict, confidences: Sequence[float] | None = None, budgets: Sequence[float] = FALSE_GOAL_BUDGETS
+    section: dict, confidences: Sequence[float] | None = None, budgets: Sequence[float] | None = None
 ) -> list[dict]:
     """The operating points of a stored stop-rule section (``metrics.json``'s ``stop_rules``) chosen
     again, with no new rollout: on the plain rule and the rules of ``confidences`` alone (None: every
-    stored rule), at ``budgets``. The same episodes scored with only those confidences give the same
-    points, since each rule is scored on its own; a section without ``validation_rules`` (written
-    before they were kept) is chosen on its held-out rules and says so."""
+    stored rule), at ``budgets`` (None: the section's own). The same episodes scored with only those
+    confidences give the same points, since each rule is scored on its own; a section without
+    ``validation_rules`` (written before they were kept) is chosen on its held-out rules and says so."""
     keep = None if confidences is None else set(rule_names(confidences))
     missing = keep - set(section["rules"]) if keep is not None else set()
     if missing:
         raise ValueError(f"the section holds no rule {sorted(missing)[0]} (it has {', '.join(section['rules'])})")
+    if budgets is None:
+        budgets = [point["false_goal_budget"] for point in section["operating_points"]]
 
     def subset(rules: dict | None) -> dict | None:
         return None if rules is None else {name: r for name, r in rules.items() if keep is None or name in keep}
@@ -254,60 +262,77 @@ def rechosen_operating_points(
     ]
 
 
-def pool_stop_rules(sections: list[dict]) -> dict:
-    """Several seeds' stop-rule sections as one: each rule's rates averaged over the seeds (the rules
-    common to all), the reliability bins pooled (counts added, means weighted by count) and their
-    expected calibration error recomputed, the stop ceiling averaged."""
-    names = [name for name in sections[0]["rules"] if all(name in s["rules"] for s in sections)]
-    rules = {}
-    for name in names:
-        rows = [s["rules"][name] for s in sections]
-        rules[name] = {
-            key: sum(r[key] for r in rows) / len(rows) for key in rows[0] if isinstance(rows[0][key], float | int)
-        }
-    bins = len(sections[0]["reliability"]["count"])
-    counts = [sum(s["reliability"]["count"][i] for s in sections) for i in range(bins)]
+def pool_reliability(diagrams: list[dict]) -> dict:
+    """Several reliability diagrams of the same rule (one per seed) as one: counts added, means
+    weighted by count, the expected calibration error recomputed."""
+    bins = len(diagrams[0]["count"])
+    counts = [sum(d["count"][i] for d in diagrams) for i in range(bins)]
 
     def pooled(key: str, i: int) -> float | None:
         if not counts[i]:
             return None
-        return sum((s["reliability"][key][i] or 0.0) * s["reliability"]["count"][i] for s in sections) / counts[i]
+        return sum((d[key][i] or 0.0) * d["count"][i] for d in diagrams) / counts[i]
 
     mean_p = [pooled("mean_probability", i) for i in range(bins)]
     rate = [pooled("success_rate", i) for i in range(bins)]
     total = sum(counts)
     ece = sum(c / total * abs(r - p) for c, r, p in zip(counts, rate, mean_p) if c) if total else None
     return {
-        "rules": rules,
-        "reliability": {
-            "declarations": total,
-            "count": counts,
-            "mean_probability": mean_p,
-            "success_rate": rate,
-            "expected_calibration_error": ece,
-        },
-        "stop_ceiling": sum(s["stop_ceiling"] for s in sections) / len(sections),
+        "declarations": total,
+        "count": counts,
+        "mean_probability": mean_p,
+        "success_rate": rate,
+        "expected_calibration_error": ece,
     }
 
 
+def pool_stop_rules(sections: list[dict]) -> dict:
+    """Several seeds' stop-rule sections as one (the rules common to all): each rule's rates
+    averaged over the seeds and its own reliability diagrams pooled (:func:`pool_reliability`; the
+    same rule's declarations, never several rules'), and ``shown_rule``: the rule the seeds chose
+    most often at the largest false-goal budget (the one whose diagram a plot shows)."""
+    names = [name for name in sections[0]["rules"] if all(name in s["rules"] for s in sections)]
+    rules = {}
+    for name in names:
+        rows = [s["rules"][name] for s in sections]
+        rules[name] = {
+            key: sum(r[key] for r in rows) / len(rows)
+            for key in rows[0]
+            if isinstance(rows[0][key], float | int) and all(isinstance(r.get(key), float | int) for r in rows)
+        }
+        if all("reliability" in r for r in rows):
+            rules[name]["reliability"] = pool_reliability([r["reliability"] for r in rows])
+    chosen = Counter(s["operating_points"][-1]["rule"] for s in sections if s["operating_points"][-1]["rule"])
+    shown = next((name for name, _ in chosen.most_common() if name in rules), None)
+    budgets = [point["false_goal_budget"] for point in sections[0]["operating_points"]]
+    return {"rules": rules, "shown_rule": shown, "false_goal_budgets": budgets}
+
+
 def format_stop_rules(summary: dict) -> str:
-    """Two lines in words: the operating points and the calibration."""
-    points = []
+    """Two lines in words: each budget's operating point with the declarable share that bounds it,
+    and each chosen rule's calibration."""
+    points, calibration = [], []
     for point in summary["operating_points"]:
         budget = f"<= {point['false_goal_budget']:.0%} false goals"
         if point["rule"] is None:
             points.append(f"{budget}: no rule meets it")
-        else:
-            points.append(
-                f"{budget}: success {point['success_rate']:.1%} at {point['rule']} "
-                f"(false goals {point['false_goal_rate']:.1%}, chosen on {point['chosen_on']} episodes)"
+            continue
+        bound = f", declarable {point['declarable_rate']:.1%}" if "declarable_rate" in point else ""
+        points.append(
+            f"{budget}: success {point['success_rate']:.1%} at {point['rule']} "
+            f"(false goals {point['false_goal_rate']:.1%}{bound}; chosen on {point['chosen_on']} episodes)"
+        )
+        rule = summary["rules"][point["rule"]]
+        if "reliability" in rule:
+            ece = rule["calibration_error"]
+            calibration.append(
+                f"{point['rule']} ECE {'n/a' if ece is None else f'{ece:.3f}'} over "
+                f"{rule['reliability']['declarations']} declarations"
             )
-    ece = summary["reliability"]["expected_calibration_error"]
-    return (
-        "stop rules: " + "; ".join(points) + "\n"
-        f"declared probability: expected calibration error {'n/a' if ece is None else f'{ece:.3f}'} over "
-        f"{summary['reliability']['declarations']} declarations; stop ceiling {summary['stop_ceiling']:.1%}"
-    )
+    lines = "stop rules: " + "; ".join(points)
+    if calibration:
+        lines += "\ndeclared probability (per rule): " + "; ".join(dict.fromkeys(calibration))
+    return lines
 
 
 def evaluate_stop_rules(cfg, policy, env: TransformedEnv, make_validation_env) -> dict:
@@ -329,10 +354,19 @@ def evaluate_stop_rules(cfg, policy, env: TransformedEnv, make_validation_env) -
     return summary
 
 
+def shown_rule(summary: dict) -> str | None:
+    """The rule whose reliability diagram a plot shows: a pooled section's ``shown_rule``, else the
+    rule chosen at the largest false-goal budget."""
+    if "shown_rule" in summary:
+        return summary["shown_rule"]
+    return summary["operating_points"][-1]["rule"] if summary["operating_points"] else None
+
+
 def plot_stop_rules(summaries: dict[str, dict], path) -> None:
     """One figure: success against false goals per arm (a curve over the confidences, the plain rule
-    marked), and the reliability diagram of each arm's declared probability. ``summaries``: arm label
-    -> :func:`summarise_stop_rules` output."""
+    marked, each rule's declarable share as a hollow marker above it), and the reliability diagram
+    of the declarations of one rule per arm (:func:`shown_rule`). ``summaries``: arm label ->
+    :func:`summarise_stop_rules` or :func:`pool_stop_rules` output."""
     import textwrap
 
     import matplotlib
@@ -341,17 +375,26 @@ def plot_stop_rules(summaries: dict[str, dict], path) -> None:
     import matplotlib.pyplot as plt
 
     figure, (trade, calibration) = plt.subplots(1, 2, figsize=(11, 4.6))
+    budgets = set()
     for index, (label, summary) in enumerate(summaries.items()):
         colour = f"C{index % 10}"
         rules = summary["rules"]
+        budgets.update(
+            summary.get("false_goal_budgets", [p["false_goal_budget"] for p in summary.get("operating_points", [])])
+        )
         names = [name for name in rules if name != PLAIN]
+        false_goals = [100 * rules[n]["false_goal_rate"] for n in names]
         trade.plot(
-            [100 * rules[n]["false_goal_rate"] for n in names],
+            false_goals,
             [100 * rules[n]["success_rate"] for n in names],
             "o-",
             color=colour,
             label=textwrap.shorten(label, 60),
         )
+        if all("declarable_rate" in rules[n] for n in names):
+            trade.plot(
+                false_goals, [100 * rules[n]["declarable_rate"] for n in names], "o:", color=colour, mfc="none", lw=0.8
+            )
         for name in names:
             trade.annotate(
                 f"{rules[name]['confidence']:g}",
@@ -362,7 +405,10 @@ def plot_stop_rules(summaries: dict[str, dict], path) -> None:
             )
         if PLAIN in rules:
             trade.plot(100 * rules[PLAIN]["false_goal_rate"], 100 * rules[PLAIN]["success_rate"], "s", color=colour)
-        bins = summary["reliability"]
+        name = shown_rule(summary)
+        bins = rules.get(name, {}).get("reliability") if name else None
+        if bins is None:
+            continue
         kept = [i for i, c in enumerate(bins["count"]) if c]
         ece = bins["expected_calibration_error"]
         calibration.plot(
@@ -370,21 +416,22 @@ def plot_stop_rules(summaries: dict[str, dict], path) -> None:
             [bins["success_rate"][i] for i in kept],
             "o-",
             color=colour,
-            label=f"ECE {ece:.3f}" if ece is not None else "no declarations",
+            label=f"{name}: ECE {ece:.3f}" if ece is not None else f"{name}: no declarations",
         )
-    for budget in FALSE_GOAL_BUDGETS:
+    for budget in sorted(budgets):
         trade.axvline(100 * budget, color="0.6", lw=0.8, ls="--")
     trade.set_xlabel("false goals (% of episodes)")
     trade.set_ylabel("declared success (% of episodes)")
-    trade.set_title("Stop rules: exact test per confidence (square: plain rule)", fontsize=9)
+    trade.set_title("Stop rules per confidence (square: plain rule; hollow: declarable, the bound)", fontsize=9)
     trade.legend(fontsize=7, loc="lower right")
     calibration.plot([0, 1], [0, 1], color="0.6", lw=0.8)
     calibration.set_xlim(0, 1)
     calibration.set_ylim(0, 1.02)
     calibration.set_xlabel("declared arrival probability")
     calibration.set_ylabel("realised success of the declarations")
-    calibration.set_title("Reliability (declarations pooled over the confidences)", fontsize=9)
-    calibration.legend(fontsize=7, loc="upper left")
+    calibration.set_title("Reliability of one rule's declarations (the loosest budget's rule)", fontsize=9)
+    if calibration.get_legend_handles_labels()[0]:  # no arm may have declared at all
+        calibration.legend(fontsize=7, loc="upper left")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)

@@ -13,6 +13,7 @@ import yaml
 from failsafe_nav.config.overrides import override_key, override_value, without_keys
 from failsafe_nav.evaluation.episodes import OUTCOME_RATES
 from failsafe_nav.evaluation.held_out import METRICS, UNDER
+from failsafe_nav.evaluation.stop_rules import budget_label, rechosen_operating_points
 
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
@@ -30,16 +31,37 @@ REPORTED = (
     "nees_within_95_fraction",
     "inside_at_timeout_rate",
     "spread_at_goal_median",
-    # the stop rules scored from one rollout (metrics.json's stop_rules; n/a in older runs)
-    "stop_ceiling",
-    "success_at_5pct_false_goals",
-    "success_at_10pct_false_goals",
-    "calibration_error",
-    # the localiser's own map when the episodes ended (n/a where it keeps none)
-    "landmarks_mapped_mean",
-    "duplicate_fraction",
-    "landmark_error_mean",
 )
+# the localiser's own map when the episodes ended (n/a where it keeps none), after the stop rules' columns
+MAP_REPORTED = ("landmarks_mapped_mean", "duplicate_fraction", "landmark_error_mean")
+# per false-goal budget of eval.false_goal_budgets, from metrics.json's stop_rules (n/a in older runs):
+# success at the operating point, the declarable share of its rule (the bound it cannot beat) and the
+# expected calibration error of that rule's own declarations
+STOP_RULE_FIGURES = ("success", "declarable", "calibration_error")
+
+
+def stop_rule_key(figure: str, budget: float) -> str:
+    """``success_at_5pct_false_goals`` (``declarable_at_...``, ``calibration_error_at_...``)."""
+    return f"{figure}_at_{budget_label(budget)}_false_goals"
+
+
+def budgets_of(runs: list[Run]) -> list[float]:
+    """Every false-goal budget an evaluation of ``runs`` reports an operating point at, ascending."""
+    found = {
+        point["false_goal_budget"]
+        for run in runs
+        for metrics in run.evaluations.values()
+        for point in (metrics.get("stop_rules") or {}).get("operating_points", [])
+    }
+    return sorted(found)
+
+
+def reported_keys(budgets: list[float]) -> list[str]:
+    """The metrics a report aggregates, with the stop rules' columns of ``budgets``."""
+    per_budget = [stop_rule_key(figure, budget) for budget in budgets for figure in STOP_RULE_FIGURES]
+    return [*REPORTED, *per_budget, *MAP_REPORTED]
+
+
 # what does not make an arm: the seed, and settings that change what a run shows, not what it learns
 IGNORED_OVERRIDES = ("seed", "experiment", "train.progress_bar", "recorder", "recorder.episodes", "logger")
 
@@ -105,32 +127,29 @@ def find_runs(sweep_dir: str | Path, stop_confidences: list[float] | None = None
 
 
 def with_stop_rule_metrics(metrics: dict, stop_confidences: list[float] | None = None) -> dict:
-    """``metrics`` with the headline figures of its ``stop_rules`` section as flat keys: success at
-    <= 5% and <= 10% false goals (None where no rule meets the budget), the expected calibration
-    error of the declared probability and the stop ceiling; untouched where there is no section.
-    With ``stop_confidences`` the two operating points are chosen again on the plain rule and those
-    confidences alone, from the stored validation rules (ValueError naming what is missing)."""
+    """``metrics`` with the headline figures of its ``stop_rules`` section as flat keys
+    (:func:`stop_rule_key`), per false-goal budget: success at the operating point (None where no
+    rule meets the budget), its rule's declarable share and calibration error (None in sections
+    written before they were kept); untouched where there is no section. With ``stop_confidences``
+    the points are chosen again on the plain rule and those confidences alone, from the stored
+    validation rules (ValueError naming what is missing)."""
     rules = metrics.get("stop_rules")
     if not rules:
         return metrics
-    flat = {
-        "stop_ceiling": rules["stop_ceiling"],
-        "calibration_error": rules["reliability"]["expected_calibration_error"],
-    }
     points = rules["operating_points"]
     if stop_confidences is not None:
-        from failsafe_nav.evaluation.stop_rules import rechosen_operating_points
-
         if "validation_rules" not in rules:
             raise ValueError(
                 "its stop rules keep no validation rates (evaluated before they were kept): the points "
                 "cannot be chosen again without choosing on the held-out episodes"
             )
-        points = rechosen_operating_points(rules, stop_confidences)  # at the 5% and 10% budgets
+        points = rechosen_operating_points(rules, stop_confidences)
+    flat = {}
     for point in points:
-        budget = round(100 * point["false_goal_budget"])
-        if budget in (5, 10):
-            flat[f"success_at_{budget}pct_false_goals"] = point["success_rate"]
+        budget = point["false_goal_budget"]
+        flat[stop_rule_key("success", budget)] = point["success_rate"]
+        flat[stop_rule_key("declarable", budget)] = point.get("declarable_rate")
+        flat[stop_rule_key("calibration_error", budget)] = point.get("calibration_error")
     return {**metrics, **flat}
 
 
@@ -154,8 +173,10 @@ def mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
 
 
 def aggregate(runs: list[Run]) -> list[dict]:
-    """One row per (arm, evaluation): seeds, and mean/std over seeds of every REPORTED metric."""
+    """One row per (arm, evaluation): seeds, and mean/std over seeds of every reported metric
+    (:func:`reported_keys` of the runs' false-goal budgets)."""
     labels = arm_labels(runs)
+    keys = reported_keys(budgets_of(runs))
     groups: dict[tuple[tuple[str, ...], str], list[Run]] = defaultdict(list)
     for run in runs:
         for evaluation in run.evaluations:
@@ -169,7 +190,7 @@ def aggregate(runs: list[Run]) -> list[dict]:
             "seed_list": " ".join(sorted(run.seed for run in members)),
             "episodes": sum(run.evaluations[evaluation]["episodes"] for run in members),
         }
-        for key in REPORTED:
+        for key in keys:
             row[f"{key}_mean"], row[f"{key}_std"] = mean_std([run.evaluations[evaluation].get(key) for run in members])
         rows.append(row)
     return rows

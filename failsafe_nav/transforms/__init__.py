@@ -3,7 +3,8 @@
 from failsafe_nav.transforms.arrival import arrival_probability
 from failsafe_nav.transforms.binning import LandmarkBinning, bin_landmarks
 from failsafe_nav.transforms.relative_goal import RelativeGoal, relative_goal
-from failsafe_nav.transforms.reward import TERMINATION_CAUSES, BeliefReward, FailsafeReward, confident_tolerance
+from failsafe_nav.transforms.reward import TERMINATION_CAUSES, BeliefReward, FailsafeReward
+from failsafe_nav.transforms.stop_rule import StopRule, confident_tolerance
 
 __all__ = [
     "arrival_probability",
@@ -14,5 +15,6 @@ __all__ = [
     "BeliefReward",
     "FailsafeReward",
     "confident_tolerance",
+    "StopRule",
     "TERMINATION_CAUSES",
 ]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated
 
 import torch
@@ -12,30 +11,13 @@ from torchrl.envs.transforms import Transform
 
 from failsafe_nav.arguments import at_least, checked, non_negative, one_of, positive, unit_interval_open
 from failsafe_nav.localisation.base import position_std
-from failsafe_nav.transforms.arrival import arrival_probability
+from failsafe_nav.transforms.stop_rule import ARRIVAL_TESTS, StopRule
 
 # Why an episode ended, written by the reward as ``termination`` (B, 1) int64, an index into this
 # tuple: "running" while it goes on. Evaluation, plots and recordings read it instead of
 # re-deriving the cause from the last step's flags (a believed arrival with ``lost`` set under a
 # reward whose lost case is off is a false goal, not lost).
 TERMINATION_CAUSES = ("running", "goal_believed", "collision", "lost", "truncated")
-ARRIVAL_TESTS = ("exact", "bound")  # reward.arrival_test: how goal_confidence is tested (FailsafeReward)
-
-
-def confident_tolerance(goal_tolerance: float, goal_confidence: float, spread: torch.Tensor) -> torch.Tensor:
-    """The believed goal distance (B, 1) below which P(true distance < ``goal_tolerance``) >=
-    ``goal_confidence`` is guaranteed under a Gaussian position belief whose largest standard
-    deviation is ``spread`` (B, 1) m: ``goal_tolerance - spread * sqrt(-2 ln(1 - goal_confidence))``.
-
-    Conservative: the disc of radius tol - d round the believed position lies inside the goal
-    disc, and an isotropic Gaussian of the largest variance puts the least mass in it,
-    1 - exp(-(tol - d)^2 / (2 spread^2)) (exact for an isotropic belief centred on the goal).
-    Zero spread or zero confidence give back the paper's test, d < goal_tolerance.
-    ``reward.arrival_test=bound``; the default, ``exact``, tests the probability itself
-    (:func:`~failsafe_nav.transforms.arrival.arrival_probability`).
-    """
-    margin = math.sqrt(-2.0 * math.log1p(-goal_confidence)) if goal_confidence > 0 else 0.0
-    return goal_tolerance - margin * spread
 
 
 class FailsafeReward(Transform):
@@ -55,13 +37,12 @@ class FailsafeReward(Transform):
     taken in the case order above (lost only where it terminates; ``truncated`` when nothing else
     ended it). Place it after the StepCounter.
 
-    With ``goal_confidence`` c > 0 the believed arrival also asks the belief (``pose_estimate``,
-    ``pose_covariance``): under ``arrival_test="exact"`` (the default) the Gaussian belief's own
-    P(true distance < goal_tolerance) must be >= c (the full 2x2 position covariance,
-    :func:`~failsafe_nav.transforms.arrival.arrival_probability`); under ``"bound"`` the
-    conservative test of :func:`confident_tolerance` (the project's rule before 2026-12, kept to
-    reproduce old figures). Both also need the believed distance below ``goal_tolerance``, so
-    c = 0 is exactly the paper's rule and a low c never accepts a believed distance beyond it.
+    Case 3's test is the reward's :attr:`stop_rule`, a
+    :class:`~failsafe_nav.transforms.stop_rule.StopRule` of ``goal_tolerance``, ``goal_confidence``
+    and ``arrival_test``: with c > 0 the belief must also pass c (``exact``: its own arrival
+    probability >= c; ``bound``: a conservative margin); c = 0 is exactly the paper's rule. The
+    evaluation that scores every confidence from one rollout calls the same rule, and reads the case
+    order (which terminal cases override a declaration) from :meth:`overrides_arrival`.
     """
 
     @checked
@@ -90,6 +71,7 @@ class FailsafeReward(Transform):
         self.uncertainty_factor, self.spread_cost = float(uncertainty_factor), float(spread_cost)
         self.spread_threshold = float(spread_threshold)
         self.goal_confidence, self.arrival_test = float(goal_confidence), arrival_test
+        self.stop_rule = StopRule(float(goal_tolerance), self.goal_confidence, arrival_test)
         # False while an evaluation scores every stop rule from one rollout (evaluation/stop_rules.py):
         # the robot then never declares, and the episode runs on to its other ending
         self.declares_arrival = True
@@ -103,22 +85,20 @@ class FailsafeReward(Transform):
         return td.get("landmark_visible").sum(-1, keepdim=True) < self.min_landmarks
 
     def has_arrived(self, td: TensorDictBase) -> torch.Tensor:
-        """(B, 1): the robot declares arrival: its believed goal distance is below ``goal_tolerance``
-        and, with ``goal_confidence`` > 0, its belief passes the ``arrival_test``."""
-        distance = td.get("goal_distance")
-        inside = distance < self.goal_tolerance
+        """(B, 1): the robot declares arrival: its :attr:`stop_rule` passes (never while
+        :attr:`declares_arrival` is off)."""
         if not self.declares_arrival:
-            return torch.zeros_like(inside)
-        if self.goal_confidence == 0:
-            return inside
-        if self.arrival_test == "bound":
-            return distance < confident_tolerance(
-                self.goal_tolerance, self.goal_confidence, position_std(td.get("pose_covariance"))
-            )
-        probability = arrival_probability(
-            td.get("pose_estimate")[:, :2] - td.get("goal"), td.get("pose_covariance"), self.goal_tolerance
-        )
-        return inside & (probability >= self.goal_confidence)[:, None]  # NaN (not PSD) never passes
+            return torch.zeros_like(td.get("goal_distance"), dtype=torch.bool)
+        return self.stop_rule.passes(td)
+
+    def overrides_arrival(self, td: TensorDictBase) -> torch.Tensor:
+        """(B,) bool: a terminal case that comes before arrival in the case order holds at this
+        step (a collision, or lost where it terminates), so a declaration here does not count:
+        :meth:`termination` and the stop-rule scoring both read the order from here."""
+        overridden = td.get("collision").squeeze(-1)
+        if self.terminate_on_lost:
+            overridden = overridden | self.is_lost(td).squeeze(-1)
+        return overridden
 
     def _flags(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         return self.is_lost(td), self.has_arrived(td)
