@@ -21,7 +21,8 @@ from failsafe_nav.config import ConfigError, validate
 from failsafe_nav.config.cli import hydra_main
 from failsafe_nav.config.overrides import override_key, override_root, override_value
 from failsafe_nav.evaluation import format_nees, format_rates
-from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
+from failsafe_nav.evaluation.held_out import evaluate_under
+from failsafe_nav.evaluation.references import evaluate_with_references, format_references
 from failsafe_nav.evaluation.stop_rules import format_stop_rules
 from failsafe_nav.run_dirs import written_outputs
 from failsafe_nav.training.checkpoint import CheckpointError
@@ -99,13 +100,13 @@ def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
     return lines
 
 
-def is_oracle(agent: DictConfig) -> bool:
-    """The agent option is a privileged planner: it needs no checkpoint."""
-    from failsafe_nav.agents.planner import PrivilegedPolicy
+def is_planner(agent: DictConfig) -> bool:
+    """The agent option is a planner (an oracle or the seen-map planner): it needs no checkpoint."""
+    from failsafe_nav.agents.planner import PlanningPolicy
     from failsafe_nav.arguments import import_class
 
     target = agent.get("_target_")
-    return bool(target) and issubclass(import_class(target, "agent"), PrivilegedPolicy)
+    return bool(target) and issubclass(import_class(target, "agent"), PlanningPolicy)
 
 
 def evaluate(cfg: DictConfig, output_dir: str) -> dict:
@@ -123,41 +124,50 @@ def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
 
     from failsafe_nav.pipeline import resolve_device
 
-    oracle = is_oracle(cfg.agent)
-    if oracle:
+    planner = is_planner(cfg.agent)
+    if planner:
         if cfg.checkpoint:
-            raise CheckpointError(
-                f"agent={cfg.agent.name} is an oracle planner and loads no checkpoint: drop checkpoint="
-            )
+            raise CheckpointError(f"agent={cfg.agent.name} is a planner and loads no checkpoint: drop checkpoint=")
     elif not cfg.checkpoint:
         raise CheckpointError(
             "checkpoint is required: python -m failsafe_nav.evaluate checkpoint=RUN_DIR_OR_CHECKPOINT_FILE "
-            "(or agent=coastal_planner / shortest_planner / belief_planner, the oracle planners, without one)"
+            "(or agent=coastal_planner / shortest_planner / belief_planner, the oracle planners, or "
+            "agent=seen_map_planner, without one)"
         )
-    cfg, inherited = (cfg, []) if oracle else evaluation_config(cfg)
+    cfg, inherited = (cfg, []) if planner else evaluation_config(cfg)
     agent_given = any(override_root(o) == "agent" for o in HydraConfig.get().overrides.task)
     device = resolve_device(cfg.device)
     if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
         torch.set_num_threads(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
-    policy, extra = load_for_evaluation(cfg, device, oracle, agent_given)
-    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited})
-    if oracle:
-        # an oracle's evaluation dir is its run: the same extra evaluations a training run ends with
+    policy, extra = load_for_evaluation(cfg, device, planner, agent_given)
+    summary = evaluate_with_references(
+        cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited}
+    )
+    if planner:
+        # a planner's evaluation dir is its run: the same extra evaluations a training run ends with
         evaluate_under(cfg, policy, output_dir, device)
     rates = format_rates(summary)
     print(
-        f"{'ORACLE ' if oracle else ''}{summary['episodes']} episodes: {rates}\n"
+        f"{policy_label(extra)}{summary['episodes']} episodes: {rates}\n"
         f"{format_nees(summary)}; position error mean {summary['position_error_mean']:.3f} m, "
         f"max {summary['position_error_max']:.3f} m; heading RMSE {summary['heading_error_rmse']:.3f} rad\n"
         f"SPL {summary['spl']:.3f}; mean return {summary['mean_return']:.1f}\n"
         + (f"{format_stop_rules(summary['stop_rules'])}\n" if "stop_rules" in summary else "")
+        + (f"{format_references(summary['references'])}\n" if summary.get("references") else "")
         + f"outputs: {output_dir} ({', '.join(written_outputs(output_dir))})"
     )
     return summary
 
 
-def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool = False) -> tuple[object, dict]:
+def policy_label(extra: dict) -> str:
+    """``ORACLE `` before an oracle planner's figures, ``REFERENCE `` before the seen-map planner's."""
+    if not extra.get("planner"):
+        return ""
+    return "ORACLE " if extra["oracle"] else "REFERENCE "
+
+
+def load_for_evaluation(cfg: DictConfig, device, planner: bool, agent_given: bool = False) -> tuple[object, dict]:
     """The policy to evaluate and what metrics.json records of where it came from: an oracle
     planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``, rebuilt by the
     agent class that trained it. An ``agent=`` of this command (``agent_given``) must be that agent;
@@ -173,8 +183,9 @@ def load_for_evaluation(cfg: DictConfig, device, oracle: bool, agent_given: bool
         upgrade_legacy,
     )
 
-    if oracle:
-        return build_from(cfg.agent), {"agent": cfg.agent.name, "oracle": True}
+    if planner:
+        policy = build_from(cfg.agent)
+        return policy, {"agent": cfg.agent.name, "planner": True, "oracle": policy.reads_true_map}
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
     except (FileNotFoundError, RuntimeError, EOFError) as err:

@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 from failsafe_nav.config.cli import hydra_main
 from failsafe_nav.evaluation import format_nees, format_rates
+from failsafe_nav.evaluation.references import format_references
 from failsafe_nav.evaluation.stop_rules import format_stop_rules
 from failsafe_nav.run_dirs import check_writable, written_outputs
 
@@ -32,6 +33,8 @@ def format_summary(summary: dict, output_dir: str) -> str:
     ]
     if "stop_rules" in summary:
         lines.append(format_stop_rules(summary["stop_rules"]))
+    if summary.get("references"):
+        lines.append(format_references(summary["references"]))
     for name, under in summary.get("under", {}).items():
         lines.append(
             f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "

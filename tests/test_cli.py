@@ -30,6 +30,19 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
         ("hydra.run.dir=/dev/null/run", "config error: output dir /dev/null/run is not writable"),
         ("hydra.run.dir=/proc/run", "config error: output dir /proc/run is not writable (/proc: permission denied)"),
         ("resume=/no/such/run", "config error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
+        (
+            "eval.references=[coastal_planner,nope]",
+            "config error: eval.references: no agent option 'nope' (the shipped ones: belief_planner, coastal_planner,",
+        ),
+        (
+            "eval.references=[ppo]",
+            "config error: eval.references: agent=ppo is a learning agent, not a reference: name planners that need "
+            "no training (belief_planner, coastal_planner, seen_map_planner, shortest_planner)",
+        ),
+        (
+            "eval.stop_confidences=[0.5,1.0]",
+            "config error: eval.stop_confidences=[0.5, 1.0] is not allowed: expected a list of numbers in [0, 1)",
+        ),
     ],
 )
 def test_bad_input_fails_fast_with_one_clear_message(tmp_path, override, expected):

@@ -8,7 +8,8 @@ bit-identical (EKF-SLAM's tentative-landmark keys, issue 28: nearest association
 root's `teacher: null` and PPO's `asymmetric_critic`, `privileged_nearest`, issue 26); the stop rules'
 `validation_rules` (2026-12-23) were added with ``--write``, every other value unchanged; so were the
 per-rule `declarable_rate`, `calibration_error` and `reliability` (issue 38), which replace the pooled
-`reliability`, and `stop_ceiling` renamed `closest_believed_approach_inside` (same values).
+`reliability`, and `stop_ceiling` renamed `closest_believed_approach_inside` (same values); and the
+`references` (the true-pose one) with their `eval` keys, every other value unchanged.
 """
 
 import json

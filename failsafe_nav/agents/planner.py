@@ -28,14 +28,22 @@ NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # half of the 8-neighbourhood: e
 APPROACH_RADIUS = 1.0  # m from the goal within which rollouts are scored by their straight distance to it
 
 
-class PrivilegedPolicy:
-    """A policy that reads the true map of the env it drives: ``bind(env)`` before the first step
-    (:func:`~failsafe_nav.evaluation.episodes.run_episodes` does it)."""
+class PlanningPolicy:
+    """A policy that needs no training and binds to the env it drives: ``bind(env)`` before the
+    first step (:func:`~failsafe_nav.evaluation.episodes.run_episodes` does it). Evaluable without a
+    checkpoint and usable as a reference (``eval.references``)."""
 
     needs_training = False
+    reads_true_map = False  # an oracle (PrivilegedPolicy) says True
 
     def bind(self, env) -> None:
         raise NotImplementedError
+
+
+class PrivilegedPolicy(PlanningPolicy):
+    """A planning policy that reads the true map of the env it drives (an oracle; a teacher must be one)."""
+
+    reads_true_map = True
 
 
 def grid_centres(bounds, resolution: float) -> np.ndarray:
@@ -166,8 +174,9 @@ def planned_blind_length(field: np.ndarray, blind: np.ndarray, start: tuple[int,
     return float((steps * 0.5 * (seen[:-1] + seen[1:])).sum())
 
 
-class CoastalPlanner(PrivilegedPolicy):
-    """Grid planner on the true map, followed from the believed pose.
+class GridPlanner(PlanningPolicy):
+    """Grid planner on a map of landmarks (:meth:`known_map`, which a subclass gives), followed from
+    the believed pose.
 
     Each step it tries every first action followed by every held action for
     ``lookahead_steps - 1`` steps (5 x 5 rollouts of the unicycle from ``pose_estimate``), drops
@@ -233,6 +242,7 @@ class CoastalPlanner(PrivilegedPolicy):
         self.origin = torch.zeros(b, 2, device=device)
         self.cell_cost = torch.full((b, 1, 1), float("inf"), device=device)  # per m driven through a cell
         self.planned_goal = torch.full((b, 2), float("nan"), device=device)
+        self.goal = torch.full((b, 2), float("nan"), device=device)  # this step's goal (known_goal)
         self.no_path = torch.zeros(b, dtype=torch.bool, device=device)
         self.planned_blind_length = torch.full((b,), float("nan"), device=device)
         self.margin_cap = torch.zeros(b, 1, device=device)  # m: the belief margin that keeps the goal free
@@ -243,13 +253,12 @@ class CoastalPlanner(PrivilegedPolicy):
         self.install(rows, plans, [self.blind_cost] * len(plans))
 
     def field_for(self, row: int, blind_cost: float, blocked: np.ndarray | None = None):
-        """(cost-to-go, blind cells) of env ``row``'s true map and goal at ``blind_cost``."""
-        base = self.base
-        mask = base.landmark_mask[row].cpu().numpy()
+        """(cost-to-go, blind cells) of env ``row``'s map (:meth:`known_map`) and goal at ``blind_cost``."""
+        landmarks, mask = self.known_map()
         return cost_to_go(
-            base.landmarks[row].cpu().numpy()[mask],
-            base.bounds[row].cpu().numpy(),
-            base.goal[row].cpu().numpy(),
+            landmarks[row].cpu().numpy()[mask[row].cpu().numpy()],
+            self.base.bounds[row].cpu().numpy(),
+            self.goal[row].cpu().numpy(),
             self.resolution,
             self.clearance,
             self.visibility_range,
@@ -260,8 +269,8 @@ class CoastalPlanner(PrivilegedPolicy):
         )
 
     def start_cell(self, row: int) -> tuple[int, int]:
-        """(row, column) of the grid cell env ``row``'s robot starts in."""
-        start = self.base.pose[row, :2].cpu().numpy()
+        """(row, column) of the grid cell env ``row``'s robot plans from (:meth:`start_positions`)."""
+        start = self.start_positions(torch.tensor([row]))[0].cpu().numpy()
         cell = np.floor((start - self.base.bounds[row, :2].cpu().numpy()) / self.resolution).astype(int)
         return int(cell[1]), int(cell[0])
 
@@ -278,13 +287,14 @@ class CoastalPlanner(PrivilegedPolicy):
         self.field = self._store(self.field, rows, fields)
         self.cell_cost = self._store(self.cell_cost, rows, costs)
         self.origin[rows] = base.bounds[rows, :2]
-        self.planned_goal[rows] = base.goal[rows]
-        start = self.lookup(base.pose[rows, None, :2], rows)[:, 0]
+        self.planned_goal[rows] = self.goal[rows]
+        start = self.lookup(self.start_positions(rows)[:, None], rows)[:, 0]
         self.no_path[rows] = ~torch.isfinite(start)
         self.planned_blind_length[rows] = torch.tensor(blind_lengths, device=start.device, dtype=torch.float32)
         # the goal's own clearance beyond the planner's, less a cell: a margin up to it never blocks the goal
-        nearest = torch.linalg.vector_norm(base.landmarks[rows] - base.goal[rows, None], dim=-1)
-        nearest = nearest.masked_fill(~base.landmark_mask[rows], torch.inf).amin(-1)
+        landmarks, mask = self.known_map()
+        nearest = torch.linalg.vector_norm(landmarks[rows] - self.goal[rows, None], dim=-1)
+        nearest = nearest.masked_fill(~mask[rows], torch.inf).amin(-1)
         self.margin_cap[rows, 0] = (nearest - self.clearance - self.resolution).clamp_min(0.0)
 
     @staticmethod
@@ -340,20 +350,42 @@ class CoastalPlanner(PrivilegedPolicy):
         free = torch.isfinite(corners).all(-1) & torch.isfinite(cell_value)
         return torch.where(free, blend, cell_value)
 
-    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if self.base is None:
-            raise RuntimeError(f"{self.name} reads the true map: bind(env) before the first step")
-        base = self.base
-        stale = ~(base.goal == self.planned_goal).all(-1)  # a new episode (goals are drawn anew per episode)
+    def known_map(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The landmarks (B, L, 2) m and their mask (B, L) the planner plans on and keeps clear of."""
+        raise NotImplementedError
+
+    def known_goal(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The goal (B, 2) m the planner drives to."""
+        raise NotImplementedError
+
+    def start_positions(self, rows: torch.Tensor) -> torch.Tensor:
+        """(N, 2) m: where the robots of ``rows`` plan from (their no_path and planned route)."""
+        raise NotImplementedError
+
+    def replan(self, tensordict: TensorDictBase) -> None:
+        """Plan the rows whose episode is new (goals are drawn anew per episode)."""
+        stale = ~(self.goal == self.planned_goal).all(-1)
         if stale.any():  # host read: only to notice new episodes, which plan on the host anyway
             self.plan(stale.nonzero().squeeze(-1))
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.base is None:
+            raise RuntimeError(f"{self.name} plans on its env's map: bind(env) before the first step")
+        self.goal = self.known_goal(tensordict)
+        self.replan(tensordict)
+        return self.follow(tensordict)
+
+    def follow(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Write ``action`` (the first action of the best rollout from ``pose_estimate`` on the
+        installed fields) and ``no_path``."""
+        landmarks, landmark_mask = self.known_map()
         actions = self.action_table.shape[0]
         pose = tensordict.get("pose_estimate")  # (B, 3): the belief, never the truth
         b = pose.shape[0]
         first = torch.arange(actions, device=pose.device).repeat_interleave(actions)  # (C,) C = A * A
         held = torch.arange(actions, device=pose.device).repeat(actions)
         poses = pose[:, None, :].expand(b, len(first), 3).reshape(-1, 3)
-        goal = base.goal[:, None, :]  # (B, 1, 2): the robot knows its goal; only the map is privileged
+        goal = self.goal[:, None, :]  # (B, 1, 2): the robot knows its goal
         if self.belief_margin > 0:  # the obstacles grown by the belief's spread, never over the goal
             spread = position_std(tensordict.get("pose_covariance"))  # (B, 1) m
             margin = torch.minimum(self.belief_margin * spread, self.margin_cap)
@@ -369,7 +401,7 @@ class CoastalPlanner(PrivilegedPolicy):
             value = self.interpolated_cost_to_go(points) if self.smooth_field else self.lookup(points)
             blocked |= ~torch.isfinite(value)
             if self.belief_margin > 0:
-                nearest = torch.cdist(points, base.landmarks).masked_fill(~base.landmark_mask[:, None], torch.inf)
+                nearest = torch.cdist(points, landmarks).masked_fill(~landmark_mask[:, None], torch.inf)
                 grown |= nearest.amin(-1) < self.clearance + margin
             # the move's cost: its length at the cost of the cell it leaves (the plan's cost per m)
             length = torch.linalg.vector_norm(points - previous, dim=-1)
@@ -391,3 +423,24 @@ class CoastalPlanner(PrivilegedPolicy):
         tensordict.set("action", first[best])
         tensordict.set("no_path", self.no_path[:, None].clone())
         return tensordict
+
+
+class CoastalPlanner(GridPlanner, PrivilegedPolicy):
+    """The grid planner on the true map (PRIVILEGED: the map's landmarks and the true start; the
+    follower still drives from the believed pose). Arguments: :class:`GridPlanner`'s."""
+
+    def bind(self, env) -> None:
+        super().bind(env)
+        self.goal = self.known_goal(None)  # plans can be made before the first step (each step sets it again)
+
+    def known_map(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The true map: landmarks (B, L, 2) m and mask (B, L)."""
+        return self.base.landmarks, self.base.landmark_mask
+
+    def known_goal(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The env's goal (B, 2) m (the robot knows its goal; the tensordict's ``goal`` is the same)."""
+        return self.base.goal
+
+    def start_positions(self, rows: torch.Tensor) -> torch.Tensor:
+        """(N, 2) m: the true start (only the plan reads it, the follower drives from the belief)."""
+        return self.base.pose[rows, :2]

@@ -15,6 +15,8 @@ from failsafe_nav.config.schema import COMPONENT_GROUPS
 REWARD_BASE_PATH = "failsafe_nav.transforms.FailsafeReward"
 # the policy a teacher labels with must be privileged (an oracle planner): a learner teaches nothing
 TEACHER_POLICY_BASE_PATH = "failsafe_nav.agents.planner.PrivilegedPolicy"
+# a reference (eval.references) must be a planner that needs no training, privileged or not
+PLANNING_POLICY_PATH = "failsafe_nav.agents.planner.PlanningPolicy"
 HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
 
 
@@ -136,6 +138,29 @@ def check_options(cfg: DictConfig) -> None:
             cls.check_option(parent[name], cfg, key)
 
 
+def check_references(cfg: DictConfig) -> None:
+    """Each name of ``eval.references`` is an agent option whose class is a planner (needs no
+    training); ConfigError in one line otherwise."""
+    from failsafe_nav.config.compose import compose_option, group_options
+
+    base = import_class(PLANNING_POLICY_PATH, "eval.references")
+    for name in cfg.eval.references:
+        node = compose_option("agent", name, "eval.references")
+        if not issubclass(import_class(node._target_, f"eval.references {name}"), base):
+            planners = [o for o in group_options("agent") if issubclass(option_class(o), base)]
+            raise ConfigError(
+                f"eval.references: agent={name} is a learning agent, not a reference: name planners that need "
+                f"no training ({', '.join(planners)})"
+            )
+
+
+def option_class(name: str) -> type:
+    """The class of the shipped agent option ``name``."""
+    from failsafe_nav.config.compose import compose_option
+
+    return import_class(compose_option("agent", name, "agent")._target_, "agent")
+
+
 def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
@@ -152,4 +177,6 @@ def validate(cfg: DictConfig) -> DictConfig:
             "confidence must be chosen on other episodes than those it is reported on"
         )
     check_options(cfg)
+    if cfg.eval.references:
+        check_references(cfg)
     return cfg

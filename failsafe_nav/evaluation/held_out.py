@@ -61,6 +61,12 @@ def write_episodes_csv(records: dict[str, torch.Tensor], path: Path) -> None:
             )
 
 
+def write_metrics(summary: dict, cfg: DictConfig, output_dir: Path) -> None:
+    """``output_dir/metrics.json``: the summary and the resolved config."""
+    config = OmegaConf.to_container(cfg, resolve=True)
+    (output_dir / METRICS).write_text(json.dumps({**summary, "config": config}, indent=2))
+
+
 def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None) -> dict:
     """``cfg.eval.episodes`` seeded greedy episodes (``cfg.eval.seed``) of ``policy`` in the chain of
     ``cfg``; writes the summary (plus ``extra`` and the config) to ``metrics.json``, one row per
@@ -87,8 +93,7 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
         )
         plot_stop_rules({"this policy": summary["stop_rules"]}, output_dir / STOP_RULES_PLOT)
     summary.update(extra or {})
-    config = OmegaConf.to_container(cfg, resolve=True)
-    (output_dir / METRICS).write_text(json.dumps({**summary, "config": config}, indent=2))
+    write_metrics(summary, cfg, output_dir)
     write_episodes_csv(records, output_dir / EPISODES)
     if trace is not None:
         trace.save(output_dir / TRAJECTORIES)

@@ -28,7 +28,8 @@ from tqdm import tqdm
 from failsafe_nav.agents.base import TEACHER_DROVE, agent_target, env_sizes_of, learning_agent_class, whole_batches
 from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
-from failsafe_nav.evaluation.held_out import evaluate_to_dir, evaluate_under
+from failsafe_nav.evaluation.held_out import evaluate_under
+from failsafe_nav.evaluation.references import evaluate_with_references
 from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import resolve_device, run_parts
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
@@ -243,7 +244,7 @@ class Trainer:
         under = evaluate_under(self.cfg, self.agent.actor, self.output_dir, self.device)
         if under:
             extra = {**extra, "under": under}
-        summary = evaluate_to_dir(self.cfg, self.agent.actor, self.output_dir, self.device, extra)
+        summary = evaluate_with_references(self.cfg, self.agent.actor, self.output_dir, self.device, extra)
         self.agent.actor.train()
         return summary
 
