@@ -25,7 +25,7 @@ from failsafe_nav.evaluation.held_out import evaluate_under
 from failsafe_nav.evaluation.references import evaluate_with_references, format_references
 from failsafe_nav.evaluation.stop_rules import format_stop_rules
 from failsafe_nav.run_dirs import written_outputs
-from failsafe_nav.training.checkpoint import CheckpointError
+from failsafe_nav.training.checkpoint import CheckpointError, short_reason
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +134,8 @@ def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
             "(or agent=coastal_planner / shortest_planner / belief_planner, the oracle planners, or "
             "agent=seen_map_planner, without one)"
         )
+    if not planner and not Path(cfg.checkpoint).exists():  # say only that, before reading anything beside it
+        raise CheckpointError(f"checkpoint={cfg.checkpoint}: checkpoint {cfg.checkpoint} does not exist")
     cfg, inherited = (cfg, []) if planner else evaluation_config(cfg)
     agent_given = any(override_root(o) == "agent" for o in HydraConfig.get().overrides.task)
     device = resolve_device(cfg.device)
@@ -189,7 +191,7 @@ def load_for_evaluation(cfg: DictConfig, device, planner: bool, agent_given: boo
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
     except (FileNotFoundError, RuntimeError, EOFError) as err:
-        raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
+        raise CheckpointError(f"checkpoint={cfg.checkpoint}: {short_reason(err)}") from None
     state = upgrade_legacy(state)
     if agent_given:
         check_agent(state, cfg.agent, f"checkpoint={cfg.checkpoint}")
@@ -202,7 +204,7 @@ def load_for_evaluation(cfg: DictConfig, device, planner: bool, agent_given: boo
     try:
         policy = policy_from_checkpoint(state, env=probe, device=device)
     except ValueError as err:
-        raise CheckpointError(f"checkpoint={cfg.checkpoint}: {err}") from None
+        raise CheckpointError(f"checkpoint={cfg.checkpoint}: {short_reason(err)}") from None
     return policy, {"checkpoint": str(cfg.checkpoint)}
 
 

@@ -330,5 +330,5 @@ def test_the_evaluate_command_rebuilds_the_agent_of_a_checkpoint_and_refuses_ano
     assert json.loads((tmp_path / "eval" / "metrics.json").read_text())["config"]["agent"]["name"] == "ppo"
     refused = run_main("failsafe_nav.evaluate", *common, "agent=dqn", f"hydra.run.dir={tmp_path / 'other'}")
     assert refused.returncode == 2
-    assert refused.stderr.strip().splitlines()[-1].startswith("config error: checkpoint=")
+    assert refused.stderr.strip().splitlines()[-1].startswith("checkpoint error: checkpoint=")
     assert "holds a ppo agent (failsafe_nav.agents.PPOAgent), not the agent=dqn" in refused.stderr

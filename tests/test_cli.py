@@ -29,7 +29,13 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
         ("map=file map.path=/no/such/map.yaml", "map file error: map file /no/such/map.yaml does not exist"),
         ("hydra.run.dir=/dev/null/run", "config error: output dir /dev/null/run is not writable"),
         ("hydra.run.dir=/proc/run", "config error: output dir /proc/run is not writable (/proc: permission denied)"),
-        ("resume=/no/such/run", "config error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
+        ("resume=/no/such/run", "checkpoint error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
+        ("~seed", "config error: ~seed deletes a key every run needs: set seed=... instead"),
+        (
+            "recorder=none ~recorder",
+            "config error: ~recorder deletes a key every run needs: recorder=none turns it off",
+        ),
+        ("hydra/launcher=nope", "config error: In 'hydra/config': Could not find 'hydra/launcher/nope'"),
         (
             "eval.references=[coastal_planner,nope]",
             "config error: eval.references: no agent option 'nope' (the shipped ones: belief_planner, coastal_planner,",
@@ -107,3 +113,9 @@ def test_a_flag_without_its_value_or_a_bad_root_key_fails_in_one_line(tmp_path, 
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().startswith(message) and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert not (tmp_path / "outputs").exists()
+
+
+def test_a_missing_launcher_names_the_extra_that_installs_it(tmp_path):
+    result = run_main("failsafe_nav.train", "hydra/launcher=nope", f"hydra.run.dir={tmp_path / 'run'}")
+    assert result.returncode == 2
+    assert result.stderr.strip().endswith("(the submitit launchers: pip install 'failsafe-nav[launchers]')")

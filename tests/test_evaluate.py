@@ -87,8 +87,11 @@ def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["checkpoint=/no/such/run"], "config error: checkpoint=/no/such/run: checkpoint /no/such/run does not exist"),
-        ([], "config error: checkpoint is required"),
+        (
+            ["checkpoint=/no/such/run"],
+            "checkpoint error: checkpoint=/no/such/run: checkpoint /no/such/run does not exist",
+        ),
+        ([], "checkpoint error: checkpoint is required"),
         (["env.n_bins=12"], "the env has 26 and 5"),
     ],
 )
@@ -188,7 +191,7 @@ def test_a_run_with_a_users_own_options_evaluates_with_no_extra_flag(tmp_path):
     )  # fmt: skip
     assert refused.returncode == 2
     assert refused.stderr.strip() == (
-        f"config error: agent=ppo does not match the agent the checkpoint was trained with "
+        f"checkpoint error: agent=ppo does not match the agent the checkpoint was trained with "
         f"(agent=small_dqn, checkpoint={run}): drop agent= to evaluate it"
     )
     assert not (tmp_path / "refused").exists()

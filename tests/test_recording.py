@@ -114,3 +114,14 @@ def test_recording_draws_the_95_percent_ellipse_and_the_nees_series(tmp_path):
     _, texts = read_column(path, "/events", "TextLog:text")
     final = f"map: {records['landmarks_mapped'][0]:.0f} landmarks mapped of {records['landmarks_seen_enough'][0]:.0f}"
     assert texts[-2][0].startswith(final) and texts[-1][0].startswith("episode over")
+
+
+def test_the_effective_sample_size_panel_is_there_only_with_particles():
+    from failsafe_nav.recording.blueprint import default_blueprint
+
+    def panel_origins(particles):
+        _, column = default_blueprint(particles).root_container.contents
+        return [str(view.origin) for view in column.contents]
+
+    assert "/metrics/filter" in panel_origins(True)
+    assert panel_origins(False) == [o for o in panel_origins(True) if o != "/metrics/filter"]

@@ -17,7 +17,7 @@ from omegaconf import DictConfig
 
 from failsafe_nav.arguments import ConfigError
 from failsafe_nav.config.cli import register_resolvers
-from failsafe_nav.config.overrides import check_renamed_keys
+from failsafe_nav.config.overrides import check_command_overrides
 from failsafe_nav.config.schema import register_all, register_schema
 from failsafe_nav.config.validate import validate
 
@@ -59,7 +59,7 @@ def load_config(
     """
     from hydra import compose, initialize_config_dir
 
-    check_renamed_keys(overrides)
+    check_command_overrides(overrides)
     register_all()
     with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
         cfg = compose(config_name=config_name, overrides=[*overrides, *search_path_override(config_dirs)])

@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from failsafe_nav import run_dirs
 from failsafe_nav.arguments import ConfigError
-from failsafe_nav.config.overrides import check_renamed_keys
+from failsafe_nav.config.overrides import check_command_overrides
 from failsafe_nav.config.schema import register_all
 from failsafe_nav.config.validate import validate
 
@@ -126,6 +126,8 @@ def one_line_composition_errors(report):
                     message += f" (options in {group}: {', '.join(names.split())})"
                 if err.__cause__:
                     message += f": {str(err.__cause__).splitlines()[0]}"
+                if "hydra/launcher" in message:  # submitit is an optional plugin (joblib ships with the package)
+                    message += " (the submitit launchers: pip install 'failsafe-nav[launchers]')"
                 print(f"config error: {message}", file=sys.stderr)
                 sys.exit(EXIT_USAGE)
 
@@ -143,7 +145,7 @@ def hydra_main(config_name: str):
 
         @functools.wraps(task)
         def main():
-            exit_on_user_error(lambda: check_renamed_keys(command_line_overrides(sys.argv[1:])))
+            exit_on_user_error(lambda: check_command_overrides(command_line_overrides(sys.argv[1:])))
             register_all()
             import hydra._internal.utils as hydra_internal
 

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
+from pathlib import Path
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
@@ -63,3 +65,27 @@ def check_renamed_keys(overrides: Iterable[str]) -> None:
         key = override_key(override)
         if key in RENAMED_KEYS:
             raise ConfigError(f"{key} was renamed {RENAMED_KEYS[key]}: use {RENAMED_KEYS[key]}=...")
+
+
+def check_deletions(overrides: Iterable[str]) -> None:
+    """Raise :class:`ConfigError` for ``~key`` deleting a root key every run needs (``~seed``: a
+    crash later; ``~recorder``: the group's option goes but the schema's section stays, so the
+    recorder would silently keep recording)."""
+    from failsafe_nav.config.schema import Config
+
+    required = {f.name for f in dataclasses.fields(Config)}
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    for override in overrides:
+        parsed = parse_override(override)
+        if not parsed.is_delete() or parsed.key_or_group not in required:
+            continue
+        key = parsed.key_or_group
+        hint = f"{key}=none turns it off" if (conf / key / "none.yaml").is_file() else f"set {key}=... instead"
+        raise ConfigError(f"~{key} deletes a key every run needs: {hint}")
+
+
+def check_command_overrides(overrides: Iterable[str]) -> None:
+    """The checks made on a command's overrides before composing: renamed keys, deleted root keys."""
+    overrides = list(overrides)
+    check_renamed_keys(overrides)
+    check_deletions(overrides)

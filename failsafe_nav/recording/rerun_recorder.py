@@ -147,7 +147,7 @@ class RerunRecorder:
 
     def write_episode(self, episode: dict[str, np.ndarray], outcome: str, path: Path, index: int = 0) -> None:
         rec = rr.RecordingStream(self.application_id, recording_id=f"episode-{index:03d}-{uuid.uuid4().hex[:12]}")
-        rec.save(str(path), default_blueprint=default_blueprint())
+        rec.save(str(path), default_blueprint=default_blueprint(particles="effective_sample_size" in episode))
         try:
             self._log_static(rec, episode)
             self._log_steps(rec, episode, outcome)

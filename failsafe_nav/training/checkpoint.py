@@ -24,11 +24,18 @@ FORMAT_KEY = "format_version"
 class CheckpointError(ConfigError):
     """A checkpoint that is missing, unreadable, or does not fit the configured run."""
 
+    label = "checkpoint error"
+
+
+def short_reason(err: Exception, limit: int = 160) -> str:
+    """The first line of ``err``, cut to ``limit`` characters (torch's archive reader says several
+    hundred about zip records where the reason is that the file is not a checkpoint)."""
+    line = (str(err).strip().splitlines() or [type(err).__name__])[0]
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
 
 class CheckpointWriteError(CheckpointError):
     """A checkpoint that could not be written (a full or read-only disk): the previous one is intact."""
-
-    label = "checkpoint error"  # what the one-line report starts with (not a config error)
 
 
 def checkpoint_dir(run_dir: str | Path) -> Path:
@@ -96,7 +103,7 @@ def load_checkpoint(path: str | Path, device="cpu", prefer: str = LATEST) -> dic
     try:
         state = torch.load(file, map_location=device, weights_only=False)
     except Exception as err:  # noqa: BLE001  (torch.load fails in many ways on a damaged file)
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        reason = short_reason(err, 80)  # torch's archive reader says several hundred characters
         raise CheckpointError(
             f"checkpoint {file} is unreadable ({reason}): truncated or not a checkpoint; nothing was changed"
         ) from None
