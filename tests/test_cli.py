@@ -31,6 +31,15 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
         ("hydra.run.dir=/proc/run", "config error: output dir /proc/run is not writable (/proc: permission denied)"),
         ("resume=/no/such/run", "checkpoint error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
         ("~seed", "config error: ~seed deletes a key every run needs: set seed=... instead"),
+        ("teacher=null", "config error: teacher=null: the teacher group takes an option's name (options: "),
+        (
+            "map.components.perimeter._target_=99999999999",
+            "config error: map.components.perimeter._target_='99999999999' cannot be imported",
+        ),
+        (
+            "map.components.scatter.max_landmarks=99999999999",
+            "config error: this configuration needs about 2227200.6 GB of memory",  # the simulator's slots: 3 x 232 envs x 1e11 x 32 B
+        ),
         (
             "recorder=none ~recorder",
             "config error: ~recorder deletes a key every run needs: recorder=none turns it off",

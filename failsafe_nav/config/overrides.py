@@ -84,8 +84,24 @@ def check_deletions(overrides: Iterable[str]) -> None:
         raise ConfigError(f"~{key} deletes a key every run needs: {hint}")
 
 
+def check_group_values(overrides: Iterable[str]) -> None:
+    """Raise :class:`ConfigError` for a config group set to null (``teacher=null``), which Hydra
+    refuses with a traceback: a group takes an option's name."""
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    for override in overrides:
+        parsed = parse_override(override)
+        key = parsed.key_or_group
+        if parsed.is_delete() or parsed.is_sweep_override() or not (conf / key).is_dir():
+            continue
+        if parsed.value() is None:
+            options = ", ".join(sorted(p.stem for p in (conf / key).glob("*.yaml")))
+            raise ConfigError(f"{key}=null: the {key} group takes an option's name (options: {options})")
+
+
 def check_command_overrides(overrides: Iterable[str]) -> None:
-    """The checks made on a command's overrides before composing: renamed keys, deleted root keys."""
+    """The checks made on a command's overrides before composing: renamed keys, deleted root keys,
+    groups set to null."""
     overrides = list(overrides)
     check_renamed_keys(overrides)
     check_deletions(overrides)
+    check_group_values(overrides)

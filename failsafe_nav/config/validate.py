@@ -161,9 +161,30 @@ def option_class(name: str) -> type:
     return import_class(compose_option("agent", name, "agent")._target_, "agent")
 
 
+def check_targets(node, path: str = "") -> None:
+    """Every ``_target_`` in ``node`` (the config as a plain container, or a DictConfig), nested
+    components included (a mixed map's), importable; ConfigError naming its key otherwise (the group
+    options' own are checked with their schemas too)."""
+    if isinstance(node, DictConfig):
+        node = OmegaConf.to_container(node, resolve=False)
+    if isinstance(node, dict):
+        for key, value in node.items():
+            here = f"{path}.{key}" if path else str(key)
+            if key != "_target_":
+                check_targets(value, here)
+            elif not isinstance(value, str):
+                raise ConfigError(f"{here}={value!r} is not a class path (a string such as 'package.module.Class')")
+            elif not value.startswith("${"):  # an interpolation resolves to a checked one
+                import_class(value, path)
+    elif isinstance(node, list):
+        for index, item in enumerate(node):
+            check_targets(item, f"{path}[{index}]")
+
+
 def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
+    check_targets(cfg)
     apply_class_schemas(cfg)
     _check_node(cfg, "")
     if cfg.train.frames_per_batch % cfg.env.num_envs:

@@ -14,6 +14,9 @@ from failsafe_nav.arguments import ConfigError
 # many copies of the filter's state at once
 WORKING_COPIES = 3
 GB = 1e9
+# per landmark slot and env: its position (2 float32) and mask, the scan's range, bearing and
+# visibility, and the binning's per-slot temporaries
+SLOT_BYTES = 32
 
 
 @dataclass
@@ -55,6 +58,16 @@ def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
     env_keys = (
         f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
         f"eval.episodes={cfg.eval.episodes}) = {envs} envs"
+    )
+    from failsafe_nav.localisation.base import landmark_slots
+
+    slots = landmark_slots(cfg)
+    parts.append(
+        MemoryPart(
+            "the simulator's landmark slots",
+            WORKING_COPIES * envs * slots * SLOT_BYTES,
+            f"{slots} slots per env (the map's max_landmarks) x {env_keys}",
+        )
     )
     cls = run.localiser_class
     if getattr(cls, "RUNTIME_STATE", ()):
