@@ -38,7 +38,8 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
         ),
         (
             "map.components.scatter.max_landmarks=99999999999",
-            "config error: this configuration needs about 2227200.6 GB of memory",  # the simulator's slots: 3 x 232 envs x 1e11 x 32 B
+            # the simulator's slots: 3 copies x 232 envs x 1e11 slots x 32 B, refused before any allocation
+            "config error: this configuration needs about 2227200.6 GB of memory",
         ),
         (
             "recorder=none ~recorder",

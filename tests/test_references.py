@@ -56,3 +56,27 @@ def test_under_the_true_pose_there_is_no_true_pose_reference_and_none_can_be_ask
     assert list(reference_configs(cfg)) == []
     with pytest.raises(ConfigError, match="eval.references: no agent option 'kalman'"):
         compose_option("agent", "kalman", "eval.references")
+
+
+def test_the_seen_map_planner_evaluates_from_the_command_line_on_a_map_file(tmp_path):
+    from tests.helpers import run_main
+
+    out = tmp_path / "eval"
+    result = run_main(
+        "failsafe_nav.evaluate",
+        "agent=seen_map_planner",
+        "localiser=ekf_slam",
+        "map=file",
+        "map.path=crossing",
+        "eval.episodes=4",
+        "eval.stop_confidences=[0.8]",
+        "eval.references=[coastal_planner]",
+        "recorder=none",
+        f"hydra.run.dir={out}",
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("REFERENCE 4 episodes: success ")  # not an oracle: it has no map
+    assert "reference coastal_planner: success " in result.stdout and "paired over 4 episodes" in result.stdout
+    metrics = json.loads((out / METRICS).read_text())
+    assert metrics["planner"] is True and metrics["oracle"] is False
+    assert set(metrics["references"]) == {TRUE_POSE, "coastal_planner"}
