@@ -88,6 +88,7 @@ SUMMARY_OUTPUTS = (
     "trajectories.npz",
     "stop_rules.png",
     "recordings",
+    "references",
     "eval_under",
     "checkpoints",
     "logs",
