@@ -48,8 +48,10 @@ def estimate(cfg: DictConfig, run=None) -> list[MemoryPart]:
 
 
 def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
-    """The filter state of the training, validation and evaluation envs (bytes, an estimate);
-    ``run``, the run's :class:`~failsafe_nav.pipeline.RunParts`, when the caller has them."""
+    """The filter state and the simulator's landmark slots of the training, validation and
+    evaluation envs (bytes, an estimate); ``run``, the run's :class:`~failsafe_nav.pipeline.RunParts`,
+    when the caller has them."""
+    from failsafe_nav.localisation.base import landmark_slots
     from failsafe_nav.pipeline import run_parts
 
     run = run or run_parts(cfg)
@@ -59,8 +61,10 @@ def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
         f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
         f"eval.episodes={cfg.eval.episodes}) = {envs} envs"
     )
-    from failsafe_nav.localisation.base import landmark_slots
-
+    cls = run.localiser_class
+    if getattr(cls, "RUNTIME_STATE", ()):
+        what, per_env, keys = cls.memory_per_env(cfg) or measured_state(run)
+        parts.append(MemoryPart(what, WORKING_COPIES * envs * per_env, f"{keys} x {env_keys}"))
     slots = landmark_slots(cfg)
     parts.append(
         MemoryPart(
@@ -69,10 +73,6 @@ def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
             f"{slots} slots per env (the map's max_landmarks) x {env_keys}",
         )
     )
-    cls = run.localiser_class
-    if getattr(cls, "RUNTIME_STATE", ()):
-        what, per_env, keys = cls.memory_per_env(cfg) or measured_state(run)
-        parts.append(MemoryPart(what, WORKING_COPIES * envs * per_env, f"{keys} x {env_keys}"))
     return parts
 
 
