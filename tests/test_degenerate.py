@@ -52,6 +52,9 @@ def assert_all_finite(td: TensorDictBase) -> None:
 
 def rollout(cfg, steps: int = 40, num_envs: int = 6) -> TensorDictBase:
     env = make_env(cfg, num_envs=num_envs, seed=0)
+    # the random actions come from torch's global generator: seeded, so that the rollout does not
+    # depend on what the tests before it drew (a CI order once left 1 episode ending at its first step, not 4)
+    torch.manual_seed(0)
     td = env.rollout(steps, break_when_any_done=False)  # random actions, done rows reset
     assert_all_finite(td)
     return td
