@@ -21,14 +21,13 @@ the information it has.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Annotated
 
 import torch
 from tensordict import TensorDictBase
 
 from failsafe_nav.agents.planner import GridPlanner
-from failsafe_nav.arguments import at_least, checked, non_negative, positive
+from failsafe_nav.arguments import at_least, checked
 from failsafe_nav.localisation.base import Localiser
 
 # the env attributes the planner may read: the arena and the batch layout (never the map or the pose)
@@ -70,36 +69,8 @@ class SeenMapPlanner(GridPlanner):
     """
 
     @checked
-    def __init__(
-        self,
-        linear_velocities: Sequence[float] = (1.0,),
-        angular_velocities: Sequence[float] = (-2.0, -1.0, 0.0, 1.0, 2.0),
-        dt: float = 0.25,
-        resolution: Annotated[float, positive()] = 0.25,
-        clearance: Annotated[float, non_negative()] = 1.4,
-        visibility_range: float = 5.0,
-        min_landmarks: int = 2,
-        blind_cost: Annotated[float, non_negative()] = 1.0,
-        lookahead_steps: Annotated[int, at_least(1)] = 4,
-        belief_margin: Annotated[float, non_negative()] = 2.0,
-        smooth_field: bool = True,
-        replan_every: Annotated[int, at_least(1)] = 10,
-        name: str = "seen_map_planner",
-    ):
-        super().__init__(
-            linear_velocities,
-            angular_velocities,
-            dt,
-            resolution,
-            clearance,
-            visibility_range,
-            min_landmarks,
-            blind_cost,
-            lookahead_steps,
-            belief_margin,
-            smooth_field,
-            name,
-        )
+    def __init__(self, replan_every: Annotated[int, at_least(1)] = 10, name: str = "seen_map_planner", **kwargs):
+        super().__init__(name=name, **kwargs)
         self.replan_every = int(replan_every)
 
     def bind(self, env) -> None:

@@ -11,7 +11,7 @@ from failsafe_nav.arguments import ConfigError
 
 
 def group_options(group: str) -> list[str]:
-    """The shipped options of ``group`` (``conf/<group>/*.yaml``), sorted."""
+    """The shipped options of ``group`` (``conf/<group>/*.yaml``), sorted; [] where it is no group."""
     from failsafe_nav.config import CONFIG_DIR
 
     return sorted(path.stem for path in (CONFIG_DIR / group).glob("*.yaml"))

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable
-from pathlib import Path
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
@@ -71,31 +70,34 @@ def check_deletions(overrides: Iterable[str]) -> None:
     """Raise :class:`ConfigError` for ``~key`` deleting a root key every run needs (``~seed``: a
     crash later; ``~recorder``: the group's option goes but the schema's section stays, so the
     recorder would silently keep recording)."""
+    from failsafe_nav.config.compose import group_options
     from failsafe_nav.config.schema import Config
 
     required = {f.name for f in dataclasses.fields(Config)}
-    conf = Path(__file__).resolve().parents[1] / "conf"
     for override in overrides:
         parsed = parse_override(override)
         if not parsed.is_delete() or parsed.key_or_group not in required:
             continue
         key = parsed.key_or_group
-        hint = f"{key}=none turns it off" if (conf / key / "none.yaml").is_file() else f"set {key}=... instead"
+        hint = f"{key}=none turns it off" if "none" in group_options(key) else f"set {key}=... instead"
         raise ConfigError(f"~{key} deletes a key every run needs: {hint}")
 
 
 def check_group_values(overrides: Iterable[str]) -> None:
     """Raise :class:`ConfigError` for a config group set to null (``teacher=null``), which Hydra
     refuses with a traceback: a group takes an option's name."""
-    conf = Path(__file__).resolve().parents[1] / "conf"
+    from failsafe_nav.config.compose import group_options
+
     for override in overrides:
         parsed = parse_override(override)
-        key = parsed.key_or_group
-        if parsed.is_delete() or parsed.is_sweep_override() or not (conf / key).is_dir():
+        if parsed.is_delete() or parsed.is_sweep_override() or parsed.value() is not None:
             continue
-        if parsed.value() is None:
-            options = ", ".join(sorted(p.stem for p in (conf / key).glob("*.yaml")))
-            raise ConfigError(f"{key}=null: the {key} group takes an option's name (options: {options})")
+        options = group_options(parsed.key_or_group)  # none: not a group, a null value is the key's own
+        if options:
+            raise ConfigError(
+                f"{parsed.key_or_group}=null: the {parsed.key_or_group} group takes an option's name "
+                f"(options: {', '.join(options)})"
+            )
 
 
 def check_command_overrides(overrides: Iterable[str]) -> None:

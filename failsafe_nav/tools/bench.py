@@ -367,7 +367,7 @@ def teaching_rate(frames: int) -> dict[str, float]:
 def follower_figures(calls: int, batch: int = 256) -> dict[str, float]:
     """ms per call of the coastal planner's follower (5 x 5 rollouts of 4 steps per env, ``batch``
     envs of ``map=strait``, plans made beforehand), its cost-to-go read per cell and bilinearly
-    (``agent.smooth_field``)."""
+    (``agent.smooth_field``), and the seen-map planner per step with its replans (:func:`seen_map_step_ms`)."""
     from hydra.utils import instantiate
 
     figures = {}
@@ -384,7 +384,29 @@ def follower_figures(calls: int, batch: int = 256) -> dict[str, float]:
         figures[f"{'bilinear' if smooth else 'per_cell'}_ms_per_call_B{batch}"] = (
             (time.perf_counter() - start) / calls * 1e3
         )
+    figures[f"seen_map_ms_per_step_B{batch}"] = seen_map_step_ms(calls, batch)
     return figures
+
+
+def seen_map_step_ms(steps: int, batch: int) -> float:
+    """ms per call of the seen-map planner over the first ``steps`` steps of ``batch`` EKF-SLAM
+    episodes of ``map=strait``, its replans included (it replans as its map grows and every 10
+    steps; the env's own step is not timed)."""
+    from hydra.utils import instantiate
+    from torchrl.envs.utils import step_mdp
+
+    cfg = load_config(["agent=seen_map_planner", "localiser=ekf_slam", "map=strait"])
+    env = make_env(cfg, num_envs=batch, seed=1, device="cpu")
+    planner = instantiate(cfg.agent)
+    td = env.reset()
+    planner.bind(env)
+    spent = 0.0
+    for _ in range(steps):
+        start = time.perf_counter()
+        td = planner(td)
+        spent += time.perf_counter() - start
+        td = step_mdp(env.step(td))
+    return spent / steps * 1e3
 
 
 def main(argv=None) -> dict:
