@@ -20,10 +20,9 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from failsafe_nav.config import ConfigError, validate
 from failsafe_nav.config.cli import hydra_main
 from failsafe_nav.config.overrides import override_key, override_root, override_value
-from failsafe_nav.evaluation import format_nees, format_rates
-from failsafe_nav.evaluation.held_out import evaluate_under
-from failsafe_nav.evaluation.references import evaluate_with_references, format_references
-from failsafe_nav.evaluation.stop_rules import format_stop_rules
+from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
+from failsafe_nav.reporting.references import evaluate_with_references, format_references
+from failsafe_nav.reporting.run_folder import evaluate_under
 from failsafe_nav.run_dirs import written_outputs
 from failsafe_nav.training.checkpoint import CheckpointError, short_reason
 

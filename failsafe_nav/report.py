@@ -82,8 +82,8 @@ def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
     None where no run of the evaluation scored stop rules."""
     from collections import defaultdict
 
-    from failsafe_nav.evaluation.stop_rules import plot_stop_rules, pool_stop_rules
     from failsafe_nav.reporting.aggregate import arm_labels
+    from failsafe_nav.reporting.stop_rule_figure import plot_stop_rules, pool_stop_rules
 
     labels = arm_labels(runs)
     by_arm = defaultdict(list)
@@ -182,7 +182,7 @@ def write_report(
 def confidence_list(text: str) -> list[float]:
     """``0.7,0.8`` as [0.7, 0.8] (each in [0, 1): the stop rules' own check); argparse's one-line error
     for anything else."""
-    from failsafe_nav.evaluation.stop_rules import check_confidences
+    from failsafe_nav.transforms.stop_rule import check_confidences
 
     try:
         values = [float(c) for c in text.split(",")]

@@ -17,9 +17,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from failsafe_nav.config.cli import hydra_main
-from failsafe_nav.evaluation import format_nees, format_rates
-from failsafe_nav.evaluation.references import format_references
-from failsafe_nav.evaluation.stop_rules import format_stop_rules
+from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
+from failsafe_nav.reporting.references import format_references
 from failsafe_nav.run_dirs import check_writable, written_outputs
 
 
@@ -37,8 +36,7 @@ def format_summary(summary: dict, output_dir: str) -> str:
         lines.append(format_references(summary["references"]))
     for name, under in summary.get("under", {}).items():
         lines.append(
-            f"under {name}: success {under['success_rate']:.1%}, collision {under['collision_rate']:.1%}, "
-            f"lost {under['lost_rate']:.1%}, {format_nees(under)}"
+            f"under {name}: {format_rates(under, ('success', 'collision', 'lost'), ', ')}, {format_nees(under)}"
         )
     lines += [
         f"trained {summary['train_frames']} frames in {summary['train_seconds']:.0f} s "

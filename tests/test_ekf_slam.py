@@ -195,7 +195,8 @@ def test_bad_names_fail_in_one_line():
 
 
 def test_nees_of_synthetic_gaussian_errors_averages_two_and_flags_a_shrunken_covariance():
-    from failsafe_nav.evaluation import nees_statistics, position_nees
+    from failsafe_nav.evaluation.localisation import nees_statistics
+    from failsafe_nav.localisation.base import position_nees
 
     gen = torch.Generator().manual_seed(0)
     n = 20000

@@ -5,7 +5,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from failsafe_nav import load_config, make_env
 from failsafe_nav.evaluation import OUTCOMES, evaluate_policy
-from failsafe_nav.evaluation.episodes import outcome_names
+from failsafe_nav.evaluation.outcomes import outcome_names
 from failsafe_nav.pipeline import seed_env
 from failsafe_nav.recording import RerunRecorder
 from failsafe_nav.recording.trace import EpisodeTrace, load_trace_episode

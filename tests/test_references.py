@@ -7,13 +7,13 @@ import pytest
 from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.config import load_config
 from failsafe_nav.config.compose import compose_option
-from failsafe_nav.evaluation.held_out import METRICS
-from failsafe_nav.evaluation.references import (
+from failsafe_nav.reporting.references import (
     TRUE_POSE,
     evaluate_with_references,
     format_references,
     reference_configs,
 )
+from failsafe_nav.reporting.run_folder import METRICS
 
 pytestmark = pytest.mark.slow  # four rollouts of the planner
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import yaml
 
-from failsafe_nav.evaluation.stop_rules import rechosen_operating_points
 from failsafe_nav.report import main as report
+from failsafe_nav.reporting.aggregate import rechosen_operating_points
 
 RATES = {"success_rate": 0.0, "collision_rate": 0.0, "lost_rate": 0.0, "false_goal_rate": 0.0, "timeout_rate": 0.0}
 
@@ -341,7 +341,7 @@ def test_stop_confidences_choose_the_points_again_on_a_coarser_grid_and_refuse_r
 
 
 def test_pooling_seeds_averages_the_rules_and_pools_each_rules_own_reliability_bins():
-    from failsafe_nav.evaluation.stop_rules import pool_stop_rules
+    from failsafe_nav.reporting.stop_rule_figure import pool_stop_rules
 
     pooled = pool_stop_rules(
         [stop_rules_section(0.6, 0.4, 0.02, (10, 30)), stop_rules_section(0.8, 0.6, 0.04, (30, 10))]

@@ -6,17 +6,17 @@ from hydra.utils import instantiate
 
 from failsafe_nav.config import load_config
 from failsafe_nav.evaluation import OUTCOMES, run_episodes
-from failsafe_nav.evaluation.episodes import reward_of
+from failsafe_nav.evaluation.outcomes import outcome_rates
 from failsafe_nav.evaluation.stop_rules import (
     operating_point,
-    rechosen_operating_points,
     reliability,
     rule_names,
-    rule_rates,
     score_stop_rules,
     summarise_stop_rules,
 )
 from failsafe_nav.pipeline import make_env
+from failsafe_nav.reporting.aggregate import rechosen_operating_points
+from failsafe_nav.transforms.reward import reward_of
 
 EPISODES, SEED = 24, 7
 
@@ -132,9 +132,8 @@ def test_operating_points_are_chosen_on_validation_and_reported_on_held_out_epis
     assert tight["calibration_error"] == summary["rules"]["c=0.5"]["calibration_error"]
     # the validation rules are kept: the stored points come back, and another grid is chosen after the fact
     kept = summary["validation_rules"]["c=0.5"]
-    assert {key: kept[key] for key in rule_rates(validation["outcome"][:, 1])} == rule_rates(
-        validation["outcome"][:, 1]
-    )
+    rates = outcome_rates(validation["outcome"][:, 1], ("success", "false_goal"))
+    assert {key: kept[key] for key in rates} == rates
     assert kept["confidence"] == 0.5 and kept["declarable_rate"] == 1.0
     assert rechosen_operating_points(summary, budgets=[0.05, 0.5]) == summary["operating_points"]
     tight_09, loose_09 = rechosen_operating_points(summary, [0.9], budgets=[0.05, 0.5])

@@ -30,7 +30,7 @@ APPROACH_RADIUS = 1.0  # m from the goal within which rollouts are scored by the
 
 class PlanningPolicy:
     """A policy that needs no training and binds to the env it drives: ``bind(env)`` before the
-    first step (:func:`~failsafe_nav.evaluation.episodes.run_episodes` does it). Evaluable without a
+    first step (:func:`~failsafe_nav.evaluation.rollout.rollout` does it). Evaluable without a
     checkpoint and usable as a reference (``eval.references``)."""
 
     needs_training = False

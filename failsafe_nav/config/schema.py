@@ -117,7 +117,7 @@ class EvalConfig:
     # those validation episodes (eval.episodes of them): a seed other than eval.seed (eval/default.yaml:
     # train.validation_seed's)
     stop_validation_seed: Annotated[int, at_least(0)] = 12345
-    # references on the same held-out episodes (evaluation/references.py): the same policy with the
+    # references on the same held-out episodes (reporting/references.py): the same policy with the
     # true pose, and the planners named here (agent options that need no training, e.g.
     # [coastal_planner, seen_map_planner]), each with the paired difference in success
     true_pose_reference: bool = True

@@ -100,6 +100,11 @@ def raise_if_nonfinite(env) -> None:
             transform.raise_if_nonfinite()
 
 
+def localiser_of(env) -> Localiser | None:
+    """The localiser of ``env`` (a TransformedEnv), None where its chain has none."""
+    return next((t for t in env.transform if isinstance(t, Localiser)), None)
+
+
 def landmark_slots(cfg) -> int:
     """Landmark slots per env: the localiser's ``max_landmarks`` if set, else the map generator's."""
     configured = int(cfg.localiser.get("max_landmarks", 0) or 0)

@@ -9,17 +9,10 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from failsafe_nav.localisation.base import Localiser, position_nees
+from failsafe_nav.localisation.base import Localiser, localiser_of, position_nees
 
 FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated", "termination")
 OPTIONAL_SCALARS = ("pose_uncertainty", "effective_sample_size")
-
-
-def find_localiser(env: TransformedEnv) -> Localiser | None:
-    for transform in env.transform:
-        if isinstance(transform, Localiser):
-            return transform
-    return None
 
 
 class EpisodeTrace:
@@ -53,7 +46,7 @@ class EpisodeTrace:
             "goal": base.goal[:k].cpu().numpy(),
             "bounds": base.bounds[:k].cpu().numpy(),
         }
-        self._localiser = find_localiser(env)
+        self._localiser = localiser_of(env)
         self._frames = []
         self.lengths = np.zeros(k, dtype=np.int64)
         self._record(td, reward=torch.zeros(env.batch_size[0], 1, device=td.device))

@@ -5,15 +5,16 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 from failsafe_nav.config.overrides import override_key, override_value, without_keys
-from failsafe_nav.evaluation.episodes import OUTCOME_RATES
-from failsafe_nav.evaluation.held_out import METRICS, UNDER
-from failsafe_nav.evaluation.stop_rules import budget_label, rechosen_operating_points
+from failsafe_nav.evaluation.outcomes import OUTCOME_RATES
+from failsafe_nav.evaluation.stop_rules import operating_point, rule_names
+from failsafe_nav.reporting.run_folder import METRICS, UNDER
 
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
@@ -42,7 +43,7 @@ STOP_RULE_FIGURES = ("success", "declarable", "calibration_error")
 
 def stop_rule_key(figure: str, budget: float) -> str:
     """``success_at_5pct_false_goals`` (``declarable_at_...``, ``calibration_error_at_...``)."""
-    return f"{figure}_at_{budget_label(budget)}_false_goals"
+    return f"{figure}_at_{100 * budget:g}pct_false_goals"  # 5pct for 0.05, 2.5pct for 0.025
 
 
 def budgets_of(runs: list[Run]) -> list[float]:
@@ -194,3 +195,26 @@ def aggregate(runs: list[Run]) -> list[dict]:
             row[f"{key}_mean"], row[f"{key}_std"] = mean_std([run.evaluations[evaluation].get(key) for run in members])
         rows.append(row)
     return rows
+
+
+def rechosen_operating_points(
+    section: dict, confidences: Sequence[float] | None = None, budgets: Sequence[float] | None = None
+) -> list[dict]:
+    """The operating points of a stored stop-rule section (``metrics.json``'s ``stop_rules``) chosen
+    again, with no new rollout: on the plain rule and the rules of ``confidences`` alone (None: every
+    stored rule), at ``budgets`` (None: the section's own). The same episodes scored with only those
+    confidences give the same points, since each rule is scored on its own; a section without
+    ``validation_rules`` (written before they were kept) is chosen on its held-out rules and says so."""
+    keep = None if confidences is None else set(rule_names(confidences))
+    missing = keep - set(section["rules"]) if keep is not None else set()
+    if missing:
+        raise ValueError(f"the section holds no rule {sorted(missing)[0]} (it has {', '.join(section['rules'])})")
+    if budgets is None:
+        budgets = [point["false_goal_budget"] for point in section["operating_points"]]
+
+    def subset(rules: dict | None) -> dict | None:
+        return None if rules is None else {name: r for name, r in rules.items() if keep is None or name in keep}
+
+    return [
+        operating_point(subset(section["rules"]), subset(section.get("validation_rules")), budget) for budget in budgets
+    ]

@@ -13,11 +13,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from failsafe_nav.evaluation.episodes import OUTCOMES, outcome_of  # noqa: E402
-from failsafe_nav.evaluation.held_out import TRAJECTORIES, UNDER  # noqa: E402
+from failsafe_nav.evaluation.outcomes import OUTCOMES, outcome_of  # noqa: E402
 from failsafe_nav.recording.rerun_recorder import confidence_ellipses  # noqa: E402
 from failsafe_nav.recording.trace import load_trace_episode  # noqa: E402
 from failsafe_nav.reporting.aggregate import AS_TRAINED, Run, arm_labels  # noqa: E402
+from failsafe_nav.reporting.run_folder import TRAJECTORIES, UNDER  # noqa: E402
 
 SCALARS = Path("logs") / "train" / "scalars" / "train"
 
@@ -83,7 +83,7 @@ def trace_file(run: Run, evaluation: str) -> Path:
 
 def episode_outcome(data: dict[str, np.ndarray]) -> str:
     """How a traced episode ended, in the words of OUTCOMES, from its last step's ``success`` and
-    ``termination`` cause (the rule :func:`~failsafe_nav.evaluation.episodes.classify` applies)."""
+    ``termination`` cause (the rule :func:`~failsafe_nav.evaluation.outcomes.classify` applies)."""
     if "termination" not in data:  # traces written before the reward recorded why episodes ended
         return "unknown (trace without termination causes)"
     index = outcome_of(torch.as_tensor(data["success"][-1]), torch.as_tensor(data["termination"][-1]))

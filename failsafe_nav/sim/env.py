@@ -126,6 +126,11 @@ class LandmarkNavEnv(EnvBase):
     def num_actions(self) -> int:
         return self.action_table.shape[0]
 
+    def landmarks_in_range(self, positions: torch.Tensor) -> torch.Tensor:
+        """(B, T) int: the real landmarks within ``sensor_range`` m of each of ``positions`` (B, T, 2) m."""
+        near = torch.linalg.vector_norm(self.landmarks[:, None] - positions[:, :, None], dim=-1) <= self.sensor_range
+        return (near & self.landmark_mask[:, None]).sum(-1)
+
     def _make_specs(self) -> None:
         b, slots, dev = self.num_envs, self.num_landmark_slots, self.device
         self.observation_spec = Composite(

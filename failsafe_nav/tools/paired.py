@@ -3,7 +3,7 @@
 ``python -m failsafe_nav.tools.paired RUN_A RUN_B [--out FILE.md]``: for the run's own held-out
 evaluation and each ``eval_under/<name>/`` (other localisers, ``map_<name>``: other maps) found in
 both, the success of each at its own stop and A's minus B's, paired over the same episodes with its
-95% interval (:func:`~failsafe_nav.evaluation.references.paired_difference`, which refuses files
+95% interval (:func:`~failsafe_nav.reporting.references.paired_difference`, which refuses files
 that do not hold the same episodes). The reading the issue asks of a reference: how much of a gap
 is the planner's information and how much the policy's.
 """
@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from failsafe_nav.evaluation.held_out import EPISODES, UNDER
-from failsafe_nav.evaluation.references import episode_column, paired_difference
 from failsafe_nav.reporting.markdown import pipe_table
+from failsafe_nav.reporting.references import episode_column, paired_difference
+from failsafe_nav.reporting.run_folder import EPISODES, UNDER
 
 OWN = "as evaluated"  # the run dir's own episodes.csv
 

@@ -17,6 +17,9 @@ GB = 1e9
 # per landmark slot and env: its position (2 float32) and mask, the scan's range, bearing and
 # visibility, and the binning's per-slot temporaries
 SLOT_BYTES = 32
+# one stacked step of an evaluation rollout per env (evaluation/rollout.py): about 30 floats of pose,
+# belief, goal and flags, plus a visibility byte per landmark slot
+ROLLOUT_STEP_BYTES = 128
 
 
 @dataclass
@@ -71,6 +74,14 @@ def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
             "the simulator's landmark slots",
             WORKING_COPIES * envs * slots * SLOT_BYTES,
             f"{slots} slots per env (the map's max_landmarks) x {env_keys}",
+        )
+    )
+    episodes = max(cfg.train.validation_episodes, cfg.eval.episodes)
+    parts.append(
+        MemoryPart(
+            "an evaluation rollout's stacked steps",
+            episodes * cfg.env.max_steps * (ROLLOUT_STEP_BYTES + slots),
+            f"max(train.validation_episodes, eval.episodes)={episodes} x env.max_steps={cfg.env.max_steps} steps",
         )
     )
     return parts

@@ -28,10 +28,10 @@ from tqdm import tqdm
 from failsafe_nav.agents.base import TEACHER_DROVE, agent_target, env_sizes_of, learning_agent_class, whole_batches
 from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
-from failsafe_nav.evaluation.held_out import evaluate_under
-from failsafe_nav.evaluation.references import evaluate_with_references
 from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import resolve_device, run_parts
+from failsafe_nav.reporting.references import evaluate_with_references
+from failsafe_nav.reporting.run_folder import evaluate_under
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
@@ -85,7 +85,7 @@ class Trainer:
     """Trains the agent ``cfg.agent`` selects and writes everything under ``output_dir``:
     ``logs/`` (TorchRL logger), ``checkpoints/latest.pt`` (the last state, to resume from),
     ``checkpoints/best.pt`` (the weights with the best validation success), ``config.yaml`` and
-    the held-out evaluation of :func:`~failsafe_nav.evaluation.held_out.evaluate_to_dir`
+    the held-out evaluation of :func:`~failsafe_nav.reporting.run_folder.evaluate_to_dir`
     (``metrics.json``, ``episodes.csv``, ``trajectories.npz``, ``recordings/``), repeated under
     every localiser of ``eval.under`` in ``eval_under/<name>/``.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Annotated
 
 import torch
@@ -72,8 +73,8 @@ class FailsafeReward(Transform):
         self.spread_threshold = float(spread_threshold)
         self.goal_confidence, self.arrival_test = float(goal_confidence), arrival_test
         self.stop_rule = StopRule(float(goal_tolerance), self.goal_confidence, arrival_test)
-        # False while an evaluation scores every stop rule from one rollout (evaluation/stop_rules.py):
-        # the robot then never declares, and the episode runs on to its other ending
+        # False inside never_declaring(), while an evaluation scores every stop rule from one rollout
+        # (evaluation/stop_rules.py): the robot then never declares, and the episode runs on to its other ending
         self.declares_arrival = True
         self.r_lost, self.r_collision, self.r_goal = float(r_lost), float(r_collision), float(r_goal)
         self.distance_factor, self.goal_tolerance = float(distance_factor), float(goal_tolerance)
@@ -83,6 +84,15 @@ class FailsafeReward(Transform):
     def is_lost(self, td: TensorDictBase) -> torch.Tensor:
         """(B, 1): fewer than ``min_landmarks`` landmarks in view."""
         return td.get("landmark_visible").sum(-1, keepdim=True) < self.min_landmarks
+
+    @contextlib.contextmanager
+    def never_declaring(self):
+        """The arrival test off while inside: the robot never declares."""
+        before, self.declares_arrival = self.declares_arrival, False
+        try:
+            yield self
+        finally:
+            self.declares_arrival = before
 
     def has_arrived(self, td: TensorDictBase) -> torch.Tensor:
         """(B, 1): the robot declares arrival: its :attr:`stop_rule` passes (never while
@@ -207,3 +217,8 @@ class BeliefReward(FailsafeReward):
 
     def is_lost(self, td: TensorDictBase) -> torch.Tensor:
         return position_std(td.get("pose_covariance")) > self.max_position_std
+
+
+def reward_of(env) -> FailsafeReward | None:
+    """The reward transform of ``env`` (a TransformedEnv), None where its chain has none."""
+    return next((t for t in env.transform if isinstance(t, FailsafeReward)), None)

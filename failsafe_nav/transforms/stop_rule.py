@@ -20,6 +20,7 @@ c = 0 is the paper's plain rule under either test: it reads no belief.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -107,3 +108,12 @@ class StopRule:
             passes = inside & (probability[:, None] >= confidences.to(probability.device))
         plain = (confidences == 0).to(inside.device)
         return torch.where(plain, inside, passes), probability
+
+
+def check_confidences(confidences: Sequence[float], key: str = "eval.stop_confidences") -> list[float]:
+    """The list as floats; ValueError in one line naming ``key`` where a value is outside [0, 1)."""
+    values = [float(c) for c in confidences]
+    bad = [c for c in values if not 0.0 <= c < 1.0]
+    if bad:
+        raise ValueError(f"{key}: every confidence must be in [0, 1), got {bad[0]:g}")
+    return values

@@ -1,4 +1,5 @@
-"""A held-out evaluation written to a folder: metrics.json, episodes.csv, trajectories.npz, recordings/."""
+"""A held-out evaluation written to a folder: metrics.json, episodes.csv, trajectories.npz,
+recordings/ and stop_rules.png; and the extra evaluations of ``eval.under`` and ``eval.maps``."""
 
 from __future__ import annotations
 
@@ -9,10 +10,17 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
+from torchrl.envs import TransformedEnv
 
-from failsafe_nav.evaluation.episodes import OUTCOMES, evaluate_policy, outcome_names
+from failsafe_nav.evaluation.episodes import evaluate_policy
+from failsafe_nav.evaluation.outcomes import OUTCOMES, outcome_names
+from failsafe_nav.evaluation.stop_rules import score_stop_rules, summarise_stop_rules
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.recording.trace import EpisodeTrace
+from failsafe_nav.reporting.printout import format_nees, format_rates
+from failsafe_nav.reporting.stop_rule_figure import plot_stop_rules
+from failsafe_nav.transforms.reward import reward_of
+from failsafe_nav.transforms.stop_rule import check_confidences
 
 log = logging.getLogger(__name__)
 
@@ -83,8 +91,6 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
     trace = EpisodeTrace(traced) if traced else None
     summary, records = evaluate_policy(env, policy, cfg.eval.seed, cfg.env.max_steps, trace)
     if cfg.eval.stop_confidences:
-        from failsafe_nav.evaluation.stop_rules import evaluate_stop_rules, plot_stop_rules
-
         summary["stop_rules"] = evaluate_stop_rules(
             cfg,
             policy,
@@ -113,13 +119,25 @@ def evaluate_under(cfg: DictConfig, policy, run_dir: str | Path, device=None) ->
     results = {}
     for name, variant in variants:
         results[name] = evaluate_to_dir(variant, policy, Path(run_dir) / UNDER / name, device)
-        log.info(
-            "under %s: success %.2f collision %.2f lost %.2f false goal %.2f position RMSE %.3f m",
-            name,
-            results[name]["success_rate"],
-            results[name]["collision_rate"],
-            results[name]["lost_rate"],
-            results[name]["false_goal_rate"],
-            results[name]["position_error_rmse"],
-        )
+        log.info("under %s: %s, %s", name, format_rates(results[name]), format_nees(results[name]))
     return results
+
+
+def evaluate_stop_rules(cfg: DictConfig, policy, env: TransformedEnv, make_validation_env) -> dict:
+    """The stop-rule section of an evaluation
+    (:func:`~failsafe_nav.evaluation.stop_rules.summarise_stop_rules`): ``env`` rolled out from
+    ``cfg.eval.seed`` and the env ``make_validation_env()`` from ``cfg.eval.stop_validation_seed``
+    (both never declaring), with the stop the policy was trained with recorded beside it."""
+    confidences = check_confidences(cfg.eval.stop_confidences)
+    held_out = score_stop_rules(env, policy, cfg.eval.seed, cfg.env.max_steps, confidences)
+    validation_env = make_validation_env()
+    try:
+        validation = score_stop_rules(
+            validation_env, policy, cfg.eval.stop_validation_seed, cfg.env.max_steps, confidences
+        )
+    finally:
+        validation_env.close()
+    reward = reward_of(env)
+    summary = summarise_stop_rules(held_out, reward.goal_tolerance, validation, list(cfg.eval.false_goal_budgets))
+    summary["trained_with"] = {"goal_confidence": reward.goal_confidence, "arrival_test": reward.arrival_test}
+    return summary

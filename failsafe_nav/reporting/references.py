@@ -23,8 +23,9 @@ import torch
 from omegaconf import DictConfig, open_dict
 
 from failsafe_nav.config.compose import compose_option
-from failsafe_nav.evaluation.episodes import OUTCOMES
-from failsafe_nav.evaluation.held_out import EPISODES, evaluate_to_dir, with_section, write_metrics
+from failsafe_nav.evaluation.outcomes import OUTCOMES
+from failsafe_nav.reporting.printout import format_rates
+from failsafe_nav.reporting.run_folder import EPISODES, evaluate_to_dir, with_section, write_metrics
 
 TRUE_POSE = "true_pose"
 REFERENCES = "references"  # <run dir>/references/<name>/
@@ -104,7 +105,7 @@ def evaluate_references(cfg: DictConfig, policy, output_dir: str | Path, device=
 def evaluate_with_references(
     cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None
 ) -> dict:
-    """:func:`~failsafe_nav.evaluation.held_out.evaluate_to_dir`, then its references on the same
+    """:func:`~failsafe_nav.reporting.run_folder.evaluate_to_dir`, then its references on the same
     episodes, kept in the summary's ``references`` and in metrics.json."""
     summary = evaluate_to_dir(cfg, policy, output_dir, device, extra)
     references = evaluate_references(cfg, policy, output_dir, device)
@@ -127,8 +128,8 @@ def format_references(references: dict[str, dict]) -> str:
         paired = ref["paired_success_difference"]
         low, high = paired["ci95"]
         lines.append(
-            f"reference {label}: success {ref['success_rate']:.1%}{at_budget} (collision {ref['collision_rate']:.1%}, "
-            f"timeout {ref['timeout_rate']:.1%}); this policy {paired['mean']:+.1f} points [{low:+.1f}, {high:+.1f}] "
-            f"paired over {paired['episodes']} episodes"
+            f"reference {label}: success {ref['success_rate']:.1%}{at_budget} "
+            f"({format_rates(ref, ('collision', 'timeout'), ', ')}); this policy {paired['mean']:+.1f} points "
+            f"[{low:+.1f}, {high:+.1f}] paired over {paired['episodes']} episodes"
         )
     return "\n".join(lines)
