@@ -36,12 +36,29 @@ class ConfigError(ValueError):
     """A config value out of range; the message names the full key, the value and what is allowed."""
 
 
+class CheckpointError(ConfigError):
+    """A checkpoint that is missing, unreadable, or does not fit the configured run."""
+
+    label = "checkpoint error"
+
+
+def short_reason(err: Exception, limit: int = 160) -> str:
+    """The first line of ``err``, cut to ``limit`` characters (torch's archive reader says several
+    hundred about zip records where the reason is that the file is not a checkpoint)."""
+    line = (str(err).strip().splitlines() or [type(err).__name__])[0]
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
 @dataclasses.dataclass(frozen=True)
 class Check:
-    """A range check carried as ``Annotated`` metadata: ``test(value)`` and what ``allowed`` means."""
+    """A range check carried as ``Annotated`` metadata: ``test(value)`` and what ``allowed`` means;
+    ``factory`` and ``factory_args``, the function of this module that made it and its arguments
+    (how the start-up schema cache, config/schema_cache.py, writes it down and builds it again)."""
 
     test: Callable[[Any], bool]
     allowed: str
+    factory: str = ""
+    factory_args: tuple = ()
 
     def passes(self, value: Any) -> bool:
         try:
@@ -51,41 +68,45 @@ class Check:
 
 
 def positive() -> Check:
-    return Check(lambda v: v > 0, "a number > 0")
+    return Check(lambda v: v > 0, "a number > 0", "positive")
 
 
 def non_negative() -> Check:
-    return Check(lambda v: v >= 0, "a number >= 0")
+    return Check(lambda v: v >= 0, "a number >= 0", "non_negative")
 
 
 def at_least(low: int) -> Check:
-    return Check(lambda v: v >= low, f"an integer >= {low}")
+    return Check(lambda v: v >= low, f"an integer >= {low}", "at_least", (low,))
 
 
 def probability() -> Check:
-    return Check(lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
+    return Check(lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]", "probability")
 
 
 def unit_interval_open() -> Check:
-    return Check(lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")
+    return Check(lambda v: 0.0 <= v < 1.0, "a number in [0, 1)", "unit_interval_open")
 
 
 def each_in_unit_interval_open() -> Check:
-    return Check(lambda v: all(0.0 <= float(c) < 1.0 for c in v), "a list of numbers in [0, 1)")
+    return Check(
+        lambda v: all(0.0 <= float(c) < 1.0 for c in v), "a list of numbers in [0, 1)", "each_in_unit_interval_open"
+    )
 
 
 def each_probability_positive() -> Check:
     return Check(
-        lambda v: len(v) > 0 and all(0.0 < float(c) <= 1.0 for c in v), "a non-empty list of numbers in (0, 1]"
+        lambda v: len(v) > 0 and all(0.0 < float(c) <= 1.0 for c in v),
+        "a non-empty list of numbers in (0, 1]",
+        "each_probability_positive",
     )
 
 
 def non_empty() -> Check:
-    return Check(lambda v: len(v) > 0, "a non-empty list")
+    return Check(lambda v: len(v) > 0, "a non-empty list", "non_empty")
 
 
 def one_of(*options: str) -> Check:
-    return Check(lambda v: v in options, "one of " + ", ".join(options))
+    return Check(lambda v: v in options, "one of " + ", ".join(options), "one_of", options)
 
 
 def checks_of(annotation: Any) -> list[Check]:

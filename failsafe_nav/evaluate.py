@@ -17,14 +17,11 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from failsafe_nav.arguments import CheckpointError, short_reason
 from failsafe_nav.config import ConfigError, validate
 from failsafe_nav.config.cli import hydra_main
 from failsafe_nav.config.overrides import override_key, override_root, override_value
-from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
-from failsafe_nav.reporting.references import evaluate_with_references, format_references
-from failsafe_nav.reporting.run_folder import evaluate_under
 from failsafe_nav.run_dirs import written_outputs
-from failsafe_nav.training.checkpoint import CheckpointError, short_reason
 
 log = logging.getLogger(__name__)
 
@@ -119,9 +116,14 @@ def evaluate(cfg: DictConfig, output_dir: str) -> dict:
 
 
 def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
+    # imported here, not at the top: they import torch, which --help, tab completion and a config
+    # error must not wait for (docs/performance.md, start-up)
     import torch
 
     from failsafe_nav.pipeline import resolve_device
+    from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
+    from failsafe_nav.reporting.references import evaluate_with_references, format_references
+    from failsafe_nav.reporting.run_folder import evaluate_under
 
     planner = is_planner(cfg.agent)
     if planner:

@@ -17,12 +17,13 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from failsafe_nav.config.cli import hydra_main
-from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
-from failsafe_nav.reporting.references import format_references
 from failsafe_nav.run_dirs import check_writable, written_outputs
 
 
 def format_summary(summary: dict, output_dir: str) -> str:
+    from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules  # (see train())
+    from failsafe_nav.reporting.references import format_references
+
     rates = format_rates(summary)
     lines = [
         f"evaluation over {summary['episodes']} held-out seeded episodes (weights of frame "
@@ -68,6 +69,8 @@ def update_latest_link(output_dir: str | Path) -> Path | None:
 
 
 def train(cfg: DictConfig, output_dir: str) -> dict:
+    # imported here, not at the top: they import torch, which --help, tab completion and a config
+    # error must not wait for (docs/performance.md, start-up)
     from failsafe_nav.training.resume import existing_run, resume_config
     from failsafe_nav.training.run_lock import RunLock
     from failsafe_nav.training.trainer import Trainer, TrainingInterrupted

@@ -136,6 +136,23 @@ def one_line_composition_errors(report):
     return run_and_report
 
 
+def one_repository_per_search_path():
+    """Hydra's ``ConfigLoaderImpl.get_group_options`` building one config repository per config and
+    overrides, where Hydra builds one for every call: each is a deep copy of every stored schema, and
+    ``--help`` (and a Tab press) lists the groups with over 200 calls (10-20 s on 2 cores)."""
+    from hydra.core.object_type import ObjectType
+
+    repositories = {}
+
+    def get_group_options(self, group_name, results_filter=ObjectType.CONFIG, config_name=None, overrides=None):
+        key = (id(self), config_name, tuple(overrides or ()))
+        if key not in repositories:
+            repositories[key] = self._parse_overrides_and_create_caching_repo(config_name, list(overrides or ()))[1]
+        return repositories[key].get_group_options(group_name, results_filter)
+
+    return get_group_options
+
+
 def hydra_main(config_name: str):
     """``@hydra.main`` on the shipped configs (``failsafe_nav/conf``) plus :func:`hydra_task`; the
     result is a ``main()`` for ``python -m`` and for the console scripts."""
@@ -148,13 +165,15 @@ def hydra_main(config_name: str):
             exit_on_user_error(lambda: check_command_overrides(command_line_overrides(sys.argv[1:])))
             register_all()
             import hydra._internal.utils as hydra_internal
+            from hydra._internal.config_loader_impl import ConfigLoaderImpl
 
-            report = hydra_internal.run_and_report
+            report, group_options = hydra_internal.run_and_report, ConfigLoaderImpl.get_group_options
             hydra_internal.run_and_report = one_line_composition_errors(report)
+            ConfigLoaderImpl.get_group_options = one_repository_per_search_path()
             try:
                 return hydra_entry()
             finally:
-                hydra_internal.run_and_report = report
+                hydra_internal.run_and_report, ConfigLoaderImpl.get_group_options = report, group_options
 
         return main
 
@@ -162,12 +181,30 @@ def hydra_main(config_name: str):
 
 
 def help_groups() -> str:
-    """Every config group with its options, one per line, as Hydra's ``$APP_CONFIG_GROUPS`` lists them
-    (for ``--help``: the user's groups on the search path included), without the schema entries."""
+    """Every config group with its options, one per line, as Hydra's ``$APP_CONFIG_GROUPS`` lists them,
+    without the schema entries, for ``--help``: with the options of the command's own
+    ``hydra.searchpath`` (Hydra's listing reads only the search path it started with)."""
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.object_type import ObjectType
 
-    listed = GlobalHydra.instance().hydra.format_config_groups(lambda g: g.split("/")[0] not in ("hydra", "schema"))
-    return textwrap.indent(listed.rstrip(), "  ")
+    loader = GlobalHydra.instance().hydra.config_loader
+    hydra_cfg = HydraConfig.get()
+    job, overrides = hydra_cfg.job, [*hydra_cfg.overrides.hydra, *hydra_cfg.overrides.task]
+
+    def options(group: str, kind) -> list[str]:
+        return loader.get_group_options(group, kind, config_name=job.config_name, overrides=overrides)
+
+    def groups(parent: str = ""):
+        for name in options(parent, ObjectType.GROUP):
+            group = f"{parent}/{name}" if parent else name
+            if group.split("/")[0] in ("hydra", "schema"):
+                continue
+            if options(group, ObjectType.CONFIG):
+                yield group
+            yield from groups(group)
+
+    lines = [f"{group}: {', '.join(sorted(options(group, ObjectType.CONFIG)))}" for group in sorted(groups())]
+    return textwrap.indent("\n".join(lines), "  ")
 
 
 def register_resolvers() -> None:

@@ -24,10 +24,10 @@ from failsafe_nav.arguments import (
     non_negative,
     one_of,
     positive,
-    resolve_class,
     schema_of,
     unit_interval_open,
 )
+from failsafe_nav.config.schema_cache import shipped_schemas
 
 
 @dataclass
@@ -195,9 +195,10 @@ def shipped_options(conf_dir: Path):
 @functools.cache
 def register_all() -> None:
     """Store the root schema and every shipped option's schema (once; before any compose). Lazy, not at
-    import, because it imports the component classes, which import this package's neighbours."""
+    import: where the schema cache (config/schema_cache.py) is cold it imports the component classes."""
     # the root schema, first in config.yaml's defaults, types the root sections (env, train, eval, logger,
     # recorder) for every option of their groups, a user's own included
     ConfigStore.instance().store(name="config_schema", node=Config)
-    for group, name, target in shipped_options(Path(__file__).resolve().parents[1] / "conf"):
-        register_schema(group, name, resolve_class(target))
+    options = shipped_options(Path(__file__).resolve().parents[1] / "conf")
+    for group, name, schema in shipped_schemas(options):  # read from the cache: no class imported
+        register_schema(group, name, schema)

@@ -98,14 +98,16 @@ def apply_class_schemas(cfg: DictConfig) -> None:
             parent[name] = typed
 
 
-def _check_node(node: DictConfig, path: str) -> None:
-    """Every typed node holds only its schema's keys and passes its checks (``check_values``); finite numbers."""
+def _check_node(node: DictConfig, path: str, open_groups: tuple[str, ...] = ()) -> None:
+    """Every typed node holds only its schema's keys and passes its checks (``check_values``); finite
+    numbers. Nodes under ``open_groups`` may hold keys beyond their schema (before
+    :func:`apply_class_schemas` has typed them by their class)."""
     schema = OmegaConf.get_type(node)
     if dataclasses.is_dataclass(schema):
         # a root section is closed: Hydra's ``+train.foo=1`` adds a key even to a typed node (the root
         # itself stays open to ``+tag=...``)
         unknown = unknown_keys(node, schema)
-        if unknown and path:
+        if unknown and path and path.split(".")[0] not in open_groups:
             names = ", ".join(f.name for f in dataclasses.fields(schema))
             raise ConfigError(f"{path}.{unknown[0]} is not a key of {path} (it has {names})")
         values = {}
@@ -119,7 +121,7 @@ def _check_node(node: DictConfig, path: str) -> None:
         if OmegaConf.is_interpolation(node, name):
             continue  # checked where it points
         if isinstance(child, DictConfig):
-            _check_node(child, key)
+            _check_node(child, key, open_groups)
             continue
         values = list(child) if isinstance(child, ListConfig) else [child]
         if any(isinstance(v, float) and not math.isfinite(v) for v in values):
@@ -184,9 +186,9 @@ def check_targets(node, path: str = "") -> None:
 def validate(cfg: DictConfig) -> DictConfig:
     """Raise :class:`ConfigError` naming the first bad key; return ``cfg`` when all is well (options
     of a user's own classes typed in place by :func:`apply_class_schemas`)."""
-    check_targets(cfg)
-    apply_class_schemas(cfg)
-    _check_node(cfg, "")
+    # first what needs no component class: a value out of range in a root section or a shipped
+    # option is refused before any class (and so torch) is imported (docs/performance.md, start-up)
+    _check_node(cfg, "", open_groups=COMPONENT_GROUPS)
     if cfg.train.frames_per_batch % cfg.env.num_envs:
         raise ConfigError(
             f"train.frames_per_batch={cfg.train.frames_per_batch} is not a multiple of "
@@ -197,6 +199,9 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"eval.stop_validation_seed={cfg.eval.stop_validation_seed} equals eval.seed: the stop rule's "
             "confidence must be chosen on other episodes than those it is reported on"
         )
+    check_targets(cfg)
+    apply_class_schemas(cfg)
+    _check_node(cfg, "")
     check_options(cfg)
     if cfg.eval.references:
         check_references(cfg)

@@ -409,6 +409,38 @@ def seen_map_step_ms(steps: int, batch: int) -> float:
     return spent / steps * 1e3
 
 
+GROUPS = ("startup", "env", "particle_filter", "localisers", "host_reads", "accuracy", "follower", "training")
+GROUPS += ("teacher",)
+STARTUP_COMMANDS = {
+    "help": ["--help"],
+    "config_error": ["env.num_envs=-1"],  # refused in one line, exit 2
+    "composition_error": ["env.num_envs=abc"],
+}
+
+
+def startup_figures(repeats: int = 3) -> dict[str, float]:
+    """Wall seconds (best of ``repeats``) of ``python -m failsafe_nav.train`` answering ``--help`` and two
+    one-line config errors, with the schema cache warm; and ``--help`` once with it cold (an empty
+    cache dir: the first start-up after the sources changed)."""
+    import os
+    import subprocess
+    import sys
+
+    def seconds(args: list[str], cache: str) -> float:
+        environment = {**os.environ, "XDG_CACHE_HOME": cache}
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "failsafe_nav.train", *args], env=environment, capture_output=True)
+        return time.perf_counter() - start
+
+    figures = {}
+    with tempfile.TemporaryDirectory() as cold, tempfile.TemporaryDirectory() as warm:
+        figures["help_cold_cache_s"] = seconds(["--help"], cold)
+        seconds(["--help"], warm)  # fills the cache
+        for name, args in STARTUP_COMMANDS.items():
+            figures[f"{name}_s"] = min(seconds(args, warm) for _ in range(repeats))
+    return figures
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
@@ -416,7 +448,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--skip-training", action="store_true")
     parser.add_argument(
         "--only",
-        choices=("env", "particle_filter", "localisers", "host_reads", "accuracy", "follower", "training", "teacher"),
+        choices=GROUPS,
         help="one group of figures",
     )
     parser.add_argument(
@@ -434,6 +466,8 @@ def main(argv=None) -> dict:
     steps = 20 if args.quick else 100
     figures: dict = {"torch_threads": args.threads, "device": "cpu", "torch": torch.__version__}
     figures["cpu"] = platform.processor() or platform.machine()
+    if args.only in (None, "startup"):
+        figures["startup"] = startup_figures(1 if args.quick else 3)
     if args.only in (None, "env"):
         reference = reference_step_rate(64, max(2, steps // 10))
         figures["reference_numpy_loop_steps_per_s_B64"] = reference

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import torch
 
-from failsafe_nav.arguments import ConfigError
+from failsafe_nav.arguments import CheckpointError, short_reason
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -19,19 +19,6 @@ BEST = "best.pt"
 # agent's class recorded, its state (replay buffer included) under "agent")
 FORMAT_VERSION = 3
 FORMAT_KEY = "format_version"
-
-
-class CheckpointError(ConfigError):
-    """A checkpoint that is missing, unreadable, or does not fit the configured run."""
-
-    label = "checkpoint error"
-
-
-def short_reason(err: Exception, limit: int = 160) -> str:
-    """The first line of ``err``, cut to ``limit`` characters (torch's archive reader says several
-    hundred about zip records where the reason is that the file is not a checkpoint)."""
-    line = (str(err).strip().splitlines() or [type(err).__name__])[0]
-    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 class CheckpointWriteError(CheckpointError):
