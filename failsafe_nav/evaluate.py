@@ -20,12 +20,13 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from failsafe_nav.arguments import CheckpointError, short_reason
 from failsafe_nav.config import ConfigError, validate
 from failsafe_nav.config.cli import hydra_main
-from failsafe_nav.config.overrides import override_key, override_root, override_value
+from failsafe_nav.config.overrides import override_key, override_root, override_value, parse_override
 from failsafe_nav.run_dirs import written_outputs
 
 log = logging.getLogger(__name__)
 
 COMPARED = ("localiser", "map", "reward")
+TRAINED_SECTIONS = ("env", "map", "localiser", "reward", "agent")  # what a policy depends on
 DEFAULT_AGENT_OPTION = "dqn"  # conf/config.yaml's agent
 NOT_INHERITED = ("hydra", "resume", "checkpoint")  # training overrides an evaluation does not take over
 
@@ -63,11 +64,11 @@ def evaluation_config(cfg: DictConfig) -> tuple[DictConfig, list[str]]:
     """This command's config recomposed on top of the training run's overrides, with the training
     run's search path and this command's."""
     inherited = training_overrides(cfg.checkpoint)
-    if not inherited:
-        if inherited is None:
-            log.info("no .hydra/overrides.yaml beside %s: evaluating with this command's config only", cfg.checkpoint)
-        return cfg, []
     given = list(HydraConfig.get().overrides.task)
+    if inherited is None:  # a checkpoint outside its run dir: the config it stores
+        return with_stored_config(cfg, given)
+    if not inherited:
+        return cfg, []
     mine = {override_key(o) for o in given}
     if "agent" in mine and run_agent_option(given) != run_agent_option(inherited):
         raise CheckpointError(
@@ -83,6 +84,31 @@ def evaluation_config(cfg: DictConfig) -> tuple[DictConfig, list[str]]:
     except HydraException as err:  # an inherited override this command's config cannot take
         raise ConfigError(f"the training run's config does not compose here: {str(err).splitlines()[0]}") from None
     return validate(composed), inherited
+
+
+def with_stored_config(cfg: DictConfig, given: list[str]) -> tuple[DictConfig, list[str]]:
+    """``cfg`` with each section the policy was trained in (:data:`TRAINED_SECTIONS`) taken from the
+    config the checkpoint stores, unless this command chose that section's option (``map=corridor``);
+    this command's own keys in a taken section (``env.max_steps=40``) are applied on top. For a
+    checkpoint copied out of its run dir, which has no ``.hydra/overrides.yaml`` beside it."""
+    from failsafe_nav.training.checkpoint import BEST, load_checkpoint  # torch: only when a checkpoint is read
+
+    stored = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)["config"]
+    chosen = {override_key(o) for o in given}
+    taken = [section for section in TRAINED_SECTIONS if section in stored and section not in chosen]
+    out = cfg.copy()
+    with open_dict(out):
+        for section in taken:  # the typed root section takes the stored values, a component its whole node
+            if section == "env":
+                out.env.merge_with(stored["env"])
+            else:
+                out[section] = stored[section]
+        for override in given:  # this command's keys win inside the taken sections
+            parsed = parse_override(override)
+            if parsed.key_or_group.split(".")[0] in taken and "." in parsed.key_or_group:
+                OmegaConf.update(out, parsed.key_or_group, parsed.value(), force_add=True)
+    log.info("%s holds no run dir: its stored config taken for %s", cfg.checkpoint, ", ".join(taken))
+    return validate(out), [f"{section} (stored in the checkpoint)" for section in taken]
 
 
 def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:

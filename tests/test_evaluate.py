@@ -195,3 +195,30 @@ def test_a_run_with_a_users_own_options_evaluates_with_no_extra_flag(tmp_path):
         f"(agent=small_dqn, checkpoint={run}): drop agent= to evaluate it"
     )
     assert not (tmp_path / "refused").exists()
+
+
+def test_a_checkpoint_copied_out_of_its_run_evaluates_with_the_config_it_stores(tmp_path):
+    run_dir = tmp_path / "run"
+    # a 76-d observation (the belief's spread appended): the default config's 74 would not fit it
+    cfg = load_config(quiet_overrides(run_dir, *EVAL, "env.observe_uncertainty=true", "map=corridor"))
+    Trainer(cfg, run_dir).train()
+    loose = tmp_path / "elsewhere" / "main_job.pt"
+    loose.parent.mkdir()
+    loose.write_bytes((run_dir / "checkpoints" / "best.pt").read_bytes())
+    out = tmp_path / "eval"
+    result = run_main("failsafe_nav.evaluate", f"checkpoint={loose}", "env.max_steps=40", *EVAL, f"hydra.run.dir={out}")
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["env"]["observe_uncertainty"] is True
+    assert metrics["config"]["map"]["_target_"].endswith("CorridorMap")
+    assert metrics["config"]["env"]["max_steps"] == 40 and metrics["mean_length"] <= 40  # this command's key wins
+    assert "env (stored in the checkpoint)" in metrics["training_overrides"]
+    # a group this command chooses is its own, the rest still the stored config
+    out = tmp_path / "eval_pf"
+    result = run_main(
+        "failsafe_nav.evaluate", f"checkpoint={loose}", "localiser=dead_reckoning", *EVAL, f"hydra.run.dir={out}"
+    )
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["localiser"]["_target_"].endswith("DeadReckoningLocaliser")
+    assert metrics["config"]["map"]["_target_"].endswith("CorridorMap")

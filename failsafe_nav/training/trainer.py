@@ -30,6 +30,7 @@ from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import resolve_device, run_parts
+from failsafe_nav.reporting.printout import format_rates
 from failsafe_nav.reporting.references import evaluate_with_references
 from failsafe_nav.reporting.run_folder import evaluate_under
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
@@ -259,15 +260,7 @@ class Trainer:
         if self.best is None or score > self.best["score"]:
             self.best = {"score": score, "frames": self.frames, "actor": copy.deepcopy(self.agent.actor.state_dict())}
             save_checkpoint({**self.checkpoint_state(), "actor": self.best["actor"]}, self.output_dir, BEST)
-        log.info(
-            "validation at %d frames: success %.2f collision %.2f lost %.2f timeout %.2f false goal %.2f",
-            self.frames,
-            summary["success_rate"],
-            summary["collision_rate"],
-            summary["lost_rate"],
-            summary["timeout_rate"],
-            summary["false_goal_rate"],
-        )
+        log.info("validation at %d frames: %s", self.frames, format_rates(summary))
         return summary
 
     def _log(self, window: dict[str, list[torch.Tensor]], learnt: list[dict], fps: float) -> dict[str, float]:
