@@ -150,6 +150,9 @@ def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
     from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
     from failsafe_nav.reporting.references import evaluate_with_references, format_references
     from failsafe_nav.reporting.run_folder import evaluate_under
+    from failsafe_nav.training.logs import plain_console_logs
+
+    plain_console_logs()  # no colour codes where the console is a file
 
     planner = is_planner(cfg.agent)
     if planner:

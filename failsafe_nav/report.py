@@ -12,6 +12,8 @@ import csv
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from failsafe_nav.config.overrides import override_value
 from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
 from failsafe_nav.reporting.aggregate import AS_TRAINED, aggregate, budgets_of, find_runs, reported_keys, stop_rule_key
@@ -141,7 +143,8 @@ def write_report(
         "rule's own declarations (n/a: runs evaluated before these were kept).",
         "",
     ]
-    for evaluation in evaluations:
+    # shown on a terminal only (disable=None): the rliable bootstrap and the figures take 10-30 s
+    for evaluation in tqdm(evaluations, desc="report", unit="evaluation", leave=False, disable=None):
         title = (
             "Evaluated with the localiser each arm trained with"
             if evaluation == AS_TRAINED

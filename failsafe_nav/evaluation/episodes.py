@@ -15,19 +15,22 @@ PLANNED = ("planned_blind_length", "planned_spread")  # what a planning policy p
 
 
 @torch.no_grad()
-def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None) -> dict[str, torch.Tensor]:
+def run_episodes(
+    env: TransformedEnv, policy, seed: int, max_steps: int, trace=None, observers=()
+) -> dict[str, torch.Tensor]:
     """One episode per env row from seed ``seed``: the per-episode records (B,) on the CPU of
     :func:`~failsafe_nav.evaluation.outcomes.outcome_records` and
     :func:`~failsafe_nav.evaluation.localisation.localisation_records`, the localiser's map quality
     where it keeps a map (:func:`~failsafe_nav.evaluation.localisation.map_records`), and
     planned_blind_length (m, an oracle planner's planned route) and planned_spread (m, the
     belief-space planner's predicted largest std at the goal) where the policy plans. ``trace`` (an
-    :class:`~failsafe_nav.recording.trace.EpisodeTrace`) records the first rows step by step."""
+    :class:`~failsafe_nav.recording.trace.EpisodeTrace`) records the first rows step by step; further
+    ``observers`` watch the rollout (:func:`~failsafe_nav.evaluation.rollout.rollout`: a progress bar)."""
     localiser, reward = localiser_of(env), reward_of(env)
     if reward is None:
         raise ValueError("an evaluation needs a FailsafeReward in the env chain: it decides how episodes end")
     final_map = FinalMap(localiser) if localiser is not None else None
-    observers = [o for o in (final_map, trace) if o is not None]
+    observers = [o for o in (final_map, trace, *observers) if o is not None]
     episodes = rollout(env, policy, seed, max_steps, observers)
     records = {**outcome_records(episodes, env, reward), **localisation_records(episodes, reward.goal_tolerance)}
     records.update({name: getattr(policy, name).clone() for name in PLANNED if getattr(policy, name, None) is not None})
@@ -51,8 +54,8 @@ def summarise(records: dict[str, torch.Tensor], tolerance: float = 0.5) -> dict:
 
 
 def evaluate_policy(
-    env: TransformedEnv, policy, seed: int, max_steps: int, trace=None
+    env: TransformedEnv, policy, seed: int, max_steps: int, trace=None, observers=()
 ) -> tuple[dict, dict[str, torch.Tensor]]:
     """Summary and per-episode records of one seeded batch of episodes."""
-    records = run_episodes(env, policy, seed, max_steps, trace)
+    records = run_episodes(env, policy, seed, max_steps, trace, observers)
     return summarise(records, reward_of(env).goal_tolerance), records

@@ -35,7 +35,7 @@ def rule_names(confidences: Sequence[float]) -> list[str]:
 
 @torch.no_grad()
 def score_stop_rules(
-    env: TransformedEnv, policy, seed: int, max_steps: int, confidences: Sequence[float]
+    env: TransformedEnv, policy, seed: int, max_steps: int, confidences: Sequence[float], observers=()
 ) -> dict[str, torch.Tensor]:
     """One rollout from ``seed`` with the arrival test off, scored under the plain rule and the
     reward's own test at each of ``confidences`` (:func:`score_rollout`)."""
@@ -44,7 +44,7 @@ def score_stop_rules(
     if reward is None:
         raise ValueError("scoring stop rules needs a FailsafeReward in the env chain")
     with reward.never_declaring():
-        episodes = rollout(env, policy, seed, max_steps)
+        episodes = rollout(env, policy, seed, max_steps, observers)
     return score_rollout(episodes, reward, thresholds)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from tqdm import tqdm
+
 from failsafe_nav.evaluation.outcomes import OUTCOMES
 
 
@@ -51,3 +53,23 @@ def format_stop_rules(summary: dict) -> str:
     if calibration:
         lines += "\ndeclared probability (per rule): " + "; ".join(dict.fromkeys(calibration))
     return lines
+
+
+class RolloutProgress:
+    """A progress bar of the episodes a rollout has ended (an observer of
+    :func:`~failsafe_nav.evaluation.rollout.rollout`), shown on a terminal only (tqdm's
+    ``disable=None``: no carriage-return updates in a log file) and gone once all have ended."""
+
+    def __init__(self, description: str, enabled: bool = True):
+        self.description, self.enabled, self.bar = description, enabled, None
+
+    def start(self, env, td) -> None:
+        total = env.batch_size[0]
+        self.bar = tqdm(
+            total=total, desc=self.description, unit="episode", leave=False, disable=None if self.enabled else True
+        )
+
+    def step(self, now, active) -> None:
+        self.bar.update(int((now["done"].squeeze(-1) & active).sum()))
+        if self.bar.n >= self.bar.total:
+            self.bar.close()

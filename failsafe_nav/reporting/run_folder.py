@@ -17,7 +17,7 @@ from failsafe_nav.evaluation.outcomes import OUTCOMES, outcome_names
 from failsafe_nav.evaluation.stop_rules import score_stop_rules, summarise_stop_rules
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.recording.trace import EpisodeTrace
-from failsafe_nav.reporting.printout import format_nees, format_rates
+from failsafe_nav.reporting.printout import RolloutProgress, format_nees, format_rates
 from failsafe_nav.reporting.stop_rule_figure import plot_stop_rules
 from failsafe_nav.transforms.reward import reward_of
 from failsafe_nav.transforms.stop_rule import check_confidences
@@ -89,7 +89,10 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
     traced = max(cfg.eval.trace_episodes, recorder.episodes if recorder is not None else 0)
     env = make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.seed, device=device)
     trace = EpisodeTrace(traced) if traced else None
-    summary, records = evaluate_policy(env, policy, cfg.eval.seed, cfg.env.max_steps, trace)
+    bar = cfg.train.progress_bar
+    summary, records = evaluate_policy(
+        env, policy, cfg.eval.seed, cfg.env.max_steps, trace, [RolloutProgress("held-out episodes", bar)]
+    )
     if cfg.eval.stop_confidences:
         summary["stop_rules"] = evaluate_stop_rules(
             cfg,
@@ -129,11 +132,15 @@ def evaluate_stop_rules(cfg: DictConfig, policy, env: TransformedEnv, make_valid
     ``cfg.eval.seed`` and the env ``make_validation_env()`` from ``cfg.eval.stop_validation_seed``
     (both never declaring), with the stop the policy was trained with recorded beside it."""
     confidences = check_confidences(cfg.eval.stop_confidences)
-    held_out = score_stop_rules(env, policy, cfg.eval.seed, cfg.env.max_steps, confidences)
+    bar = cfg.train.progress_bar
+    held_out = score_stop_rules(
+        env, policy, cfg.eval.seed, cfg.env.max_steps, confidences, [RolloutProgress("stop rules, held-out", bar)]
+    )
     validation_env = make_validation_env()
     try:
+        progress = [RolloutProgress("stop rules, validation", bar)]
         validation = score_stop_rules(
-            validation_env, policy, cfg.eval.stop_validation_seed, cfg.env.max_steps, confidences
+            validation_env, policy, cfg.eval.stop_validation_seed, cfg.env.max_steps, confidences, progress
         )
     finally:
         validation_env.close()

@@ -1,8 +1,24 @@
-"""Keeping a resumed run's CSV log continuous."""
+"""Keeping a resumed run's CSV log continuous, and the console logs readable in a file."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
+
+PLAIN_FORMAT = "%(asctime)s [%(name)s][%(levelname)s] %(message)s"
+
+
+def plain_console_logs(logger_name: str = "torchrl") -> int:
+    """TorchRL's console handler writes ANSI colour codes; where its stream is not a terminal (a
+    sweep job's log, ``> run.log``) give it a plain formatter with the same fields. Returns how many
+    handlers were changed."""
+    changed = 0
+    for handler in logging.getLogger(logger_name).handlers:
+        stream = getattr(handler, "stream", None)
+        if stream is not None and not (hasattr(stream, "isatty") and stream.isatty()):
+            handler.setFormatter(logging.Formatter(PLAIN_FORMAT))
+            changed += 1
+    return changed
 
 
 def truncate_csv_logs(log_dir: str | Path, frames: int) -> int:

@@ -34,7 +34,7 @@ from failsafe_nav.reporting.printout import format_rates
 from failsafe_nav.reporting.references import evaluate_with_references
 from failsafe_nav.reporting.run_folder import evaluate_under
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
-from failsafe_nav.training.logs import truncate_csv_logs
+from failsafe_nav.training.logs import plain_console_logs, truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
 from failsafe_nav.training.run_lock import SWEEP_PID_ENV, RunLock
 from failsafe_nav.training.snapshot import env_state, load_env_state
@@ -106,6 +106,7 @@ class Trainer:
         self.cfg = cfg
         self.output_dir = Path(output_dir)
         self.lock = RunLock(self.output_dir).acquire()  # one writer per run dir (released after train())
+        plain_console_logs()  # no colour codes where the console is a file
         # a job whose parent is its sweep's process (joblib's workers; not submitit's or a cluster's,
         # whose own runner is the parent): stop, with a checkpoint, once that process is gone
         sweep = int(os.environ.get(SWEEP_PID_ENV, "0"))
@@ -342,8 +343,14 @@ class Trainer:
         every_eval, every_checkpoint = cfg.validation_every_frames, cfg.checkpoint_every_frames
         next_eval = (self.frames // every_eval + 1) * every_eval if every_eval else None
         next_checkpoint = (self.frames // every_checkpoint + 1) * every_checkpoint if every_checkpoint else None
+        # the whole batches it trains (its total), shown on a terminal only (disable=None: no
+        # carriage-return updates in a log file)
         bar = tqdm(
-            total=cfg.total_frames, initial=self.frames, disable=not cfg.progress_bar, unit="frame", dynamic_ncols=True
+            total=total,
+            initial=self.frames,
+            disable=None if cfg.progress_bar else True,
+            unit="frame",
+            dynamic_ncols=True,
         )
         started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
         with self.stop:  # SIGINT/SIGTERM handlers (main thread only) while collecting
