@@ -8,6 +8,7 @@ from failsafe_nav.tools.bench import main as bench
 from failsafe_nav.tools.bench_device import CHAINS, check_fits, config
 
 
+@pytest.mark.slow  # about 20 s: a whole bench run
 def test_the_device_command_runs_end_to_end_on_the_cpu_at_a_smoke_size(capsys):
     result = bench(["--device", "cpu", "--smoke"])
     checks = result["self_check"]

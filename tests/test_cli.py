@@ -32,6 +32,13 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
         ("resume=/no/such/run", "checkpoint error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
         ("~seed", "config error: ~seed deletes a key every run needs: set seed=... instead"),
         ("teacher=null", "config error: teacher=null: the teacher group takes an option's name (options: "),
+        # found by the override fuzz (tests/test_override_fuzz.py): tracebacks before
+        ("env=-1", "config error: env=-1: the env group takes an option's name (options: default)"),
+        (
+            "map.components.scatter=-1",
+            "config error: map.components.scatter=-1: a component is a map option's config (with _target_)",
+        ),
+        ("map.weights.scatter=-1", "config error: map.weights must be >= 0 with a positive sum"),
         (
             "map.components.perimeter._target_=99999999999",
             "config error: map.components.perimeter._target_='99999999999' cannot be imported",
@@ -130,3 +137,18 @@ def test_a_missing_launcher_names_the_extra_that_installs_it(tmp_path):
     result = run_main("failsafe_nav.train", "hydra/launcher=nope", f"hydra.run.dir={tmp_path / 'run'}")
     assert result.returncode == 2
     assert result.stderr.strip().endswith("(the submitit launchers: pip install 'failsafe-nav[launchers]')")
+
+
+@pytest.mark.parametrize(
+    "override, expected",
+    [
+        # found by the override fuzz: a nested component's checks, and a nested node that is no component
+        ("agent.predictor.dt=0", "config error: agent.predictor.dt=0.0 is not allowed: expected a number > 0"),
+        ("agent.predictor=abc", "config error: agent.predictor must be an EKF-SLAM localiser's config"),
+    ],
+)
+def test_a_planners_nested_predictor_is_checked_in_one_line(tmp_path, override, expected):
+    args = ["agent=belief_planner", "localiser=ekf_slam", "eval.episodes=2", override, f"hydra.run.dir={tmp_path}"]
+    result = run_main("failsafe_nav.evaluate", *args)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.startswith(expected) and len(result.stderr.strip().splitlines()) == 1, result.stderr

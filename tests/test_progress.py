@@ -44,6 +44,7 @@ def test_the_evaluation_bar_counts_every_ended_episode_on_a_terminal_only(monkey
     assert shown or text == ""
 
 
+@pytest.mark.slow  # two short trainings
 def test_the_training_bar_ends_at_the_frames_it_trains_and_stays_out_of_a_log_file(tmp_path, monkeypatch):
     # 1,000 frames in batches of 256: it trains 1,024, and the bar's total says so
     overrides = quiet_overrides(tmp_path, "train.total_frames=1000", "train.progress_bar=true", "recorder=none")

@@ -7,6 +7,7 @@ import sys
 import typing
 from typing import Annotated
 
+import pytest
 from omegaconf import OmegaConf
 
 from failsafe_nav.arguments import Check, at_least
@@ -72,6 +73,7 @@ def test_an_edited_source_or_option_is_never_read_from_a_stale_cache(tmp_path):
     assert sources_digest(PACKAGE) == sources_digest(PACKAGE)
 
 
+@pytest.mark.slow  # two fresh interpreters, the first building the cache from the classes
 def test_a_warm_help_imports_no_torch_and_lists_the_same_options(tmp_path):
     environment = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
     command = [sys.executable, "-X", "importtime", "-m", "failsafe_nav.train", "--help"]

@@ -25,7 +25,7 @@ import torch
 from tensordict import TensorDict
 
 from failsafe_nav.agents.planner import CoastalPlanner, descend, grid_centres
-from failsafe_nav.arguments import checked, non_empty
+from failsafe_nav.arguments import ConfigError, checked, non_empty
 from failsafe_nav.localisation.base import Localiser, position_std
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.sim.sensor import true_range_bearing
@@ -78,7 +78,10 @@ class BeliefSpacePlanner(CoastalPlanner):
         **kwargs,
     ):
         if not isinstance(predictor, Localiser) or not hasattr(predictor, "step"):
-            raise ValueError(f"predictor must be an EKF-SLAM localiser, got {type(predictor).__name__}")
+            raise ConfigError(
+                f"agent.predictor must be an EKF-SLAM localiser's config (with _target_), "
+                f"got {type(predictor).__name__}"
+            )
         super().__init__(name=name, **kwargs)
         self.predictor = predictor
         self.goal_tolerance, self.max_route_steps = float(goal_tolerance), int(max_route_steps)

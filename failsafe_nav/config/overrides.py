@@ -84,19 +84,22 @@ def check_deletions(overrides: Iterable[str]) -> None:
 
 
 def check_group_values(overrides: Iterable[str]) -> None:
-    """Raise :class:`ConfigError` for a config group set to null (``teacher=null``), which Hydra
-    refuses with a traceback: a group takes an option's name."""
+    """Raise :class:`ConfigError` for a config group set to anything but an option's name (``teacher=null``,
+    ``env=-1``, ``map={}``), which Hydra refuses with a traceback."""
     from failsafe_nav.config.compose import group_options
 
     for override in overrides:
         parsed = parse_override(override)
-        if parsed.is_delete() or parsed.is_sweep_override() or parsed.value() is not None:
+        if parsed.is_delete() or parsed.is_sweep_override():
             continue
-        options = group_options(parsed.key_or_group)  # none: not a group, a null value is the key's own
+        value = parsed.value()
+        if isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+            continue
+        options = group_options(parsed.key_or_group)  # none: not a group, the value is the key's own
         if options:
             raise ConfigError(
-                f"{parsed.key_or_group}=null: the {parsed.key_or_group} group takes an option's name "
-                f"(options: {', '.join(options)})"
+                f"{parsed.key_or_group}={parsed.get_value_element_as_str()}: the {parsed.key_or_group} group "
+                f"takes an option's name (options: {', '.join(options)})"
             )
 
 

@@ -163,6 +163,18 @@ def option_class(name: str) -> type:
     return import_class(compose_option("agent", name, "agent")._target_, "agent")
 
 
+def check_nested_values(cls: type, node: dict, path: str) -> None:
+    """The annotated checks of ``cls``'s arguments on a nested component's values (a mixed map's
+    component, a planner's predictor), which no option schema types: ConfigError naming the key."""
+    try:
+        schema = schema_of(cls)
+    except TypeError:  # **kwargs that no base names: nothing to check against
+        return
+    if schema is not None:
+        values = {k: v for k, v in node.items() if k != "_target_" and not isinstance(v, dict | list)}
+        check_values(schema, values, prefix=f"{path}.")
+
+
 def check_targets(node, path: str = "") -> None:
     """Every ``_target_`` in ``node`` (the config as a plain container, or a DictConfig), nested
     components included (a mixed map's), importable; ConfigError naming its key otherwise (the group
@@ -177,7 +189,9 @@ def check_targets(node, path: str = "") -> None:
             elif not isinstance(value, str):
                 raise ConfigError(f"{here}={value!r} is not a class path (a string such as 'package.module.Class')")
             elif not value.startswith("${"):  # an interpolation resolves to a checked one
-                import_class(value, path)
+                cls = import_class(value, path)
+                if path.count(".") and isinstance(cls, type):  # a nested component: its own arguments' checks
+                    check_nested_values(cls, node, path)
     elif isinstance(node, list):
         for index, item in enumerate(node):
             check_targets(item, f"{path}[{index}]")

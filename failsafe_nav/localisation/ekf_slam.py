@@ -257,7 +257,7 @@ class EKFSLAMLocaliser(Localiser):
     @checked
     def __init__(
         self,
-        dt: float = 0.25,
+        dt: Annotated[float, positive()] = 0.25,  # s
         v_std: float = 0.05,
         w_std: float = 0.05,
         range_std: float = 0.05,

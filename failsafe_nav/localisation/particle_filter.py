@@ -55,7 +55,7 @@ class ParticleFilterLocaliser(Localiser):
     def __init__(
         self,
         num_particles: Annotated[int, at_least(1)] = 100,
-        dt: float = 0.25,
+        dt: Annotated[float, positive()] = 0.25,  # s
         v_std: float = 0.05,
         w_std: float = 0.05,
         range_std: float = 0.05,

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 
 import torch
 
+from failsafe_nav.arguments import ConfigError
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 
 
@@ -15,16 +16,19 @@ class MixedMap(MapGenerator):
 
     def __init__(self, components: Mapping[str, MapGenerator], weights: Mapping[str, float] | None = None):
         if not components:
-            raise ValueError("map=mixed needs at least one component generator")
+            raise ConfigError("map=mixed needs at least one component generator")
         self.names = list(components)
         self.components = [components[name] for name in self.names]
         weights = dict(weights or {})
         unknown = set(weights) - set(self.names)
         if unknown:
-            raise ValueError(f"map.weights names unknown components {sorted(unknown)}; known: {self.names}")
-        self.weights = torch.tensor([float(weights.get(name, 1.0)) for name in self.names])
+            raise ConfigError(f"map.weights names unknown components {sorted(unknown)}; known: {self.names}")
+        try:
+            self.weights = torch.tensor([float(weights.get(name, 1.0)) for name in self.names])
+        except (TypeError, ValueError):
+            raise ConfigError(f"map.weights={weights}: expected a number per component") from None
         if (self.weights < 0).any() or self.weights.sum() <= 0:
-            raise ValueError(
+            raise ConfigError(
                 f"map.weights must be >= 0 with a positive sum, got {dict(zip(self.names, self.weights.tolist()))}"
             )
         self.max_landmarks = max(c.max_landmarks for c in self.components)
@@ -44,6 +48,13 @@ class MixedMap(MapGenerator):
         """Each component's own rules."""
         from failsafe_nav.arguments import resolve_class
 
-        for name, component in (node.get("components") or {}).items():
+        components = node.get("components") or {}
+        if not isinstance(components, Mapping):
+            raise ConfigError(f"{key}.components={components!r}: expected the component maps by name")
+        for name, component in components.items():
+            if not isinstance(component, Mapping):
+                raise ConfigError(
+                    f"{key}.components.{name}={component!r}: a component is a map option's config (with _target_)"
+                )
             if "_target_" in component:
                 resolve_class(component._target_).check_option(component, cfg, f"{key}.components.{name}")
