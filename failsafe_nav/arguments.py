@@ -105,6 +105,14 @@ def non_empty() -> Check:
     return Check(lambda v: len(v) > 0, "a non-empty list", "non_empty")
 
 
+def file_name() -> Check:
+    return Check(
+        lambda v: v is None or (bool(v) and "/" not in v and v not in (".", "..")),
+        "a plain file name (no '/'), or null",
+        "file_name",
+    )
+
+
 def one_of(*options: str) -> Check:
     return Check(lambda v: v in options, "one of " + ", ".join(options), "one_of", options)
 

@@ -47,19 +47,17 @@ def format_summary(summary: dict, output_dir: str) -> str:
     return "\n".join(lines)
 
 
-LATEST_LINK = "latest"
-
-
-def update_latest_link(output_dir: str | Path) -> Path | None:
-    """Point ``outputs/latest`` at a finished run whose dir lies under ``./outputs/`` (the default
-    ``hydra.run.dir``), so ``load_policy("outputs/latest")`` finds the newest run; None otherwise."""
+def update_latest_link(output_dir: str | Path, name: str | None = "latest") -> Path | None:
+    """Point ``outputs/<name>`` (``train.latest_link``) at a finished run whose dir lies under
+    ``./outputs/`` (the default ``hydra.run.dir``), so ``load_policy("outputs/latest")`` finds the
+    newest run; None otherwise, or where ``name`` is None."""
     outputs = Path.cwd() / "outputs"
     run_dir = Path(output_dir).absolute()
-    if outputs not in run_dir.parents:
+    if name is None or outputs not in run_dir.parents:
         return None
-    link = outputs / LATEST_LINK
+    link = outputs / name
     try:
-        staged = outputs / f".{LATEST_LINK}.{os.getpid()}"
+        staged = outputs / f".{name}.{os.getpid()}"
         staged.unlink(missing_ok=True)
         staged.symlink_to(run_dir.relative_to(outputs), target_is_directory=True)
         staged.replace(link)  # atomic: a reader sees the old run or the new one
@@ -100,8 +98,9 @@ def train(cfg: DictConfig, output_dir: str) -> dict:
         if lock is not None:
             lock.release()
     print(format_summary(summary, output_dir))
-    if HydraConfig.get().mode != RunMode.MULTIRUN and update_latest_link(output_dir):
-        print(f"outputs/{LATEST_LINK} -> {output_dir}")
+    link = cfg.train.latest_link
+    if HydraConfig.get().mode != RunMode.MULTIRUN and update_latest_link(output_dir, link):
+        print(f"outputs/{link} -> {output_dir}")
     return summary
 
 

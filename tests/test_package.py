@@ -316,3 +316,19 @@ def test_the_python_api_snippet_runs_verbatim_after_a_training_run(tmp_path):
     run = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     assert re.fullmatch(r"\d+ goals reached in torch.Size\(\[8, 200\]\)\n", run.stdout)
+
+
+@pytest.mark.slow
+def test_a_run_updates_only_the_link_it_names(tmp_path):
+    main_job = run_cli(
+        "failsafe_nav.train", *quiet_overrides(tmp_path), "recorder=none", "train.latest_link=main_job", cwd=tmp_path
+    )
+    assert main_job.returncode == 0, main_job.stderr[-2000:]
+    assert "outputs/main_job ->" in main_job.stdout and not (tmp_path / "outputs" / "latest").exists()
+    target = (tmp_path / "outputs" / "main_job").resolve()
+    smoke = run_cli(
+        "failsafe_nav.train", *quiet_overrides(tmp_path), "recorder=none", "train.latest_link=null", cwd=tmp_path
+    )
+    assert smoke.returncode == 0, smoke.stderr[-2000:]
+    assert (tmp_path / "outputs" / "main_job").resolve() == target  # the smoke run moved no link
+    assert sorted(p.name for p in (tmp_path / "outputs").iterdir() if p.is_symlink()) == ["main_job"]

@@ -20,6 +20,7 @@ from failsafe_nav.arguments import (
     at_least,
     each_in_unit_interval_open,
     each_probability_positive,
+    file_name,
     non_empty,
     non_negative,
     one_of,
@@ -92,6 +93,9 @@ class TrainConfig:
     auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
     log_every_batches: Annotated[int, at_least(1)] = 10
     progress_bar: bool = True
+    # the link under ./outputs/ a finished single run updates (outputs/latest); a name of your own keeps
+    # your main job's link (train.latest_link=main_job), null leaves every link alone (a smoke run)
+    latest_link: Annotated[str | None, file_name()] = "latest"
     num_threads: Annotated[int, at_least(0)] = 1  # torch threads; 0 keeps torch's default
     # TorchRL's collector options for a GPU: torch.compile the exploring policy, capture it in a
     # CUDA graph (a CUDA device only), leave out the collector's CUDA synchronisations
