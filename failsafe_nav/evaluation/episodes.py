@@ -15,9 +15,7 @@ PLANNED = ("planned_blind_length", "planned_spread")  # what a planning policy p
 
 
 @torch.no_grad()
-def run_episodes(
-    env: TransformedEnv, policy, seed: int, max_steps: int, trace=None, observers=()
-) -> dict[str, torch.Tensor]:
+def run_episodes(env: TransformedEnv, policy, seed: int, max_steps: int, trace=None, observers=()) -> dict:
     """One episode per env row from seed ``seed``: the per-episode records (B,) on the CPU of
     :func:`~failsafe_nav.evaluation.outcomes.outcome_records` and
     :func:`~failsafe_nav.evaluation.localisation.localisation_records`, the localiser's map quality

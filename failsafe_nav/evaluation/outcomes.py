@@ -47,6 +47,16 @@ def classify(final: TensorDictBase) -> torch.Tensor:
     return outcome_of(final["success"].squeeze(-1), final["termination"].squeeze(-1))
 
 
+def ended_outcome(steps: TensorDictBase) -> torch.Tensor:
+    """(B,) the OUTCOMES index of each row's episode at the step it ended (as the rollout ran)."""
+    return at_end(classify(steps), steps["done"].squeeze(-1) & steps["active"], 0)
+
+
+def no_path_episodes(steps: TensorDictBase) -> torch.Tensor:
+    """(B,) bool: a planning policy found no route in the episode (its ``no_path``, while running)."""
+    return (steps.get("no_path", torch.zeros_like(steps["active"])) & steps["active"]).any(1)
+
+
 def outcome_records(rollout: TensorDictBase, env: TransformedEnv, reward: FailsafeReward) -> dict:
     """Per episode (B,): outcome (index into OUTCOMES), return, length (steps), path_length (m,
     true), straight_distance (m, start to goal), final_goal_distance (m, true, when it ended),
@@ -55,18 +65,15 @@ def outcome_records(rollout: TensorDictBase, env: TransformedEnv, reward: Failsa
     charges a cell's cost to the moves out of it) and declared_probability (the belief's
     P(true distance < goal_tolerance) at the step it declared arrival; NaN where it did not)."""
     steps, start = rollout["steps"], rollout["reset"]
-    active = steps["active"]
-    live = active.float()
-    ended = steps["done"].squeeze(-1) & active
+    live = steps["active"].float()
+    ended = steps["done"].squeeze(-1) & steps["active"]
     before = torch.cat([start["pose"][:, None, :2], steps["pose"][:, :-1, :2]], 1)
     step_length = torch.linalg.vector_norm(steps["pose"][..., :2] - before, dim=-1)
     blind = (env.base_env.landmarks_in_range(before) < reward.min_landmarks).float()
-    outcome = at_end(classify(steps), ended, 0)
-    if "no_path" in steps.keys():
-        outcome = torch.where((steps["no_path"] & active).any(1), OUTCOMES.index("no_path"), outcome)
+    outcome = torch.where(no_path_episodes(steps), OUTCOMES.index("no_path"), ended_outcome(steps))
     declared = ended & (steps["termination"].squeeze(-1) == TERMINATION_CAUSES.index("goal_believed"))
     # computed for every step: no host read to find the declaring ones
-    probability = reward.stop_rule.arrival_probability(steps.reshape(-1)).reshape(active.shape)
+    probability = reward.stop_rule.arrival_probability(steps.reshape(-1)).reshape(live.shape)
     return {
         "outcome": outcome,
         "return": at_end(steps["episode_reward"].squeeze(-1), ended, 0.0),

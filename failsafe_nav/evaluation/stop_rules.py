@@ -19,8 +19,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from failsafe_nav.evaluation.outcomes import OUTCOMES, classify, goal_gap, outcome_rates
-from failsafe_nav.evaluation.rollout import at_end, rollout
+from failsafe_nav.evaluation.outcomes import OUTCOMES, ended_outcome, goal_gap, no_path_episodes, outcome_rates
+from failsafe_nav.evaluation.rollout import rollout
 from failsafe_nav.transforms.reward import FailsafeReward, reward_of
 from failsafe_nav.transforms.stop_rule import check_confidences
 
@@ -50,23 +50,17 @@ def score_stop_rules(
 
 def score_rollout(episodes: TensorDictBase, reward: FailsafeReward, thresholds: torch.Tensor) -> dict:
     """A never-declaring rollout (:func:`~failsafe_nav.evaluation.rollout.rollout`) scored under
-    the reward's stop rule at each confidence of ``thresholds`` (R,; 0 is the plain rule). Returns,
-    on the CPU:
-
-    - ``outcome`` (B, R) index into OUTCOMES (:func:`rule_names` order): where the rule first fires,
-      success or false goal by the true distance; else as the rollout ended;
-    - ``declared_probability`` (B, R): the belief's arrival probability where the rule declared, else
-      NaN (NaN in a ``no_path`` episode too: it is counted apart);
-    - ``declared_step`` (B, R): the step it declared (1-based), 0 where it did not;
-    - ``declarable`` (B, R) bool: some step was truly inside ``goal_tolerance`` with the rule's test
-      passing there and no overriding terminal case: a rule that fired there would have succeeded;
-    - ``closest_believed_approach_gap`` (B,) m: the true goal distance at the (first) step the
-      believed distance was smallest (a timing diagnostic, not a bound: it ignores whether any test
-      passes);
-    - ``non_psd_declarations`` (B,): steps inside the believed radius whose covariance was not
-      positive semi-definite (no confidence accepts them; counted, never silently accepted);
-    - ``confidences`` (R,), 0 for the plain rule.
-    """
+    the reward's stop rule at each confidence of ``thresholds`` (R,; 0 is the plain rule). On the CPU:
+    ``outcome`` (B, R) index into OUTCOMES (:func:`rule_names` order): where the rule first fires,
+    success or false goal by the true distance, else as the rollout ended; ``declared_probability``
+    (B, R), the belief's arrival probability where the rule declared, else NaN (and in a ``no_path``
+    episode, counted apart); ``declared_step`` (B, R), 1-based, 0 where it did not; ``declarable``
+    (B, R) bool, some step truly inside ``goal_tolerance`` with the rule's test passing and no
+    overriding terminal case (a rule firing there would have succeeded); ``closest_believed_approach_gap``
+    (B,) m, the true goal distance at the first step of smallest believed distance (a timing
+    diagnostic, not a bound); ``non_psd_declarations`` (B,), steps inside the believed radius whose
+    covariance was not positive semi-definite (no confidence accepts them: counted, never accepted
+    silently); ``confidences`` (R,), 0 for the plain rule."""
     steps = episodes["steps"]
     active, rows = steps["active"], steps.reshape(-1)
     shape, tolerance = active.shape, reward.goal_tolerance
@@ -77,9 +71,8 @@ def score_rollout(episodes: TensorDictBase, reward: FailsafeReward, thresholds: 
     inside = gap < tolerance
     decided, first = can_fire.any(1), can_fire.long().argmax(1)  # (B, R): fires, and at which step
     reached = torch.where(inside, OUTCOMES.index("success"), OUTCOMES.index("false_goal"))
-    rollout_outcome = at_end(classify(steps), steps["done"].squeeze(-1) & active, 0)
-    outcome = torch.where(decided, reached.gather(1, first), rollout_outcome[:, None])
-    no_path = (steps["no_path"] & active).any(1) if "no_path" in steps.keys() else torch.zeros_like(decided[:, 0])
+    outcome = torch.where(decided, reached.gather(1, first), ended_outcome(steps)[:, None])
+    no_path = no_path_episodes(steps)
     believed = steps["goal_distance"].squeeze(-1)
     running_believed = torch.where(active, believed, torch.inf)
     closest = running_believed.argmin(1, keepdim=True)  # the first step of the smallest believed distance
