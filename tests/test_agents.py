@@ -1,6 +1,7 @@
 """The agent seam: PPO through the same loop as DQN, checkpoints that record their agent, a user's
 own agent class from its own package, and the one-line refusals."""
 
+import copy
 import json
 import math
 import signal
@@ -332,3 +333,97 @@ def test_the_evaluate_command_rebuilds_the_agent_of_a_checkpoint_and_refuses_ano
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines()[-1].startswith("checkpoint error: checkpoint=")
     assert "holds a ppo agent (failsafe_nav.agents.PPOAgent), not the agent=dqn" in refused.stderr
+
+
+def replay_sample(size: int, observation_size: int, n_steps: bool, seed: int = 0):
+    """A replay sample as the buffer holds it: index actions, some terminal transitions."""
+    from tensordict import TensorDict
+
+    gen = torch.Generator().manual_seed(seed)
+    done = torch.rand(size, 1, generator=gen) < 0.2
+    sample = TensorDict(
+        {
+            "observation": torch.randn(size, observation_size, generator=gen),
+            "action": torch.randint(0, 5, (size,), generator=gen),
+            "next": {
+                "observation": torch.randn(size, observation_size, generator=gen),
+                "reward": torch.randn(size, 1, generator=gen),
+                "done": done,
+                "terminated": done.clone(),
+            },
+        },
+        [size],
+    )
+    if n_steps:
+        sample.set("steps_to_next_obs", torch.randint(1, 4, (size,), generator=gen))
+    return sample
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"double_dqn": False, "loss_function": "l2"},
+        {"dueling": True, "n_steps": 1, "loss_function": "l1"},
+        {"reduction": "none"},  # ADVISOR's per-transition loss
+    ],
+)
+def test_the_lean_td_loss_is_torchrls_dqn_loss_bit_for_bit(options):
+    options = dict(options)
+    reduction = options.pop("reduction", "mean")
+    config = load_config(["agent.hidden_sizes=[64,64]", *(f"agent.{k}={v}" for k, v in options.items())]).agent
+    agent = DQNAgent(config, 74, Categorical(5), "cpu")
+    for _ in range(3):  # the target network apart from the online one
+        agent.update(replay_sample(32, 74, config.n_steps > 1, seed=1))
+    agent.loss.reduction = reduction
+    sample = replay_sample(32, 74, config.n_steps > 1)
+    network = agent.actor.module[0].module
+
+    def loss_and_grads(loss):
+        agent.optimiser.zero_grad(set_to_none=True)
+        (loss.mean() if reduction == "none" else loss).backward()
+        return loss.detach(), [p.grad.clone() for p in network.parameters()]
+
+    theirs, their_grads = loss_and_grads(agent.loss(sample.clone())["loss"])
+    ours, our_grads = loss_and_grads(agent.td_loss(sample))
+    assert ours.shape == theirs.shape == ((32,) if reduction == "none" else ())
+    assert torch.equal(ours, theirs)
+    assert all(torch.equal(a, b) for a, b in zip(our_grads, their_grads, strict=True))
+    assert float(theirs.abs().sum()) > 0  # a batch that trains
+
+
+def test_the_agents_adam_is_torchs_default_adam_bit_for_bit():
+    from failsafe_nav.agents.base import adam
+
+    torch.manual_seed(0)
+    ours = torch.nn.Sequential(torch.nn.Linear(74, 64), torch.nn.ReLU(), torch.nn.Linear(64, 5))
+    theirs, start = copy.deepcopy(ours), copy.deepcopy(ours)
+    steps = [adam(ours.parameters(), 1e-3), torch.optim.Adam(theirs.parameters(), lr=1e-3)]
+    for step in range(20):
+        for net in (ours, theirs):
+            net.zero_grad()
+            net(torch.randn(32, 74, generator=torch.Generator().manual_seed(step))).square().mean().backward()
+        for optimiser in steps:
+            optimiser.step()
+    assert all(torch.equal(a, b) for a, b in zip(ours.parameters(), theirs.parameters(), strict=True))
+    assert (ours[0].weight - start[0].weight).abs().max() > 1e-3  # 20 steps moved them
+
+
+def test_the_epsilon_decay_is_torchrls_bit_for_bit_in_any_chunks():
+    from torchrl.modules import EGreedyModule
+
+    from failsafe_nav.agents.dqn import EpsilonGreedy
+
+    ours, theirs = (
+        cls(Categorical(5), eps_init=1.0, eps_end=0.05, annealing_num_steps=1000)
+        for cls in (EpsilonGreedy, EGreedyModule)
+    )
+    for frames in (1, 7, 256, 300, 1024, 13, 2048):  # past the end of the annealing
+        ours.step(frames)
+        theirs.step(frames)
+        assert ours.eps.dtype == theirs.eps.dtype == torch.float32
+        assert torch.equal(ours.eps, theirs.eps), frames
+    assert float(ours.eps) == pytest.approx(0.05)
+    resumed = EpsilonGreedy(Categorical(5), eps_init=1.0, eps_end=0.05, annealing_num_steps=1000)
+    resumed.load_state_dict(theirs.state_dict())  # a checkpoint of either loads in the other
+    assert torch.equal(resumed.eps, theirs.eps)

@@ -147,6 +147,13 @@ class Agent(abc.ABC):
         """Rules of the agent's config that span groups (raise :class:`ConfigError` naming the key)."""
 
 
+def adam(parameters, lr: float) -> torch.optim.Adam:
+    """Adam with torch's multi-tensor (foreach) implementation: on CPU torch picks its
+    per-parameter loop by default, which gives the same numbers bit for bit (tests/test_agents.py)
+    in 2.5x the time at the paper's network (1.4 against 0.55 ms a step, docs/performance.md)."""
+    return torch.optim.Adam(parameters, lr=lr, foreach=True)
+
+
 def whole_batches(frames: int, frames_per_batch: int) -> int:
     """``frames`` rounded up to whole collector batches."""
     return -(-frames // frames_per_batch) * frames_per_batch

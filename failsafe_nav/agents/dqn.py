@@ -7,6 +7,7 @@ import logging
 from dataclasses import dataclass, field
 from typing import Annotated
 
+import numpy as np
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
@@ -15,9 +16,9 @@ from torchrl.data import Categorical, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.postprocs import MultiStep
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
-from torchrl.objectives.utils import TargetNetUpdater
+from torchrl.objectives.utils import TargetNetUpdater, distance_loss
 
-from failsafe_nav.agents.base import TEACHER_ACTION, Agent, whole_batches
+from failsafe_nav.agents.base import TEACHER_ACTION, Agent, adam, whole_batches
 from failsafe_nav.agents.qnet import QNetwork
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, one_of, positive, probability
 
@@ -61,6 +62,25 @@ def large_margin(action_value: torch.Tensor, teacher_action: torch.Tensor, margi
 def large_margin_loss(action_value: torch.Tensor, teacher_action: torch.Tensor, margin: float) -> torch.Tensor:
     """:func:`large_margin`'s mean over the batch."""
     return large_margin(action_value, teacher_action, margin).mean()
+
+
+class EpsilonGreedy(EGreedyModule):
+    """TorchRL's EGreedyModule with its epsilon decay taken in NumPy float32 scalars.
+
+    ``EGreedyModule.step(frames)`` runs its recurrence ``eps = max(eps_end, eps - delta)`` as one
+    tensor operation per frame, also after eps reached eps_end: about 27 us a frame, 11 s of a
+    400k-frame run. The same float32 recurrence on NumPy scalars, stopped once eps is at eps_end,
+    gives the same epsilon bit for bit (tests/test_agents.py), where a closed form would round
+    differently and change which actions are random."""
+
+    def step(self, frames: int = 1) -> None:
+        eps, end = np.float32(self.eps.item()), np.float32(self.eps_end.item())
+        delta = (np.float32(self.eps_init.item()) - end) / np.float32(self.annealing_num_steps)
+        for _ in range(frames):
+            if eps <= end:  # annealed: every further step is a no-op
+                break
+            eps = max(end, np.float32(eps - delta))
+        self.eps.data.fill_(float(eps))
 
 
 def make_actor(agent_cfg: DictConfig, observation_size: int, action_spec: Categorical, device=None) -> QValueActor:
@@ -121,7 +141,7 @@ class DQNAgent(Agent):
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)
         self.actor = self.make_actor(config, observation_size, action_spec, self.device)
-        self.exploration = EGreedyModule(
+        self.exploration = EpsilonGreedy(
             action_spec,
             eps_init=config.eps_init,
             eps_end=config.eps_end,
@@ -141,7 +161,7 @@ class DQNAgent(Agent):
             self.target_updater: TargetNetUpdater = SoftUpdate(self.loss, tau=config.tau)
         else:
             self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.hard_update_interval)
-        self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
+        self.optimiser = adam(self.loss.parameters(), config.lr)
         self.buffer = self._make_buffer(config)
         n_steps = config.get("n_steps", 1)
         self.multi_step = MultiStep(gamma=config.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
@@ -162,6 +182,36 @@ class DQNAgent(Agent):
         if self.advisor is not None:  # the TD loss per transition, weighed by ADVISOR in update()
             self.loss.reduction = "none"
 
+    def td_loss(self, batch: TensorDictBase) -> torch.Tensor:
+        """The TD loss of a sampled ``batch``: its mean, or per transition under ADVISOR.
+
+        The same numbers as ``self.loss(batch)["loss"]`` (TorchRL's DQNLoss, whose parameters and
+        target parameters it uses), bit for bit (tests/test_agents.py), in 25% less time per gradient
+        step at the paper's sizes on two threads: DQNLoss clones the batch, runs QValueModule's argmax
+        and one-hot on every forward and wraps the target in a value estimator, which at 128 x 74
+        inputs costs about a third as much as the three matrix products (docs/performance.md)."""
+        network = self.actor.module[0].module  # QValueActor -> TensorDictModule -> QNetwork
+        action_value = network(batch.get("observation"))
+        chosen = action_value.gather(-1, batch.get("action").unsqueeze(-1))
+        with torch.no_grad():
+            next_observation = batch.get(("next", "observation"))
+            if self.config.double_dqn:  # the online network picks the action, the target values it
+                next_action = network(next_observation).argmax(-1, keepdim=True)
+            with self.loss.target_value_network_params.to_module(self.loss.value_network):
+                next_values = network(next_observation)
+            if self.config.double_dqn:
+                next_value = next_values.gather(-1, next_action)
+            else:
+                next_value = next_values.max(-1, keepdim=True).values
+            reward = batch.get(("next", "reward"))
+            gamma = self.loss.value_estimator.gamma
+            if "steps_to_next_obs" in batch.keys():  # n-step transitions: gamma ** n (as TD0Estimator)
+                gamma = gamma ** batch.get("steps_to_next_obs").view_as(reward)
+            not_terminated = (~batch.get(("next", "terminated"))).int()
+            target = reward + gamma * not_terminated * next_value
+        loss = distance_loss(chosen.squeeze(-1), target.squeeze(-1), self.config.loss_function)
+        return loss if self.loss.reduction == "none" else loss.mean()
+
     def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict:
         if self.teacher is not None:  # the DAgger mixture drives from the first frame (random actions carry no label)
             return {}
@@ -174,7 +224,7 @@ class DQNAgent(Agent):
         the two mixed per transition, ``(1 - lambda) * TD + lambda * margin``."""
         out = {}
         mix = self.advised_weights(batch, imitation_weight, out) if imitation_weight > 0 else None
-        loss = self.loss(batch)["loss"] if self.teacher is None or self.teacher.reinforcement else 0.0
+        loss = self.td_loss(batch) if self.teacher is None or self.teacher.reinforcement else 0.0
         if self.advisor is not None:  # the TD loss came per transition (teach())
             share = self.rl_share(mix)
             loss = (share * loss).mean() if share is not None else loss.mean()

@@ -98,6 +98,10 @@ class DRQNAgent(DQNAgent):
         sequences.set(("next", "is_init"), torch.cat([starts[:, 1:], torch.zeros_like(starts[:, :1])], 1))
         self.buffer.extend(sequences)
 
+    def td_loss(self, batch: TensorDictBase) -> torch.Tensor:
+        # TorchRL's DQNLoss unrolls the recurrent actor over each sequence (recurrent mode)
+        return self.loss(batch)["loss"]
+
     def update(self, batch: TensorDictBase, imitation_weight: float = 0.0) -> dict[str, torch.Tensor]:
         with set_recurrent_mode(True):
             return super().update(batch, imitation_weight)

@@ -17,7 +17,7 @@ from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE, Agent
+from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE, Agent, adam
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
 from failsafe_nav.transforms.privileged import PRIVILEGED_STATE, PrivilegedState, privileged_size
 
@@ -110,7 +110,7 @@ class PPOAgent(Agent):
             loss_critic_type=config.critic_loss,
             normalize_advantage=config.normalize_advantage,
         )
-        self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
+        self.optimiser = adam(self.loss.parameters(), config.lr)
 
     @classmethod
     def make_actor(cls, config, observation_size, action_spec, device) -> ProbabilisticActor:

@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE
+from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE, adam
 from failsafe_nav.agents.planner import PrivilegedPolicy
 from failsafe_nav.arguments import (
     ConfigError,
@@ -192,7 +192,7 @@ class Advisor(torch.nn.Module):
             activation_class=torch.nn.ReLU,
             device=device,
         )
-        self.optimiser = torch.optim.Adam(self.network.parameters(), lr=lr)
+        self.optimiser = adam(self.network.parameters(), lr)
 
     def weights(self, observation: torch.Tensor, teacher_action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """ADVISOR's weight of each state (shaped like ``teacher_action``, in (0, 1], no gradient), from
