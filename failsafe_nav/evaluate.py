@@ -146,7 +146,7 @@ def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
     # error must not wait for (docs/performance.md, start-up)
     import torch
 
-    from failsafe_nav.pipeline import resolve_device
+    from failsafe_nav.pipeline import resolve_device, set_torch_threads
     from failsafe_nav.reporting.printout import format_nees, format_rates, format_stop_rules
     from failsafe_nav.reporting.references import evaluate_with_references, format_references
     from failsafe_nav.reporting.run_folder import evaluate_under
@@ -169,8 +169,7 @@ def evaluate_into(cfg: DictConfig, output_dir: str) -> dict:
     cfg, inherited = (cfg, []) if planner else evaluation_config(cfg)
     agent_given = any(override_root(o) == "agent" for o in HydraConfig.get().overrides.task)
     device = resolve_device(cfg.device)
-    if cfg.train.num_threads > 0:  # as in training, so the same episodes give the same numbers
-        torch.set_num_threads(cfg.train.num_threads)
+    set_torch_threads(cfg.train.num_threads)  # as in training, so the same episodes give the same numbers
     torch.manual_seed(cfg.seed)
     policy, extra = load_for_evaluation(cfg, device, planner, agent_given)
     summary = evaluate_with_references(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import torch
@@ -21,6 +22,19 @@ def resolve_device(name: str) -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise RuntimeError("device=cuda but no CUDA device is available: use device=auto or device=cpu")
     return torch.device(name)
+
+
+def set_torch_threads(requested: int) -> int:
+    """Set torch's intra-op threads to ``train.num_threads`` (0: torch's default), capped by an
+    ``OMP_NUM_THREADS`` in the environment: a scheduler's, or a test runner's whose parallel workers
+    share the cores (two processes of two threads each on two cores run the learner 3-5x slower
+    than one thread each). Returns the number set."""
+    limit = os.environ.get("OMP_NUM_THREADS", "")
+    threads = requested if requested > 0 else torch.get_num_threads()
+    if limit.isdigit() and int(limit) > 0:
+        threads = min(threads, int(limit))
+    torch.set_num_threads(threads)
+    return threads
 
 
 def make_base_env(

@@ -20,6 +20,8 @@ def quiet_overrides(tmp_path, *extra):
         "train.progress_bar=false",
         "train.log_every_batches=2",
         "env.num_envs=8",
+        "agent.updates_per_batch=8",
+        "train.num_threads=1",  # two pytest-xdist workers on two cores
         "agent.hidden_sizes=[32,32]",
         "agent.buffer_size=4096",
         "agent.batch_size=32",

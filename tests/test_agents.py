@@ -31,6 +31,7 @@ def tiny_run(tmp_path, every: int, *extra):
     """Overrides of a tiny run of 8 envs, validated and checkpointed every ``every`` frames."""
     return [
         "env.num_envs=8",
+        "train.num_threads=1",
         "train.validation_episodes=8",
         f"train.validation_every_frames={every}",
         f"train.checkpoint_every_frames={every}",

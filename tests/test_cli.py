@@ -47,7 +47,7 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
             "map.components.scatter.max_landmarks=99999999999",
             # the simulator's slots (3 copies x 232 envs x 1e11 slots x 32 B) and an evaluation rollout's
             # visibility bytes (200 episodes x 200 steps x 1e11 slots), refused before any allocation
-            "config error: this configuration needs about 6227200.6 GB of memory",
+            "config error: this configuration needs about 7148800.6 GB of memory",
         ),
         (
             "recorder=none ~recorder",

@@ -44,7 +44,7 @@ def metrics_of(run_dir: Path, overrides) -> dict:
     extra = list(overrides)
     base = quiet_overrides(run_dir, "recorder=none", *extra)
     if "agent=ppo" in extra:  # PPO has no replay buffer or random warm-up
-        replay_keys = ("agent.init_random_frames", "agent.buffer_size", "agent.batch_size")
+        replay_keys = ("agent.init_random_frames", "agent.buffer_size", "agent.batch_size", "agent.updates_per_batch")
         base = [o for o in base if not o.startswith(replay_keys)]
     Trainer(load_config(base), run_dir).train()
     metrics = json.loads((run_dir / "metrics.json").read_text())

@@ -195,7 +195,7 @@ def test_help_lists_every_group_with_its_options_and_the_main_keys():
     assert groups["reward"] == "baseline, belief, failsafe"
     assert set(groups) >= {"env", "map", "agent", "train", "logger", "eval", "recorder", "noise", "arm", "experiment"}
     assert not set(groups) & {"schema", "hydra"} and "_schema" not in text and "schema/" not in text
-    assert "train.total_frames=1000000" in text and "env.num_envs=32" in text
+    assert "train.total_frames=1000000" in text and "env.num_envs=128" in text
     assert "train.total_frames=5000" in run_main("failsafe_nav.train", "train.total_frames=5000", "--help").stdout
     evaluate = run_main("failsafe_nav.evaluate", "--help").stdout
     assert evaluate.startswith("failsafe-nav-evaluate") and "checkpoint=RUN_DIR_OR_FILE" in evaluate

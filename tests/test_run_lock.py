@@ -60,6 +60,7 @@ SLOW_TINY = [
     "train.frames_per_batch=128",
     "agent.buffer_size=4096",
     "agent.batch_size=16",
+    "agent.updates_per_batch=8",
     "agent.hidden_sizes=[16]",
     "eval.episodes=4",
     "eval.stop_confidences=[]",

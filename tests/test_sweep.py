@@ -20,6 +20,7 @@ TINY = [
     "train.frames_per_batch=128",
     "agent.buffer_size=1024",
     "agent.batch_size=16",
+    "agent.updates_per_batch=8",
     "agent.hidden_sizes=[16]",
     "eval.episodes=4",
     "recorder=none",

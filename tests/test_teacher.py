@@ -155,7 +155,7 @@ PPO = ["agent=ppo", "agent.minibatch_size=128", "agent.epochs=2", "agent.hidden_
 
 
 def ppo_overrides(tmp_path, *extra):
-    dqn_only = ("agent.init_random", "agent.buffer", "agent.batch_size", "agent.hidden")
+    dqn_only = ("agent.init_random", "agent.buffer", "agent.batch_size", "agent.hidden", "agent.updates_per_batch")
     return [o for o in quiet_overrides(tmp_path, *extra) if not o.startswith(dqn_only)] + PPO
 
 

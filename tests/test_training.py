@@ -52,3 +52,15 @@ def test_the_belief_arm_trains_end_to_end_and_its_policy_loads_with_the_larger_s
     assert bool(((spread >= 0) & (spread <= 1)).all()) and float(spread.max()) > 0
     assert bool((td["next", "observation"][..., -1] == 1).all())  # EKF-SLAM has no particles: fraction 1
     assert json.loads((tmp_path / "metrics.json").read_text())["config"]["reward"]["goal_confidence"] == 0.5
+
+
+@pytest.mark.parametrize(("requested", "limit", "expected"), [(2, "1", 1), (2, "", 2), (1, "4", 1), (3, "x", 3)])
+def test_torch_threads_follow_the_config_capped_by_omp_num_threads(monkeypatch, requested, limit, expected):
+    from failsafe_nav.pipeline import set_torch_threads
+
+    monkeypatch.setenv("OMP_NUM_THREADS", limit)
+    before = torch.get_num_threads()
+    try:
+        assert set_torch_threads(requested) == expected == torch.get_num_threads()
+    finally:
+        torch.set_num_threads(before)

@@ -108,7 +108,8 @@ class QLearningConfig:
     grad_clip: Annotated[float, positive()] = 10.0
     reward_scale: Annotated[float, positive()] = 0.01  # applied to sampled rewards before the loss
     init_random_frames: Annotated[int, at_least(0)] = 10000  # uniformly random actions before learning starts
-    updates_per_batch: Annotated[int, at_least(0)] = 8  # gradient steps per collector batch
+    # gradient steps per collector batch: 32 per 1024 frames, the paper's one update per 32 frames
+    updates_per_batch: Annotated[int, at_least(0)] = 32
     checkpoint_replay_buffer: bool = True  # latest.pt holds the replay buffer while training: resume loses nothing
     # a finished run's latest.pt keeps it too (hundreds of MB; then training it longer stays exact)
     keep_replay_buffer: bool = False

@@ -54,7 +54,8 @@ class WorldConfig:
 
 @dataclass
 class EnvConfig:
-    num_envs: Annotated[int, at_least(1)] = 32
+    # 128 envs step the localiser's batched maths 1.7x faster per frame than 32 (docs/performance.md)
+    num_envs: Annotated[int, at_least(1)] = 128
     dt: Annotated[float, positive()] = 0.25  # s
     max_steps: Annotated[int, at_least(1)] = 200
     sensor_range: Annotated[float, positive()] = 5.0  # m
@@ -84,7 +85,7 @@ class EnvConfig:
 @dataclass
 class TrainConfig:
     total_frames: Annotated[int, at_least(1)] = 1000000
-    frames_per_batch: Annotated[int, at_least(1)] = 256
+    frames_per_batch: Annotated[int, at_least(1)] = 1024  # env.num_envs x 8 steps
     validation_every_frames: Annotated[int, at_least(0)] = 125000  # 0: only at the end
     validation_episodes: Annotated[int, at_least(1)] = 200  # periodic evaluation and the choice of best.pt
     validation_seed: Annotated[int, at_least(0)] = 12345  # those episodes (eval.seed: the held-out ones)
@@ -96,7 +97,9 @@ class TrainConfig:
     # the link under ./outputs/ a finished single run updates (outputs/latest); a name of your own keeps
     # your main job's link (train.latest_link=main_job), null leaves every link alone (a smoke run)
     latest_link: Annotated[str | None, file_name()] = "latest"
-    num_threads: Annotated[int, at_least(0)] = 1  # torch threads; 0 keeps torch's default
+    # torch threads; 0 keeps torch's default. Two: the learner's matrix products on both cores of a
+    # 2-core machine (1.3x); parallel sweep jobs on a small machine want 1 each
+    num_threads: Annotated[int, at_least(0)] = 2
     # TorchRL's collector options for a GPU: torch.compile the exploring policy, capture it in a
     # CUDA graph (a CUDA device only), leave out the collector's CUDA synchronisations
     compile_policy: bool = False

@@ -8,13 +8,14 @@ binning), training against the bare cost of its gradient updates.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
+import os
 import platform
+import subprocess
+import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -276,57 +277,6 @@ def host_read_figures() -> dict:
     return figures
 
 
-def training_rate(frames: int) -> dict[str, float]:
-    """Frames/s of the default training config after the random warm-up, and its update cost."""
-    from failsafe_nav.agents.replay import replay_state
-    from failsafe_nav.training.trainer import Trainer
-
-    cfg = load_config(
-        [
-            f"train.total_frames={frames}",
-            "agent.init_random_frames=2560",
-            "train.validation_every_frames=0",
-            "train.checkpoint_every_frames=0",
-            "train.validation_episodes=10",
-            "train.progress_bar=false",
-            "logger=none",
-            "eval.episodes=10",
-            "recorder=none",
-        ]
-    )
-    with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, tmp)
-        start = time.perf_counter()
-        summary = trainer.train()
-        total = time.perf_counter() - start
-        batch = trainer.agent.buffer.sample()
-        updates = 30
-        start = time.perf_counter()
-        for _ in range(updates):
-            trainer.agent.update(batch)
-        update_ms = (time.perf_counter() - start) / updates * 1e3
-        folder = Path(tmp) / "checkpoints"
-        completed_mb = sum(p.stat().st_size for p in folder.glob("*.pt")) / 1e6  # latest.pt (no buffer) + best.pt
-        packed = io.BytesIO()
-        torch.save(replay_state(trainer.agent.buffer), packed)  # the buffer as latest.pt holds it while training
-        start = time.perf_counter()
-        path = trainer.save()  # the full resumable checkpoint, replay buffer included, as while training
-        save_s = time.perf_counter() - start
-        checkpoint_mb = path.stat().st_size / 1e6
-    return {
-        "checkpoint_save_s": save_s,
-        "checkpoint_mb": checkpoint_mb,
-        "checkpoint_bytes_per_buffered_frame": packed.getbuffer().nbytes / len(trainer.agent.buffer),
-        "completed_run_checkpoints_mb": completed_mb,
-        "frames_per_s": summary["train_frames_per_s"],
-        "wall_s_incl_final_eval": total,
-        "update_ms": update_ms,
-        "updates_per_batch": cfg.agent.updates_per_batch,
-        "frames_per_batch": cfg.train.frames_per_batch,
-        "num_envs": cfg.env.num_envs,
-    }
-
-
 def teaching_rate(frames: int) -> dict[str, float]:
     """Frames/s of one DQN run on the route study's training (route_mix, EKF-SLAM) without and with
     ``teacher=coastal_planner`` (same frames and warm-up), and the planner's per-episode plan (ms)."""
@@ -422,9 +372,6 @@ def startup_figures(repeats: int = 3) -> dict[str, float]:
     """Wall seconds (best of ``repeats``) of ``python -m failsafe_nav.train`` answering ``--help`` and two
     one-line config errors, with the schema cache warm; and ``--help`` once with it cold (an empty
     cache dir: the first start-up after the sources changed)."""
-    import os
-    import subprocess
-    import sys
 
     def seconds(args: list[str], cache: str) -> float:
         environment = {**os.environ, "XDG_CACHE_HOME": cache}
@@ -446,6 +393,15 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these sizes here)")
     parser.add_argument("--skip-training", action="store_true")
+    parser.add_argument(
+        "--against", metavar="REV", help="training: the main job's rate at git revision REV beside this checkout's"
+    )
+    parser.add_argument(
+        "--held-out-seeds",
+        type=lambda text: [int(seed) for seed in text.split(",")],
+        metavar="0,1,2",
+        help="training: also train the main job 400k frames per seed and print its held-out success (long)",
+    )
     parser.add_argument(
         "--only",
         choices=GROUPS,
@@ -499,7 +455,16 @@ def main(argv=None) -> dict:
     if args.only in (None, "follower"):
         figures["follower"] = follower_figures(10 if args.quick else 50)
     if args.only in (None, "training") and not args.skip_training:
-        figures["training"] = training_rate(20_480 if args.quick else 102_400)
+        from failsafe_nav.tools.training_rate import checkpoint_figures, held_out_success, main_job_rate, side_by_side
+
+        frames = 20_480 if args.quick else 102_400
+        if args.against:
+            figures["training_side_by_side"] = side_by_side(args.against, frames)
+        else:
+            figures["training"] = main_job_rate(frames)
+            figures["checkpoints"] = checkpoint_figures(frames // 5)
+        if args.held_out_seeds:
+            figures["held_out_success"] = held_out_success(args.held_out_seeds)
     if args.only in (None, "teacher") and not args.skip_training:
         figures["teacher"] = teaching_rate(20_480 if args.quick else 102_400)
     print(json.dumps(figures, indent=2))

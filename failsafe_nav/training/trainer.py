@@ -29,7 +29,7 @@ from failsafe_nav.agents.base import TEACHER_DROVE, agent_target, env_sizes_of, 
 from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
 from failsafe_nav.localisation.base import raise_if_nonfinite
-from failsafe_nav.pipeline import resolve_device, run_parts
+from failsafe_nav.pipeline import resolve_device, run_parts, set_torch_threads
 from failsafe_nav.reporting.printout import format_rates
 from failsafe_nav.reporting.references import evaluate_with_references
 from failsafe_nav.reporting.run_folder import evaluate_under
@@ -111,8 +111,7 @@ class Trainer:
         # whose own runner is the parent): stop, with a checkpoint, once that process is gone
         sweep = int(os.environ.get(SWEEP_PID_ENV, "0"))
         self.sweep_parent = sweep if sweep and os.getppid() == sweep else None
-        if cfg.train.num_threads > 0:
-            torch.set_num_threads(cfg.train.num_threads)
+        set_torch_threads(cfg.train.num_threads)
         torch.manual_seed(cfg.seed)
         self.device = resolve_device(cfg.device)
         if cfg.train.cudagraph_policy and self.device.type != "cuda":

@@ -4,6 +4,8 @@
 defaults:
   - /schema/agent/drqn@agent
   - _self_
+env:
+  num_envs: 32
 train:
   frames_per_batch: 1024  # 32 envs x 32 steps
 agent:
