@@ -152,3 +152,20 @@ def test_a_planners_nested_predictor_is_checked_in_one_line(tmp_path, override, 
     result = run_main("failsafe_nav.evaluate", *args)
     assert result.returncode == 2, result.stderr
     assert result.stderr.startswith(expected) and len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+@pytest.mark.parametrize(
+    ("launcher", "cpus", "threads"),
+    [
+        ({"_target_": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", "n_jobs": -1}, 2, 1),
+        ({"_target_": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", "n_jobs": 2}, 8, 4),
+        ({"_target_": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher", "n_jobs": 16}, 8, 1),
+        ({"_target_": "hydra._internal.core_plugins.basic_launcher.BasicLauncher"}, 2, None),
+    ],
+)
+def test_a_joblib_sweep_shares_the_cpus_among_its_parallel_jobs(launcher, cpus, threads):
+    from omegaconf import OmegaConf
+
+    from failsafe_nav.config.cli import threads_per_parallel_job
+
+    assert threads_per_parallel_job(OmegaConf.create(launcher), cpus=cpus) == threads

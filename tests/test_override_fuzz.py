@@ -41,12 +41,13 @@ ONE_LINE = (ConfigError, ConfigCompositionException, MissingConfigException)
 
 
 @functools.cache
-def keys_of(options: tuple[str, ...]) -> tuple[str, ...]:
-    """Every key (containers and leaves) of the config composed with ``options`` (not validated: an
-    option may need a key of its own, such as map=file's path)."""
+def keys_under(option: str | None) -> tuple[str, ...]:
+    """Every key (containers and leaves) of the config composed with the one group ``option``
+    (``localiser=particle_filter``; None: the defaults), not validated: an option may need a key of
+    its own, such as map=file's path."""
     register_all()
     with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[*options, *TINY])
+        cfg = compose(config_name="config", overrides=[*([option] if option else []), *TINY])
     found = []
 
     def walk(node: DictConfig, prefix: str) -> None:
@@ -58,6 +59,18 @@ def keys_of(options: tuple[str, ...]) -> tuple[str, ...]:
 
     walk(cfg, "")
     return tuple(found)
+
+
+def keys_of(options: tuple[str, ...]) -> tuple[str, ...]:
+    """The keys of the composition of ``options`` (one per group): each group's node as its option
+    composes it, the rest as the defaults do. One composition per option, not per drawn combination
+    (the draws' combinations are nearly all distinct, and a composition costs about half a second)."""
+    groups = {option.split("=")[0] for option in options}
+    keys = [key for key in keys_under(None) if key.split(".")[0] not in groups]
+    for option in options:
+        group = option.split("=")[0]
+        keys += [key for key in keys_under(option) if key.split(".")[0] == group]
+    return tuple(keys)
 
 
 def start_up(overrides: list[str]) -> None:

@@ -49,11 +49,11 @@ def test_a_dead_holders_lock_is_taken_over_with_a_note_and_released_after(tmp_pa
 
 
 SLOW_TINY = [
-    "train.total_frames=16384",
+    "train.total_frames=8192",
     "agent.init_random_frames=256",
     "train.validation_every_frames=0",
     "train.validation_episodes=4",
-    "train.checkpoint_every_frames=2048",
+    "train.checkpoint_every_frames=1024",
     "train.progress_bar=false",
     "train.log_every_batches=1",
     "env.num_envs=4",
@@ -116,11 +116,11 @@ def test_a_sweep_killed_with_9_stops_its_workers_and_its_rerun_logs_like_an_unin
     for seed in ("seed=0", "seed=1"):  # they stopped early, with a checkpoint, not at the end of training
         job = job_dir(tmp_path / "killed", seed)
         assert not (job / "metrics.json").exists()
-        assert load_checkpoint(job / "checkpoints" / "latest.pt")["frames"] < 16384
+        assert load_checkpoint(job / "checkpoints" / "latest.pt")["frames"] < 8192
     rerun = sweep(tmp_path / "killed", tmp_path)
     assert rerun.wait(timeout=600) == 0, output_of(rerun)
     for seed in ("seed=0", "seed=1"):
         logs = read_logs(job_dir(tmp_path / "killed", seed))
-        assert len(logs["train/episode_return.csv"].splitlines()) == 16384 // 128  # every batch logged once
+        assert len(logs["train/episode_return.csv"].splitlines()) == 8192 // 128  # every batch logged once
         assert logs == read_logs(job_dir(tmp_path / "reference", seed))
         assert not (job_dir(tmp_path / "killed", seed) / LOCK_FILE).exists()

@@ -229,6 +229,22 @@ class OutputDirCheck(Callback):
         exit_on_user_error(run_dirs.check_writable, config.hydra.sweep.dir, "hydra.sweep.dir")
         # the jobs a launcher spawns (joblib) stop when this process dies (Trainer.orphaned)
         os.environ["FAILSAFE_NAV_SWEEP_PID"] = str(os.getpid())
+        threads = threads_per_parallel_job(config.hydra.launcher)
+        if threads is not None:  # pipeline.set_torch_threads caps train.num_threads by it
+            os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+
+
+def threads_per_parallel_job(launcher: DictConfig, cpus: int | None = None) -> int | None:
+    """The torch threads each job of a joblib sweep may take: the machine's CPUs shared among its
+    ``n_jobs`` parallel jobs (-1 or null: one per CPU), at least one; None for a launcher that runs
+    one job at a time. Two jobs of two threads each on two cores run the learner several times slower
+    than one thread each (OpenMP threads spin for a core the other job holds)."""
+    if "joblib" not in str(launcher.get("_target_", "")):
+        return None
+    cpus = cpus or len(os.sched_getaffinity(0))
+    jobs = launcher.get("n_jobs")
+    parallel = cpus if jobs is None or jobs < 1 else jobs
+    return max(1, cpus // parallel)
 
 
 class SweepSummary(Callback):
