@@ -28,31 +28,24 @@ TOY_MAIN_JOB = [
 
 
 @pytest.mark.slow
-def test_the_training_group_splits_the_loop_and_checks_seeds_on_held_out_episodes():
-    from failsafe_nav.tools.training_rate import held_out_success, main_job_rate
+def test_the_training_group_measures_two_revisions_alternately_and_checks_seeds_on_held_out_episodes():
+    import subprocess
 
-    rate = main_job_rate(2048, TOY_MAIN_JOB)
-    assert (rate["frames"], rate["num_envs"], rate["updates_per_batch"]) == (2048, 8, 8)
-    shares = [rate[f"share_{part}"] for part in ("env", "learner", "validation")]
-    assert all(0 < share < 1 for share in shares) and sum(shares) == pytest.approx(1)
-    assert rate["seconds_for_400k_frames"] == pytest.approx(400_000 / rate["frames_per_s"])
+    from failsafe_nav.tools.training_rate import held_out_success, repository_root, side_by_side
+
+    figures = side_by_side("HEAD", 2048, rounds=1, overrides=TOY_MAIN_JOB)
+    assert [len(runs) for runs in figures["runs"].values()] == [1, 1]
+    for (rate,) in figures["runs"].values():  # main_job_rate in a fresh interpreter at each revision
+        assert (rate["frames"], rate["num_envs"], rate["updates_per_batch"]) == (2048, 8, 8)
+        shares = [rate[f"share_{part}"] for part in ("env", "learner", "validation")]
+        assert all(0 < share < 1 for share in shares) and sum(shares) == pytest.approx(1)
+        assert rate["seconds_for_400k_frames"] == pytest.approx(400_000 / rate["frames_per_s"])
+    medians = figures["median_frames_per_s"]
+    assert figures["speed_up"] == medians["this checkout"] / medians["HEAD"]
+    listed = subprocess.run(["git", "-C", str(repository_root()), "worktree", "list"], capture_output=True, text=True)
+    assert "previous" not in listed.stdout
     check = held_out_success([0, 1], frames=1024, overrides=TOY_MAIN_JOB)
     assert set(check["seeds"]) == {0, 1}
     stops = [run["at_its_stop"] for run in check["seeds"].values()]
     assert check["at_its_stop"]["mean"] == pytest.approx(sum(stops) / 2)
     assert check["at_its_stop"]["committed_mean_std"] == (50.3, 3.5)
-
-
-@pytest.mark.slow
-def test_against_a_revision_measures_both_alternately_and_leaves_no_worktree():
-    import subprocess
-
-    from failsafe_nav.tools.training_rate import repository_root, side_by_side
-
-    figures = side_by_side("HEAD", 1024, rounds=1, overrides=TOY_MAIN_JOB)
-    assert [len(runs) for runs in figures["runs"].values()] == [1, 1]
-    assert figures["runs"]["HEAD"][0]["num_envs"] == figures["runs"]["this checkout"][0]["num_envs"] == 8
-    medians = figures["median_frames_per_s"]
-    assert figures["speed_up"] == medians["this checkout"] / medians["HEAD"]
-    listed = subprocess.run(["git", "-C", str(repository_root()), "worktree", "list"], capture_output=True, text=True)
-    assert "previous" not in listed.stdout

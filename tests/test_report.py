@@ -135,9 +135,15 @@ def test_no_runs_writes_nothing(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path):
+def test_rliable_statistics_on_a_sweep_with_a_known_winner(tmp_path, monkeypatch):
+    import functools
+
+    from failsafe_nav.reporting import statistics
     from failsafe_nav.reporting.aggregate import find_runs
-    from failsafe_nav.reporting.statistics import compare
+
+    # 200 resamples, not the report's 2,000: the bounds below hold with either, in a tenth of the time
+    compare = functools.partial(statistics.compare, reps=200)
+    monkeypatch.setattr(statistics, "compare", compare)
 
     baseline = [0.50, 0.55, 0.60, 0.40, 0.45]
     belief = [0.85, 0.90, 0.80, 0.95, 0.70]  # every seed beats every baseline seed
