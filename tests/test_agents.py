@@ -71,6 +71,7 @@ def ppo_run(tmp_path_factory):
     return trained(tmp_path_factory, "ppo", ppo_overrides)
 
 
+@pytest.mark.slow  # a training
 def test_ppo_trains_through_the_generic_loop_and_its_checkpoint_names_the_agent(ppo_run):
     run_dir, trainer, summary = ppo_run
     assert isinstance(trainer.agent, PPOAgent) and summary["train_frames"] == 2048
@@ -87,6 +88,7 @@ def test_ppo_trains_through_the_generic_loop_and_its_checkpoint_names_the_agent(
     assert len(entropy) == 4 and all(1.0 < h <= math.log(5) for h in entropy)  # nats over 5 actions, still exploring
 
 
+@pytest.mark.slow  # a training
 def test_a_ppo_checkpoint_loads_as_its_greedy_actor_with_the_trained_weights(ppo_run):
     run_dir, trainer, _ = ppo_run
     env = make_env(trainer.cfg, num_envs=4, seed=3)
@@ -134,6 +136,7 @@ def test_ppo_resumes_bit_exact_after_sigterm(tmp_path, ppo_run):
     assert_same_run(resumed, summary, straight, straight_summary)
 
 
+@pytest.mark.slow  # a training
 def test_a_checkpoint_of_one_agent_is_refused_for_another_naming_both(ppo_run):
     run_dir, _, _ = ppo_run
     state = load_checkpoint(run_dir)
@@ -231,6 +234,7 @@ class ImitateHeading(Agent):
 '''
 
 
+@pytest.mark.slow  # a training
 def test_a_users_own_agent_from_its_own_package_trains_evaluates_and_resumes(tmp_path, monkeypatch):
     package = tmp_path / "my_agents"
     package.mkdir()
@@ -276,6 +280,7 @@ def drqn_run(tmp_path_factory):
     return trained(tmp_path_factory, "drqn", drqn_overrides)
 
 
+@pytest.mark.slow  # a training
 def test_drqn_stores_sequences_whose_hidden_state_is_carried_and_reset_per_episode(drqn_run):
     run_dir, trainer, summary = drqn_run
     assert [type(t).__name__ for t in trainer.env.transform][-2:] == ["InitTracker", "TensorDictPrimer"]
@@ -292,6 +297,7 @@ def test_drqn_stores_sequences_whose_hidden_state_is_carried_and_reset_per_episo
     assert load_checkpoint(run_dir)["agent_class"] == "failsafe_nav.agents.DRQNAgent"
 
 
+@pytest.mark.slow  # a training
 def test_a_drqn_checkpoint_evaluates_with_its_recurrent_state_in_the_chain(drqn_run):
     run_dir, trainer, _ = drqn_run
     env = make_env(trainer.cfg, num_envs=3, seed=4)

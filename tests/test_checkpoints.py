@@ -29,6 +29,7 @@ def finished(tmp_path_factory):
     return run_dir, trainer
 
 
+@pytest.mark.slow  # a training
 def test_packed_replay_buffer_round_trips_bit_for_bit_and_stays_under_400_bytes_per_frame(finished):
     _, trainer = finished
     data = trainer.agent.buffer.storage[: len(trainer.agent.buffer)]
@@ -64,6 +65,7 @@ def test_a_finished_run_keeps_megabytes_unless_told_to_keep_its_buffer(finished,
     assert len(replay["data"]["transitions"]) == len(kept.agent.buffer) == 2048
 
 
+@pytest.mark.slow  # a training
 def test_a_truncated_latest_pt_is_refused_and_left_as_it_is(finished, tmp_path):
     run_dir, trainer = finished
     latest = tmp_path / "checkpoints" / "latest.pt"
@@ -75,6 +77,7 @@ def test_a_truncated_latest_pt_is_refused_and_left_as_it_is(finished, tmp_path):
     assert latest.read_bytes() == whole[: len(whole) // 2]  # nothing overwritten, no fresh start
 
 
+@pytest.mark.slow  # a training
 def test_a_checkpoint_of_another_format_is_refused_for_resume(finished, tmp_path):
     run_dir, trainer = finished
     state = load_checkpoint(run_dir / "checkpoints" / "latest.pt")
@@ -138,6 +141,7 @@ def test_torchrls_collector_options_reach_the_collector(tmp_path, monkeypatch):
     assert seen["compile_policy"] is True and seen["no_cuda_sync"] is True and seen["cudagraph_policy"] is None
 
 
+@pytest.mark.slow  # a training
 def test_a_finished_run_started_again_trains_nothing_and_warns_of_no_missing_buffer(finished, caplog):
     """Its latest.pt holds no replay buffer (a finished run's), which matters only to a run that
     trains on: the same command again logs 'nothing left to train' and no buffer warning."""

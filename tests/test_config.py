@@ -241,7 +241,8 @@ def test_a_misspelt_key_of_a_built_option_names_the_class_it_is_not_an_argument_
     assert "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize("localiser", ["ground_truth", pytest.param("particle_filter", marks=pytest.mark.slow)])
+@pytest.mark.slow  # a training
+@pytest.mark.parametrize("localiser", ["ground_truth", "particle_filter"])
 def test_short_training_writes_checkpoint_log_and_summary(tmp_path, localiser):
     from failsafe_nav import load_policy
     from failsafe_nav.training.trainer import Trainer

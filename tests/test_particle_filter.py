@@ -150,7 +150,7 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
 @pytest.mark.parametrize(
     "proposal,association,resampling",
     [
-        ("fastslam1", "known", "systematic"),
+        pytest.param("fastslam1", "known", "systematic", marks=pytest.mark.slow),
         pytest.param("fastslam1", "known", "stratified", marks=pytest.mark.slow),
         pytest.param("fastslam1", "nearest", "systematic", marks=pytest.mark.slow),
         pytest.param("fastslam1", "nearest", "stratified", marks=pytest.mark.slow),

@@ -91,6 +91,7 @@ class Constant(torch.nn.Module):
         return tensordict.set("action", torch.zeros(tensordict.shape, dtype=torch.long))
 
 
+@pytest.mark.slow  # 512 envs under the planner for many steps
 def test_the_mixture_takes_the_teachers_action_with_probability_beta_and_labels_every_step():
     cfg = load_config(["env.num_envs=512", "train.frames_per_batch=512", "map=scatter"])
     env = make_env(cfg, seed=3, device="cpu")
