@@ -196,14 +196,11 @@ class DQNAgent(Agent):
         chosen = action_value.gather(-1, batch.get("action").unsqueeze(-1))
         with torch.no_grad():
             next_observation = batch.get(("next", "observation"))
-            if self.config.double_dqn:  # the online network picks the action, the target values it
-                next_action = network(next_observation).argmax(-1, keepdim=True)
             with self.loss.target_value_network_params.to_module(self.loss.value_network):
                 next_values = network(next_observation)
-            if self.config.double_dqn:
-                next_value = next_values.gather(-1, next_action)
-            else:
-                next_value = next_values.max(-1, keepdim=True).values
+            # double DQN: the online network picks the action the target values; else the target's best
+            picker = network(next_observation) if self.config.double_dqn else next_values
+            next_value = next_values.gather(-1, picker.argmax(-1, keepdim=True))
             reward = batch.get(("next", "reward"))
             gamma = self.loss.value_estimator.gamma
             if "steps_to_next_obs" in batch.keys():  # n-step transitions: gamma ** n (as TD0Estimator)

@@ -54,9 +54,9 @@ def main_job_rate(frames: int, overrides=()) -> dict:
         timed(trainer.agent, "learn", seconds, "learner")
         timed(trainer, "validate", seconds, "validation")
         summary = trainer.train()
-    train_s = summary["train_seconds"]  # the loop, with its periodic validation, not the final one
-    validation_in_loop = seconds["validation"] / 2  # two equal validations: one in the loop, one after
-    env_s = train_s - seconds["learner"] - validation_in_loop
+    # the loop's seconds; both validations fall inside it (halfway and at its last batch)
+    train_s = summary["train_seconds"]
+    env_s = train_s - seconds["learner"] - seconds["validation"]
     return {
         "frames": summary["train_frames"],
         "frames_per_s": summary["train_frames_per_s"],
@@ -64,7 +64,7 @@ def main_job_rate(frames: int, overrides=()) -> dict:
         "seconds_for_400k_frames": 400_000 / summary["train_frames_per_s"],
         "share_env": env_s / train_s,
         "share_learner": seconds["learner"] / train_s,
-        "share_validation": validation_in_loop / train_s,
+        "share_validation": seconds["validation"] / train_s,
         "learner_ms_per_update": seconds["learner"] * 1e3 / max(trainer.updates * cfg.agent.updates_per_batch, 1),
         "num_envs": cfg.env.num_envs,
         "frames_per_batch": cfg.train.frames_per_batch,
