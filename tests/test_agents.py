@@ -399,6 +399,34 @@ def test_the_lean_td_loss_is_torchrls_dqn_loss_bit_for_bit(options):
     assert float(theirs.abs().sum()) > 0  # a batch that trains
 
 
+def test_the_soft_target_update_is_torchrls_bit_for_bit():
+    from torchrl.objectives import SoftUpdate
+
+    from failsafe_nav.agents.dqn import ForeachSoftUpdate
+
+    config = load_config(["agent.hidden_sizes=[64,64]"]).agent
+    ours, theirs = DQNAgent(config, 74, Categorical(5), "cpu"), DQNAgent(config, 74, Categorical(5), "cpu")
+    assert isinstance(ours.target_updater, ForeachSoftUpdate)
+    theirs.loss.load_state_dict(ours.loss.state_dict())
+    theirs.target_updater = SoftUpdate(theirs.loss, tau=config.tau)
+    for seed in range(6):  # online and target networks apart, then tracked
+        if seed == 3:  # a resume loads the parameters in place: the updater still tracks them
+            ours.loss.load_state_dict(theirs.loss.state_dict())
+        for agent in (ours, theirs):
+            agent.update(replay_sample(32, 74, False, seed=seed))
+    target = ours.loss.target_value_network_params
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(
+            target.values(True, True), theirs.loss.target_value_network_params.values(True, True), strict=True
+        )
+    )
+    sample = replay_sample(32, 74, False, seed=9)  # the bound target network saw the load as well
+    assert torch.equal(ours.td_loss(sample), ours.loss(sample.clone())["loss"])
+    online = ours.loss.value_network_params
+    assert max((a - b).abs().max() for a, b in zip(target.values(True, True), online.values(True, True))) > 1e-6
+
+
 def test_the_agents_adam_is_torchs_default_adam_bit_for_bit():
     from failsafe_nav.agents.base import adam
 
