@@ -101,6 +101,10 @@ def each_probability_positive() -> Check:
     )
 
 
+def each_positive() -> Check:
+    return Check(lambda v: all(c > 0 for c in v), "a list of integers > 0", "each_positive")
+
+
 def non_empty() -> Check:
     return Check(lambda v: len(v) > 0, "a non-empty list", "non_empty")
 

@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 from failsafe_nav.arguments import (
     at_least,
     each_in_unit_interval_open,
+    each_positive,
     each_probability_positive,
     file_name,
     non_empty,
@@ -90,6 +91,12 @@ class TrainConfig:
     validation_episodes: Annotated[int, at_least(1)] = 200  # periodic evaluation and the choice of best.pt
     validation_seed: Annotated[int, at_least(0)] = 12345  # those episodes (eval.seed: the held-out ones)
     keep_best: bool = True  # report (and load by default) the weights with the best validation success
+    # which validation success ranks checkpoints: the training map's as a whole (mix), or, on a mixed
+    # map, each family's with its own validation_episodes, the worst (worst_family) or their mean
+    select_by: Annotated[str, one_of("mix", "worst_family", "mean_family")] = "mix"
+    # a budget study in one run: at each of these frames the weights kept so far (best.pt's, with
+    # keep_best) get the held-out evaluation, written to budgets/<frames>/, as a run that stopped there
+    evaluate_at_frames: Annotated[list[int], each_positive()] = field(default_factory=list)
     checkpoint_every_frames: Annotated[int, at_least(0)] = 250000
     auto_resume: bool = True  # an output dir holding this run's latest.pt (requeued job) continues it
     log_every_batches: Annotated[int, at_least(1)] = 10

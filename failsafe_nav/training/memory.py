@@ -56,13 +56,18 @@ def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
     when the caller has them."""
     from failsafe_nav.localisation.base import landmark_slots
     from failsafe_nav.pipeline import run_parts
+    from failsafe_nav.training.validation import validation_env_count
 
     run = run or run_parts(cfg)
     parts = []
-    envs = cfg.env.num_envs + max(cfg.train.validation_episodes, cfg.eval.episodes)
+    validation = validation_env_count(cfg, run.map_generator)  # per family with train.select_by
+    envs = cfg.env.num_envs + max(validation, cfg.eval.episodes)
+    per_family = (
+        "" if validation == cfg.train.validation_episodes else f" x families of train.select_by={cfg.train.select_by}"
+    )
     env_keys = (
-        f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}, "
-        f"eval.episodes={cfg.eval.episodes}) = {envs} envs"
+        f"env.num_envs={cfg.env.num_envs} + max(train.validation_episodes={cfg.train.validation_episodes}"
+        f"{per_family}, eval.episodes={cfg.eval.episodes}) = {envs} envs"
     )
     cls = run.localiser_class
     if getattr(cls, "RUNTIME_STATE", ()):

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from failsafe_nav.agents.base import TEACHER_DROVE, agent_target, env_sizes_of, learning_agent_class, whole_batches
 from failsafe_nav.arguments import ConfigError, build_from
-from failsafe_nav.evaluation import OUTCOMES, classify, evaluate_policy
+from failsafe_nav.evaluation import OUTCOMES, classify
 from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import resolve_device, run_parts, set_torch_threads
 from failsafe_nav.reporting.printout import format_rates
@@ -39,6 +39,7 @@ from failsafe_nav.training.memory import check_device_memory, check_memory
 from failsafe_nav.training.run_lock import SWEEP_PID_ENV, RunLock
 from failsafe_nav.training.snapshot import env_state, load_env_state
 from failsafe_nav.training.teacher import TeacherMixture
+from failsafe_nav.training.validation import Validation
 
 log = logging.getLogger(__name__)
 
@@ -118,9 +119,7 @@ class Trainer:
             raise ConfigError(f"train.cudagraph_policy=true needs a CUDA device, not device={cfg.device}")
         check_device_memory(cfg, self.device)
         self.env = parts.env(seed=cfg.seed, device=self.device, training=True)
-        self.validation_env = parts.env(
-            num_envs=cfg.train.validation_episodes, seed=cfg.train.validation_seed, device=self.device
-        )
+        self.validation = Validation(parts, cfg, self.device)  # the mix's episodes, or each family's
         # sized from the env's specs (as TorchRL's sota scripts do): the chain is the one source
         observation_size, _ = env_sizes_of(self.env)
         action_spec = self.env.action_spec_unbatched.to(self.device)
@@ -230,23 +229,53 @@ class Trainer:
         train on beside the sweep started again."""
         return self.sweep_parent is not None and os.getppid() != self.sweep_parent
 
-    def evaluate(self) -> dict[str, float]:
-        """Greedy evaluation on the validation episodes (``train.validation_seed``)."""
+    def evaluate(self) -> dict:
+        """Greedy evaluation on the validation episodes (``train.validation_seed``; per family with
+        ``train.select_by``): the summary and its ``score`` (training/validation.py)."""
         self.agent.actor.eval()
-        summary, _ = evaluate_policy(
-            self.validation_env, self.agent.actor, self.cfg.train.validation_seed, self.cfg.env.max_steps
-        )
+        summary = self.validation.run(self.agent.actor)
         self.agent.actor.train()
         return summary
 
-    def final_evaluation(self, extra: dict) -> dict:
-        """The held-out evaluation of the current weights into the run dir (and ``eval_under/``)."""
+    def final_evaluation(self, extra: dict, output_dir: Path | None = None) -> dict:
+        """The held-out evaluation of the current weights into the run dir (and ``eval_under/``),
+        or into ``output_dir``."""
+        output_dir = self.output_dir if output_dir is None else output_dir
         self.agent.actor.eval()
-        under = evaluate_under(self.cfg, self.agent.actor, self.output_dir, self.device)
+        under = evaluate_under(self.cfg, self.agent.actor, output_dir, self.device)
         if under:
             extra = {**extra, "under": under}
-        summary = evaluate_with_references(self.cfg, self.agent.actor, self.output_dir, self.device, extra)
+        summary = evaluate_with_references(self.cfg, self.agent.actor, output_dir, self.device, extra)
         self.agent.actor.train()
+        return summary
+
+    def summary_extra(self) -> dict:
+        """What metrics.json says about the training behind the weights it evaluates."""
+        keep_best = self.cfg.train.keep_best
+        return {
+            "selected_frames": self.best["frames"] if keep_best else self.frames,
+            "validation_success_rate": self.best["score"][0],  # the mix's, or the worst or mean family's
+            "selected_by": self.cfg.train.select_by,
+            "train_frames": self.frames,
+            "train_episodes": self.episodes,
+            "train_seconds": self.elapsed,
+            "train_frames_per_s": self.frames / max(self.elapsed, 1e-9),
+        }
+
+    def evaluate_budget(self) -> dict:
+        """``train.evaluate_at_frames``: the held-out evaluation a run stopped here would write (a
+        validation now, the weights kept so far), into ``budgets/<frames>/``. Training goes on from
+        the same weights and RNG states, so the rest of the run is the run without it."""
+        if self.validated_at != self.frames:
+            self.validate()
+        rng, current = GlobalRNGState().state_dict(), copy.deepcopy(self.agent.actor.state_dict())
+        if self.cfg.train.keep_best:
+            self.agent.actor.load_state_dict(self.best["actor"])
+        folder = self.output_dir / "budgets" / str(self.frames)
+        summary = self.final_evaluation(self.summary_extra(), folder)
+        self.agent.actor.load_state_dict(current)
+        GlobalRNGState().load_state_dict(rng)
+        log.info("budget %d frames: held-out evaluation in %s", self.frames, folder)
         return summary
 
     def validate(self) -> dict[str, float]:
@@ -256,7 +285,10 @@ class Trainer:
         if self.logger is not None:
             for key in VALIDATION_SCALARS:
                 self.logger.log_scalar(f"eval/{key}", summary[key], step=self.frames)
-        score = (summary["success_rate"], summary["mean_return"])
+            for name, family in summary.get("families", {}).items():  # the learning curve of each family
+                for key, value in family.items():
+                    self.logger.log_scalar(f"eval/family/{name}/{key}", value, step=self.frames)
+        score = summary["score"]
         if self.best is None or score > self.best["score"]:
             self.best = {"score": score, "frames": self.frames, "actor": copy.deepcopy(self.agent.actor.state_dict())}
             save_checkpoint({**self.checkpoint_state(), "actor": self.best["actor"]}, self.output_dir, BEST)
@@ -342,6 +374,10 @@ class Trainer:
         every_eval, every_checkpoint = cfg.validation_every_frames, cfg.checkpoint_every_frames
         next_eval = (self.frames // every_eval + 1) * every_eval if every_eval else None
         next_checkpoint = (self.frames // every_checkpoint + 1) * every_checkpoint if every_checkpoint else None
+        # the budgets still ahead (one that the last batch reaches is the run's own end)
+        budgets = sorted(
+            f for f in set(cfg.evaluate_at_frames) if self.frames < f and whole_batches(f, cfg.frames_per_batch) < total
+        )
         # the whole batches it trains (its total), shown on a terminal only (disable=None: no
         # carriage-return updates in a log file)
         bar = tqdm(
@@ -371,6 +407,9 @@ class Trainer:
                         self.validate()
                         next_eval += every_eval
                     self.elapsed = time.perf_counter() - started
+                    while budgets and self.frames >= budgets[0]:
+                        budgets.pop(0)
+                        self.evaluate_budget()
                     if next_checkpoint is not None and self.frames >= next_checkpoint:
                         self.save()
                         next_checkpoint += every_checkpoint
@@ -390,13 +429,4 @@ class Trainer:
             self.validate()
         if cfg.keep_best:
             self.agent.actor.load_state_dict(self.best["actor"])
-        return self.final_evaluation(
-            {
-                "selected_frames": self.best["frames"] if cfg.keep_best else self.frames,
-                "validation_success_rate": self.best["score"][0],
-                "train_frames": self.frames,
-                "train_episodes": self.episodes,
-                "train_seconds": self.elapsed,
-                "train_frames_per_s": self.frames / max(self.elapsed, 1e-9),
-            }
-        )
+        return self.final_evaluation(self.summary_extra())

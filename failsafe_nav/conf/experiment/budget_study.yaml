@@ -1,0 +1,29 @@
+# @package _global_
+# What frames buy (issue 40): the main job (the README's first command: EKF-SLAM, map=route_mix,
+# arm=belief_route) trained to 4M frames per seed, with the held-out evaluation a run stopped at
+# 400k and at 1.6M frames would write (train.evaluate_at_frames: budgets/<frames>/ of each run dir,
+# the same weights, episodes and figures as that shorter run; the 4M figures are the run dir's own).
+# Validation every 100k frames, as the route study, so every budget is chosen the same way; the held-out
+# episodes are the route study's (its maps: the default mix, strait, inlet, islands held out, crossing,
+# bay, and the true pose), so its planner rows are this study's references:
+#   python -m failsafe_nav.train -m +experiment=budget_study hydra/launcher=joblib hydra.sweep.dir=multirun/budget_study
+#   python -m failsafe_nav.evaluate -m +experiment=route_study agent=coastal_planner,seen_map_planner \
+#     arm=belief_route noise=default seed=0 hydra.sweep.dir=multirun/route_study_planners
+# Checkpoint selection per family is an axis of its own: add train.select_by=mix,worst_family.
+# Rerunning with the same hydra.sweep.dir continues it (finished jobs are skipped, interrupted ones
+# resume exactly from their last checkpoint); a run of 4M frames is about 30 min on 2 cores.
+defaults:
+  - route_study
+  - _self_
+
+train:
+  total_frames: 4000000
+  evaluate_at_frames: [400000, 1600000]
+  checkpoint_every_frames: 400000  # each holds the replay buffer (about 0.4 GB once it is full)
+
+hydra:
+  sweeper:
+    params:  # the route study's main job, at every budget of one run
+      noise: default
+      arm: belief_route
+      seed: 0,1,2,3,4

@@ -1,0 +1,85 @@
+"""Checkpoint selection per family of the training mix (``train.select_by``) and the budget study's
+held-out evaluations inside one run (``train.evaluate_at_frames``), issue 40."""
+
+import json
+
+import pytest
+import torch
+from torchrl.data import Categorical
+
+from failsafe_nav import load_config
+from failsafe_nav.agents.dqn import DQNAgent
+from failsafe_nav.arguments import ConfigError, build_from
+from failsafe_nav.pipeline import run_parts
+from failsafe_nav.training.validation import Validation, validation_env_count
+from tests.helpers import quiet_overrides, read_logs
+
+TIMINGS = ("train_seconds", "train_frames_per_s", "wall_seconds")
+
+
+def test_a_family_rule_needs_a_mixed_training_map():
+    cfg = load_config(["map=scatter", "train.select_by=worst_family"])
+    with pytest.raises(ConfigError, match=r"^train.select_by=worst_family validates each family .* train.select_by=mix"):
+        validation_env_count(cfg, build_from(cfg.map))
+    mixed = load_config(["map=route_mix", "train.select_by=mean_family", "train.validation_episodes=50"])
+    assert validation_env_count(mixed, build_from(mixed.map)) == 6 * 50  # scatter .. inlet, 50 each
+    assert validation_env_count(load_config(["map=route_mix"]), build_from(mixed.map)) == 200
+
+
+@pytest.mark.parametrize("rule", ["worst_family", "mean_family"])
+def test_each_family_plays_its_own_validation_episodes_and_the_rule_scores_them(rule):
+    cfg = load_config(
+        ["map=route_mix", f"train.select_by={rule}", "train.validation_episodes=6", "agent.hidden_sizes=[16]"]
+    )
+    parts = run_parts(cfg)
+    validation = Validation(parts, cfg, torch.device("cpu"))
+    assert list(validation.envs) == ["scatter", "clusters", "perimeter", "corridor", "strait", "inlet"]
+    agent = DQNAgent(cfg.agent, 74, Categorical(5), "cpu")
+    summary = validation.run(agent.actor.eval())
+    success = [family["success_rate"] for family in summary["families"].values()]
+    returns = [family["mean_return"] for family in summary["families"].values()]
+    expected = min(success) if rule == "worst_family" else sum(success) / 6
+    assert summary["score"] == (pytest.approx(expected), pytest.approx(sum(returns) / 6))
+    # the pooled summary is over the 36 episodes: each family weighs its 6
+    assert summary["success_rate"] == pytest.approx(sum(success) / 6)
+    assert summary["mean_return"] == pytest.approx(sum(returns) / 6, rel=1e-5)
+    assert len({round(r, 3) for r in returns}) > 1  # the families are different maps
+    again = validation.run(agent.actor)  # every validation plays the same episodes
+    assert again["families"] == summary["families"]
+    # each family's env draws only that family's maps: a strait scene is its channel's landmarks
+    strait = validation.envs["strait"].base_env
+    alone = build_from(cfg.map.components.strait).generate(6, torch.Generator().manual_seed(0), "cpu")
+    assert strait.num_landmark_slots == parts.map_generator.max_landmarks >= alone.num_slots
+
+
+@pytest.mark.slow
+def test_a_budget_inside_a_run_is_the_run_that_stopped_there_and_changes_nothing_after_it(tmp_path):
+    from failsafe_nav.training.trainer import Trainer
+
+    def train(name, *extra):
+        overrides = quiet_overrides(
+            tmp_path,
+            "map=route_mix",
+            "train.select_by=worst_family",
+            "train.validation_episodes=4",
+            "train.validation_every_frames=512",
+            "recorder=none",
+            *extra,
+        )
+        Trainer(load_config(overrides), tmp_path / name).train()
+        return tmp_path / name
+
+    def metrics(folder):
+        data = json.loads((folder / "metrics.json").read_text())
+        return {k: v for k, v in data.items() if k not in (*TIMINGS, "config")}
+
+    with_budget = train("with_budget", "train.total_frames=1536", "train.evaluate_at_frames=[1024]")
+    stopped = train("stopped", "train.total_frames=1024")
+    without = train("without", "train.total_frames=1536")
+    budget = with_budget / "budgets" / "1024"
+    assert metrics(budget) == metrics(stopped)  # the same held-out episodes, weights and figures
+    assert metrics(budget)["train_frames"] == 1024 and metrics(budget)["selected_by"] == "worst_family"
+    assert metrics(with_budget) == metrics(without)  # the evaluation left training as it was
+    assert read_logs(with_budget) == read_logs(without)
+    curves = read_logs(without)
+    assert {f"eval/family/{name}/success_rate.csv" for name in ("strait", "inlet")} <= set(curves)
