@@ -9,7 +9,9 @@ root's `teacher: null` and PPO's `asymmetric_critic`, `privileged_nearest`, issu
 `validation_rules` (2026-12-23) were added with ``--write``, every other value unchanged; so were the
 per-rule `declarable_rate`, `calibration_error` and `reliability` (issue 38), which replace the pooled
 `reliability`, and `stop_ceiling` renamed `closest_believed_approach_inside` (same values); and the
-`references` (the true-pose one) with their `eval` keys, every other value unchanged.
+`references` (the true-pose one) with their `eval` keys, every other value unchanged; by hand, the
+metrics bit for bit, `train.select_by`, `train.evaluate_at_frames`, DQN's `action_mask` keys and
+the metrics' `selected_by` (issue 40).
 """
 
 import json

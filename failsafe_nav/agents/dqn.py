@@ -21,7 +21,8 @@ from torchrl.objectives.utils import TargetNetUpdater, distance_loss
 
 from failsafe_nav.agents.base import TEACHER_ACTION, Agent, adam, whole_batches
 from failsafe_nav.agents.qnet import QNetwork
-from failsafe_nav.arguments import ConfigError, at_least, non_empty, one_of, positive, probability
+from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
+from failsafe_nav.transforms.action_mask import ACTION_MASK, ActionMask
 
 log = logging.getLogger(__name__)
 
@@ -108,10 +109,18 @@ class ForeachSoftUpdate(SoftUpdate):
         return self._cached
 
 
+def mask_key(agent_cfg: DictConfig) -> str | None:
+    """The key of the safety mask the agent's policy reads (``agent.action_mask``), or None."""
+    return ACTION_MASK if agent_cfg.get("action_mask", False) else None
+
+
 def make_actor(agent_cfg: DictConfig, observation_size: int, action_spec: Categorical, device=None) -> QValueActor:
-    """Greedy Q-value actor over ``observation``; ``action_spec`` unbatched."""
+    """Greedy Q-value actor over ``observation`` (and ``action_mask`` with ``agent.action_mask``);
+    ``action_spec`` unbatched."""
     network = QNetwork(observation_size, action_spec.n, agent_cfg.hidden_sizes, agent_cfg.dueling)
-    return QValueActor(network.to(device), in_keys=["observation"], spec=action_spec)
+    return QValueActor(
+        network.to(device), in_keys=["observation"], spec=action_spec, action_mask_key=mask_key(agent_cfg)
+    )
 
 
 @dataclass
@@ -149,6 +158,12 @@ class DQNConfig(QLearningConfig):
     hidden_sizes: Annotated[list[int], non_empty()] = field(default_factory=lambda: [512, 512])
     dueling: bool = False
     n_steps: Annotated[int, at_least(1)] = 3  # n-step returns (TorchRL MultiStep); 1 = plain DQN
+    # a safety lever (issue 40), not the paper's: forbid, for acting and exploring alike, the actions
+    # after which every path held for action_mask_horizon steps ends a step within landmark_radius +
+    # robot_radius + action_mask_margin m of a landmark the robot sees (transforms/action_mask.py)
+    action_mask: bool = False
+    action_mask_margin: Annotated[float, non_negative()] = 0.0  # m
+    action_mask_horizon: Annotated[int, at_least(1)] = 8  # steps (2 m at 1 m/s and dt 0.25 s)
 
 
 class DQNAgent(Agent):
@@ -172,6 +187,7 @@ class DQNAgent(Agent):
             eps_init=config.eps_init,
             eps_end=config.eps_end,
             annealing_num_steps=config.eps_anneal_frames,
+            action_mask_key=mask_key(config),
             device=self.device,
         )
         self.policy = TensorDictSequential(self.actor, self.exploration)
@@ -201,6 +217,10 @@ class DQNAgent(Agent):
     @classmethod
     def make_actor(cls, config, observation_size, action_spec, device) -> QValueActor:
         return make_actor(config, observation_size, action_spec, device)
+
+    @classmethod
+    def env_transforms(cls, config: DictConfig) -> list:
+        return [ActionMask(config.action_mask_margin, config.action_mask_horizon)] if mask_key(config) else []
 
     def teach(self, teacher) -> None:
         super().teach(teacher)
