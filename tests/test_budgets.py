@@ -19,7 +19,9 @@ TIMINGS = ("train_seconds", "train_frames_per_s", "wall_seconds")
 
 def test_a_family_rule_needs_a_mixed_training_map():
     cfg = load_config(["map=scatter", "train.select_by=worst_family"])
-    with pytest.raises(ConfigError, match=r"^train.select_by=worst_family validates each family .* train.select_by=mix"):
+    with pytest.raises(
+        ConfigError, match=r"^train.select_by=worst_family validates each family .* train.select_by=mix"
+    ):
         validation_env_count(cfg, build_from(cfg.map))
     mixed = load_config(["map=route_mix", "train.select_by=mean_family", "train.validation_episodes=50"])
     assert validation_env_count(mixed, build_from(mixed.map)) == 6 * 50  # scatter .. inlet, 50 each
@@ -73,13 +75,26 @@ def test_a_budget_inside_a_run_is_the_run_that_stopped_there_and_changes_nothing
         data = json.loads((folder / "metrics.json").read_text())
         return {k: v for k, v in data.items() if k not in (*TIMINGS, "config")}
 
-    with_budget = train("with_budget", "train.total_frames=1536", "train.evaluate_at_frames=[1024]")
-    stopped = train("stopped", "train.total_frames=1024")
+    with_budget = train("with_budget", "train.total_frames=1536", "train.evaluate_at_frames=[1000]")
+    stopped = train("stopped", "train.total_frames=1000")  # whole batches: 1024
     without = train("without", "train.total_frames=1536")
-    budget = with_budget / "budgets" / "1024"
+    budget = with_budget / "budgets" / "1000"  # named by the budget asked for
     assert metrics(budget) == metrics(stopped)  # the same held-out episodes, weights and figures
     assert metrics(budget)["train_frames"] == 1024 and metrics(budget)["selected_by"] == "worst_family"
     assert metrics(with_budget) == metrics(without)  # the evaluation left training as it was
     assert read_logs(with_budget) == read_logs(without)
     curves = read_logs(without)
     assert {f"eval/family/{name}/success_rate.csv" for name in ("strait", "inlet")} <= set(curves)
+    # the report reads each budget as a run of its own, its total frames among its overrides
+    from failsafe_nav.reporting.aggregate import AS_TRAINED, find_runs
+
+    runs = {tuple(run.overrides): run for run in find_runs(tmp_path).complete}
+    assert set(runs) == {
+        ("with_budget", "train.total_frames=1536"),
+        ("with_budget", "train.total_frames=1000"),
+        ("stopped",),
+        ("without",),
+    }
+    at_budget = runs[("with_budget", "train.total_frames=1000")].evaluations[AS_TRAINED]
+    assert at_budget["success_rate"] == runs[("stopped",)].evaluations[AS_TRAINED]["success_rate"]
+    assert at_budget["train_frames"] == 1024

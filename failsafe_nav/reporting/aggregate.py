@@ -14,7 +14,7 @@ import yaml
 from failsafe_nav.config.overrides import override_key, override_value, without_keys
 from failsafe_nav.evaluation.outcomes import OUTCOME_RATES
 from failsafe_nav.evaluation.stop_rules import operating_point, rule_names
-from failsafe_nav.reporting.run_folder import METRICS, UNDER
+from failsafe_nav.reporting.run_folder import BUDGETS, METRICS, UNDER
 
 AS_TRAINED = "as trained"
 # reported per arm: mean and standard deviation over seeds
@@ -94,7 +94,11 @@ def find_runs(sweep_dir: str | Path, stop_confidences: list[float] | None = None
     """Every training run below ``sweep_dir`` (a Hydra job dir, or a dir with ``config.yaml`` and
     ``checkpoints/``); complete ones have a ``metrics.json`` and no ``error.txt``. With
     ``stop_confidences`` the operating points are chosen again on those confidences alone (see
-    :func:`with_stop_rule_metrics`); a run that cannot be is left out with the reason."""
+    :func:`with_stop_rule_metrics`); a run that cannot be is left out with the reason.
+
+    A run with ``budgets/<frames>/`` (``train.evaluate_at_frames``) counts as a run per budget, each
+    with ``train.total_frames=<frames>`` among its overrides (the run itself with its own total), so
+    the budgets are the report's arms and their seeds are paired."""
     sweep_dir = Path(sweep_dir)
     candidates = {p.parent.parent for p in sweep_dir.rglob(".hydra/overrides.yaml")}
     candidates |= {p.parent for p in sweep_dir.rglob("config.yaml") if (p.parent / "checkpoints").is_dir()}
@@ -108,23 +112,29 @@ def find_runs(sweep_dir: str | Path, stop_confidences: list[float] | None = None
             continue
         overrides_file = path / ".hydra" / "overrides.yaml"
         overrides = (yaml.safe_load(overrides_file.read_text()) or []) if overrides_file.is_file() else [path.name]
-        run = Run(path, list(overrides))
-        try:
-            run.evaluations[AS_TRAINED] = with_stop_rule_metrics(
-                json.loads((path / METRICS).read_text()), stop_confidences
-            )
-            for metrics in sorted((path / UNDER).glob(f"*/{METRICS}")):
-                run.evaluations[metrics.parent.name] = with_stop_rule_metrics(
-                    json.loads(metrics.read_text()), stop_confidences
-                )
-        except json.JSONDecodeError as err:
-            incomplete[path] = f"unreadable metrics ({err})"
-            continue
-        except ValueError as err:  # operating points that cannot be chosen again (with_stop_rule_metrics)
-            incomplete[path] = str(err)
-            continue
-        complete.append(run)
+        budgets = sorted((path / BUDGETS).glob(f"*/{METRICS}"), key=lambda m: int(m.parent.name))
+        runs = [(path, list(overrides))]
+        if budgets:
+            total = json.loads((path / METRICS).read_text()).get("config", {}).get("train", {}).get("total_frames")
+            others = [o for o in overrides if not o.startswith("train.total_frames=")]
+            runs = [(path, [*others, f"train.total_frames={total}"])]
+            runs += [(m.parent, [*others, f"train.total_frames={m.parent.name}"]) for m in budgets]
+        for run_path, run_overrides in runs:
+            try:
+                complete.append(Run(run_path, run_overrides, evaluations_of(run_path, stop_confidences)))
+            except json.JSONDecodeError as err:
+                incomplete[run_path] = f"unreadable metrics ({err})"
+            except ValueError as err:  # operating points that cannot be chosen again (with_stop_rule_metrics)
+                incomplete[run_path] = str(err)
     return SweepRuns(complete, incomplete)
+
+
+def evaluations_of(path: Path, stop_confidences: list[float] | None = None) -> dict[str, dict]:
+    """A run dir's evaluations: its own (:data:`AS_TRAINED`) and each of ``eval_under/``."""
+    evaluations = {AS_TRAINED: with_stop_rule_metrics(json.loads((path / METRICS).read_text()), stop_confidences)}
+    for metrics in sorted((path / UNDER).glob(f"*/{METRICS}")):
+        evaluations[metrics.parent.name] = with_stop_rule_metrics(json.loads(metrics.read_text()), stop_confidences)
+    return evaluations
 
 
 def with_stop_rule_metrics(metrics: dict, stop_confidences: list[float] | None = None) -> dict:

@@ -32,6 +32,7 @@ STOP_RULES_PLOT = "stop_rules.png"  # success against false goals per confidence
 UNDER = (
     "eval_under"  # run_dir/eval_under/<name>/ holds the extra evaluations (other localisers, map_<name>: other maps)
 )
+BUDGETS = "budgets"  # train.evaluate_at_frames: budgets/<frames>/ of a run dir, each laid out as a run dir
 MAP_PREFIX = "map_"
 
 

@@ -32,7 +32,7 @@ from failsafe_nav.localisation.base import raise_if_nonfinite
 from failsafe_nav.pipeline import resolve_device, run_parts, set_torch_threads
 from failsafe_nav.reporting.printout import format_rates
 from failsafe_nav.reporting.references import evaluate_with_references
-from failsafe_nav.reporting.run_folder import evaluate_under
+from failsafe_nav.reporting.run_folder import BUDGETS, evaluate_under
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import plain_console_logs, truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
@@ -262,20 +262,21 @@ class Trainer:
             "train_frames_per_s": self.frames / max(self.elapsed, 1e-9),
         }
 
-    def evaluate_budget(self) -> dict:
-        """``train.evaluate_at_frames``: the held-out evaluation a run stopped here would write (a
-        validation now, the weights kept so far), into ``budgets/<frames>/``. Training goes on from
-        the same weights and RNG states, so the rest of the run is the run without it."""
+    def evaluate_budget(self, budget: int) -> dict:
+        """``train.evaluate_at_frames``: the held-out evaluation that a run of
+        ``train.total_frames=budget`` would write (a validation now, at the batch that reaches it, and
+        the weights kept so far), into ``budgets/<budget>/``. Training goes on from the same weights
+        and RNG states, so the rest of the run is the run without it."""
         if self.validated_at != self.frames:
             self.validate()
         rng, current = GlobalRNGState().state_dict(), copy.deepcopy(self.agent.actor.state_dict())
         if self.cfg.train.keep_best:
             self.agent.actor.load_state_dict(self.best["actor"])
-        folder = self.output_dir / "budgets" / str(self.frames)
+        folder = self.output_dir / BUDGETS / str(budget)
         summary = self.final_evaluation(self.summary_extra(), folder)
         self.agent.actor.load_state_dict(current)
         GlobalRNGState().load_state_dict(rng)
-        log.info("budget %d frames: held-out evaluation in %s", self.frames, folder)
+        log.info("budget %d frames (at %d): held-out evaluation in %s", budget, self.frames, folder)
         return summary
 
     def validate(self) -> dict[str, float]:
@@ -408,8 +409,7 @@ class Trainer:
                         next_eval += every_eval
                     self.elapsed = time.perf_counter() - started
                     while budgets and self.frames >= budgets[0]:
-                        budgets.pop(0)
-                        self.evaluate_budget()
+                        self.evaluate_budget(budgets.pop(0))
                     if next_checkpoint is not None and self.frames >= next_checkpoint:
                         self.save()
                         next_checkpoint += every_checkpoint
