@@ -98,3 +98,22 @@ def test_a_budget_inside_a_run_is_the_run_that_stopped_there_and_changes_nothing
     at_budget = runs[("with_budget", "train.total_frames=1000")].evaluations[AS_TRAINED]
     assert at_budget["success_rate"] == runs[("stopped",)].evaluations[AS_TRAINED]["success_rate"]
     assert at_budget["train_frames"] == 1024
+
+
+def test_a_budget_is_reported_while_its_run_goes_on(tmp_path):
+    from failsafe_nav.reporting.aggregate import AS_TRAINED, find_runs
+
+    run = tmp_path / "seed=3"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "overrides.yaml").write_text("- seed=3\n- train.total_frames=4000000\n")
+    (run / "config.yaml").write_text("train:\n  total_frames: 4000000\n")
+    (run / "checkpoints").mkdir()
+    for frames, success in ((400000, 0.4), (1600000, 0.5)):
+        (run / "budgets" / str(frames)).mkdir(parents=True)
+        (run / "budgets" / str(frames) / "metrics.json").write_text(json.dumps({"success_rate": success}))
+    found = find_runs(tmp_path)
+    assert [(r.overrides, r.evaluations[AS_TRAINED]["success_rate"]) for r in found.complete] == [
+        (["seed=3", "train.total_frames=400000"], 0.4),
+        (["seed=3", "train.total_frames=1600000"], 0.5),
+    ]
+    assert list(found.incomplete) == [run]  # the run itself, at 4M frames, not yet

@@ -107,19 +107,19 @@ def find_runs(sweep_dir: str | Path, stop_confidences: list[float] | None = None
         if (path / "error.txt").is_file():
             incomplete[path] = (path / "error.txt").read_text().strip()
             continue
-        if not (path / METRICS).is_file():
-            incomplete[path] = f"no {METRICS} (still running, or stopped before its final evaluation)"
-            continue
         overrides_file = path / ".hydra" / "overrides.yaml"
         overrides = (yaml.safe_load(overrides_file.read_text()) or []) if overrides_file.is_file() else [path.name]
-        budgets = sorted((path / BUDGETS).glob(f"*/{METRICS}"), key=lambda m: int(m.parent.name))
         runs = [(path, list(overrides))]
-        if budgets:
-            total = json.loads((path / METRICS).read_text()).get("config", {}).get("train", {}).get("total_frames")
+        budgets = sorted((path / BUDGETS).glob(f"*/{METRICS}"), key=lambda m: int(m.parent.name))
+        if budgets:  # a budget is complete once its folder is, also while the run goes on
             others = [o for o in overrides if not o.startswith("train.total_frames=")]
+            total = yaml.safe_load((path / "config.yaml").read_text())["train"]["total_frames"]
             runs = [(path, [*others, f"train.total_frames={total}"])]
             runs += [(m.parent, [*others, f"train.total_frames={m.parent.name}"]) for m in budgets]
         for run_path, run_overrides in runs:
+            if not (run_path / METRICS).is_file():
+                incomplete[run_path] = f"no {METRICS} (still running, or stopped before its final evaluation)"
+                continue
             try:
                 complete.append(Run(run_path, run_overrides, evaluations_of(run_path, stop_confidences)))
             except json.JSONDecodeError as err:
