@@ -7,7 +7,7 @@ import torch
 from torchrl.modules import EGreedyModule
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.transforms.action_mask import ACTION_MASK, escape_paths, safe_actions
+from failsafe_nav.transforms.action_mask import ACTION_MASK, escape_loops, safe_actions
 
 NOISELESS = [
     "env.motion_noise.v_std=0",
@@ -17,30 +17,30 @@ NOISELESS = [
 ]
 
 
-def test_escape_paths_follow_the_arcs_and_the_mask_forbids_the_steps_with_no_clear_way_on():
+def test_the_escape_circles_and_the_mask_forbid_the_steps_with_no_clear_way_on():
     table = torch.tensor([[1.0, 0.0], [1.0, math.pi / 2], [1.0, -math.pi / 2]])  # straight, left, right
-    paths = one_step = escape_paths(table, 1.0, 2)
-    assert paths.shape == (3, 3, 2, 2)
-    torch.testing.assert_close(one_step[0, :, 0], torch.tensor([[1.0, 0.0]] * 3))  # the first step is a's
-    torch.testing.assert_close(paths[1, 1, 0], torch.tensor([2 / math.pi, 2 / math.pi]))  # a quarter circle
-    torch.testing.assert_close(paths[1, 1, 1], torch.tensor([0.0, 4 / math.pi]), atol=1e-6, rtol=0)  # a half
-    torch.testing.assert_close(paths[0, 0, 1], torch.tensor([2.0, 0.0]))  # straight on
+    ends, centres, radii = loops = escape_loops(table, 1.0)
+    r = 2 / math.pi  # 1 m/s at pi/2 rad/s
+    torch.testing.assert_close(ends, torch.tensor([[1.0, 0.0], [r, r], [r, -r]]))
+    torch.testing.assert_close(radii, torch.tensor([r, r]))
+    # after the straight step: the left circle's centre r to the left of (1, 0), the right one's to the right
+    torch.testing.assert_close(centres[0], torch.tensor([[1.0, r], [1.0, -r]]))
+    # after the left quarter turn (heading pi/2) holding left goes on around the same circle
+    torch.testing.assert_close(centres[1, 0], torch.tensor([0.0, r]), atol=1e-6, rtol=0)
     visible = torch.tensor([[True, True]])
-    # a landmark 1.2 m straight ahead: the straight first step ends within 0.5 m of it; both turns are clear
+    # a landmark 1.2 m straight ahead: the straight step ends within 0.5 m of it; both turns go round clear
     ranges, bearings = torch.tensor([[1.2, 3.0]]), torch.tensor([[0.0, math.pi]])
-    assert safe_actions(ranges, bearings, visible, paths, 0.5).tolist() == [[False, True, True]]
-    assert safe_actions(ranges, bearings, ~visible, paths, 0.5).tolist() == [[True, True, True]]  # unseen: no mask
-    # one 2.1 m ahead: every first step is clear, and straight on hits it at the second; a turn after
-    # a straight first step escapes, so only a path that is blocked all the way forbids its action
-    far = safe_actions(torch.tensor([[2.1]]), torch.tensor([[0.0]]), visible[:, :1], paths, 0.5)
-    assert far.tolist() == [[True, True, True]]
-    assert safe_actions(torch.tensor([[2.1]]), torch.tensor([[0.0]]), visible[:, :1], paths[:, :1], 0.5).tolist() == [
-        [False, True, True]  # with straight on as the only way on
-    ]
-    # nothing safe: every action allowed (the policy still has to choose)
-    assert safe_actions(torch.tensor([[0.3]]), torch.tensor([[0.0]]), visible[:, :1], paths, 5.0).tolist() == [
-        [True, True, True]
-    ]
+    assert safe_actions(ranges, bearings, visible, loops, 0.5).tolist() == [[False, True, True]]
+    assert safe_actions(ranges, bearings, ~visible, loops, 0.5).tolist() == [[True, True, True]]  # unseen: no mask
+    # one 2.1 m ahead: the straight step ends 1.1 m off; at 0.5 m both its circles pass clear, at 0.9 m
+    # neither does (each comes within 0.63 m), while each turn's own circle keeps away
+    one = (torch.tensor([[2.1]]), torch.tensor([[0.0]]), visible[:, :1])
+    assert safe_actions(*one, loops, 0.5).tolist() == [[True, True, True]]
+    assert safe_actions(*one, loops, 0.9).tolist() == [[False, True, True]]
+    # cornered: every action allowed (the policy still has to choose), or none when asked
+    cornered = (torch.tensor([[0.3]]), torch.tensor([[0.0]]), visible[:, :1], loops, 5.0)
+    assert safe_actions(*cornered).tolist() == [[True, True, True]]
+    assert safe_actions(*cornered, allow_all_when_cornered=False).tolist() == [[False, False, False]]
 
 
 @pytest.mark.parametrize("masked", [True, False])
@@ -66,8 +66,12 @@ def test_a_random_policy_behind_the_mask_hits_no_landmark_it_could_avoid(masked)
     if masked:
         chose = data[ACTION_MASK].gather(-1, data["action"][..., None]).squeeze(-1)
         assert bool(chose[first_episode].all())  # every action taken was allowed
-        avoidable = hits & ~data[ACTION_MASK].all(-1)  # a hit where some action was safe
-        assert int(avoidable.sum()) == 0
+        assert int(hits.sum()) == 0
+        # and never cornered: some action was safe at every step, from the robot's own scan
+        loops = escape_loops(base.action_table, base.dt)
+        scan = (data[key][first_episode] for key in ("landmark_range", "landmark_bearing", "landmark_visible"))
+        mask = safe_actions(*scan, loops, clearance + 0.25, allow_all_when_cornered=False)
+        assert bool(mask.any(-1).all())
     else:
         assert int(hits.sum()) > 0  # the unmasked random walk does hit landmarks here
 

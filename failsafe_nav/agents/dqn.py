@@ -159,11 +159,10 @@ class DQNConfig(QLearningConfig):
     dueling: bool = False
     n_steps: Annotated[int, at_least(1)] = 3  # n-step returns (TorchRL MultiStep); 1 = plain DQN
     # a safety lever (issue 40), not the paper's: forbid, for acting and exploring alike, the actions
-    # after which every path held for action_mask_horizon steps ends a step within landmark_radius +
-    # robot_radius + action_mask_margin m of a landmark the robot sees (transforms/action_mask.py)
+    # whose step ends, or after which both circles at the sharpest turn come, within landmark_radius
+    # + robot_radius + action_mask_margin m of a landmark the robot sees (transforms/action_mask.py)
     action_mask: bool = False
-    action_mask_margin: Annotated[float, non_negative()] = 0.0  # m
-    action_mask_horizon: Annotated[int, at_least(1)] = 8  # steps (2 m at 1 m/s and dt 0.25 s)
+    action_mask_margin: Annotated[float, non_negative()] = 0.25  # m: one step, beyond the noise
 
 
 class DQNAgent(Agent):
@@ -220,7 +219,7 @@ class DQNAgent(Agent):
 
     @classmethod
     def env_transforms(cls, config: DictConfig) -> list:
-        return [ActionMask(config.action_mask_margin, config.action_mask_horizon)] if mask_key(config) else []
+        return [ActionMask(config.action_mask_margin)] if mask_key(config) else []
 
     def teach(self, teacher) -> None:
         super().teach(teacher)

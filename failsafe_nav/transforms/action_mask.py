@@ -1,5 +1,5 @@
 """A safety mask from the robot's own scan: the actions after which no way on stays clear of the
-landmarks it sees are forbidden (``agent.action_mask``, a lever of issue 40, reported separately
+landmarks it sees for ever are forbidden (``agent.action_mask``, a lever of issue 40, reported separately
 from the paper's agent)."""
 
 from __future__ import annotations
@@ -14,69 +14,85 @@ from failsafe_nav.sim.kinematics import unicycle_step
 ACTION_MASK = "action_mask"
 
 
-def escape_paths(action_table: torch.Tensor, dt: float, horizon: int) -> torch.Tensor:
-    """(A, A, H, 2): the robot's positions at the ends of ``horizon`` steps of ``dt`` s that start
-    with action a (row) and then hold action c (column) of ``action_table`` (A, 2; v m/s, w rad/s),
-    in the robot's frame at the start (x ahead, y to the left; m). The robot cannot stop (every
-    action moves it), so a step is only safe if some way on from it stays clear."""
-    actions = action_table.shape[0]
-    first = action_table[:, None].expand(actions, actions, 2)
-    then = action_table[None, :].expand(actions, actions, 2)
-    pose = torch.zeros(actions, actions, 3, dtype=action_table.dtype, device=action_table.device)
-    points = []
-    for step in range(horizon):  # a handful of steps, once per chain
-        command = first if step == 0 else then
-        pose = unicycle_step(pose, command[..., 0], command[..., 1], dt)
-        points.append(pose[..., :2])
-    return torch.stack(points, dim=2)
+def escape_loops(action_table: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Where each action of ``action_table`` (A, 2; v m/s, w rad/s) takes the robot in ``dt`` s,
+    ``ends`` (A, 2), and the circles it can then hold for ever at the sharpest turns, left and right:
+    their ``centres`` (A, C, 2) and ``radii`` (C,), all in the robot's frame at the start (x ahead,
+    y to the left; m).
+
+    The robot cannot stop (every action moves it), and a circle at a fixed turn is the one path it
+    can follow for ever: once clear, it stays clear from every point on it. So an action after
+    which such a circle is clear leaves, in a static world, a clear way on from every step after."""
+    sharpest = action_table[:, 1].abs().max()
+    if float(sharpest) == 0:
+        raise ValueError("an action mask needs a turning action: every action of the table drives straight")
+    turns = action_table[action_table[:, 1].abs() == sharpest]  # (C, 2): hard left and hard right
+    start = torch.zeros(action_table.shape[0], 3, dtype=action_table.dtype, device=action_table.device)
+    end = unicycle_step(start, action_table[:, 0], action_table[:, 1], dt)  # (A, 3)
+    radii = turns[:, 0] / turns[:, 1].abs()  # (C,) m
+    side = torch.sign(turns[:, 1])  # +1 left, -1 right: the centre lies on that side of the heading
+    heading = end[:, None, 2]
+    normal = torch.stack((-torch.sin(heading), torch.cos(heading)), dim=-1)  # (A, 1, 2), to the left
+    centres = end[:, None, :2] + (side * radii)[None, :, None] * normal
+    return end[:, :2], centres, radii
 
 
 def safe_actions(
-    ranges: torch.Tensor, bearings: torch.Tensor, visible: torch.Tensor, paths: torch.Tensor, clearance: float
+    ranges: torch.Tensor,
+    bearings: torch.Tensor,
+    visible: torch.Tensor,
+    loops: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    clearance: float,
+    allow_all_when_cornered: bool = True,
 ) -> torch.Tensor:
-    """(B, A) bool: True where some path of ``paths`` (A, C, H, 2, :func:`escape_paths`) that starts
-    with action a keeps more than ``clearance`` m from every visible landmark of the scan (``ranges``
-    m, ``bearings`` rad, robot frame, ``visible``: all (B, L)) at each of its step ends. A row where
-    no action is safe allows every action (a mask that forbids everything would leave the policy
-    nothing to choose; it collides either way)."""
+    """(B, A) bool: True where action a's step end and at least one of its circles (``loops``,
+    :func:`escape_loops`) keep more than ``clearance`` m from every visible landmark of the scan
+    (``ranges`` m, ``bearings`` rad, robot frame, ``visible``: all (B, L)); a landmark's distance
+    to a whole circle is | |p - centre| - radius |. A row where no action is safe (cornered) allows
+    every action (a mask that forbids everything would leave the policy nothing to choose; it
+    collides either way), unless ``allow_all_when_cornered`` is False."""
+    ends, centres, radii = loops
     landmarks = torch.stack((ranges * torch.cos(bearings), ranges * torch.sin(bearings)), dim=-1)  # (B, L, 2)
-    actions, paths_per_action, steps, _ = paths.shape
-    points = paths.reshape(1, -1, 1, 2)  # (1, A * C * H, 1, 2)
-    gap = torch.linalg.vector_norm(landmarks[:, None] - points, dim=-1)  # (B, A * C * H, L)
-    blocked = ((gap <= clearance) & visible[:, None]).any(-1).view(-1, actions, paths_per_action, steps)
-    safe = (~blocked.any(-1)).any(-1)  # some path from a clear at every step end
-    return safe | ~safe.any(-1, keepdim=True)
+    seen = visible[:, None]  # (B, 1, L)
+    first = torch.linalg.vector_norm(landmarks[:, None] - ends[None, :, None], dim=-1)  # (B, A, L)
+    blocked_first = ((first <= clearance) & seen).any(-1)  # (B, A)
+    actions, turns, _ = centres.shape
+    to_centre = torch.linalg.vector_norm(landmarks[:, None] - centres.reshape(1, -1, 1, 2), dim=-1)  # (B, A*C, L)
+    to_circle = (to_centre - radii.repeat(actions)[None, :, None]).abs()
+    blocked_loop = ((to_circle <= clearance) & seen).any(-1).view(-1, actions, turns)  # (B, A, C)
+    safe = ~blocked_first & (~blocked_loop).any(-1)
+    return safe | ~safe.any(-1, keepdim=True) if allow_all_when_cornered else safe
 
 
 class ActionMask(Transform):
     """Writes ``action_mask`` (B, A) bool from the scan (``landmark_range``, ``landmark_bearing``,
     ``landmark_visible``; the robot's own measurements, no map and no pose). Action a is False when
-    every path that starts with it and then holds one action for ``horizon - 1`` steps
-    (:func:`escape_paths`) ends a step within ``landmark_radius + robot_radius + margin`` m of a
-    sensed landmark: the simulator's collision test (sim/env.py). The robot drives at a fixed speed
-    and turns at most 2 rad/s (a 0.5 m radius), so a mask of one step ahead comes too late: at
-    ``horizon=1`` it forbids the straight step into a landmark 1.1 m ahead only when every turn
-    also hits it. With a noiseless scan and motion, a masked policy hits no landmark it sees while
-    some action was safe; noise, unseen landmarks and the world's bounds remain. The policy's argmax
+    its step ends within ``landmark_radius + robot_radius + margin`` m of a sensed landmark (the
+    simulator's collision test, sim/env.py) or when after it both circles at the sharpest turn come
+    that close (:func:`escape_loops`). The robot drives at a fixed speed, so a mask of one step
+    ahead comes too late (into a landmark 1.1 m ahead every turn hits it too); a clear circle can be
+    followed for ever. With a noiseless scan and motion a masked policy is never cornered and hits
+    no landmark; the margin covers the noise, and the world's bounds remain. The policy's argmax
     and its random actions read the mask (TorchRL's ``QValueModule`` and ``EGreedyModule``,
     ``action_mask_key``); the TD target does not (a shield in front of the learned values,
     Alshiekh et al. 2018)."""
 
-    def __init__(self, margin: float = 0.0, horizon: int = 8):
+    def __init__(self, margin: float = 0.25):
         super().__init__(in_keys=["landmark_range", "landmark_bearing", "landmark_visible"], out_keys=[ACTION_MASK])
-        self.margin, self.horizon = float(margin), int(horizon)
-        self._paths: torch.Tensor | None = None
+        self.margin = float(margin)
+        self._loops: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
-    def _geometry(self) -> tuple[torch.Tensor, float]:
+    def _geometry(self) -> tuple[tuple[torch.Tensor, torch.Tensor, torch.Tensor], float]:
         base = self.parent.base_env  # the action table, step and radii are the simulator's
-        if self._paths is None:
-            self._paths = escape_paths(base.action_table, base.dt, self.horizon)
-        return self._paths, base.landmark_radius + base.robot_radius + self.margin
+        if self._loops is None:
+            self._loops = escape_loops(base.action_table, base.dt)
+        return self._loops, base.landmark_radius + base.robot_radius + self.margin
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        paths, clearance = self._geometry()
+        loops, clearance = self._geometry()
         ranges, bearings, visible = (next_tensordict.get(key) for key in self.in_keys)
-        next_tensordict.set(ACTION_MASK, safe_actions(ranges, bearings, visible, paths.to(ranges.device), clearance))
+        loops = tuple(part.to(ranges.device) for part in loops)
+        next_tensordict.set(ACTION_MASK, safe_actions(ranges, bearings, visible, loops, clearance))
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
