@@ -7,7 +7,7 @@ import torch
 from torchrl.modules import EGreedyModule
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.transforms.action_mask import ACTION_MASK, escape_loops, safe_actions
+from failsafe_nav.transforms.action_mask import ACTION_MASK, clearances, escape_loops, safe_actions
 
 NOISELESS = [
     "env.motion_noise.v_std=0",
@@ -37,10 +37,12 @@ def test_the_escape_circles_and_the_mask_forbid_the_steps_with_no_clear_way_on()
     one = (torch.tensor([[2.1]]), torch.tensor([[0.0]]), visible[:, :1])
     assert safe_actions(*one, loops, 0.5).tolist() == [[True, True, True]]
     assert safe_actions(*one, loops, 0.9).tolist() == [[False, True, True]]
-    # cornered: every action allowed (the policy still has to choose), or none when asked
-    cornered = (torch.tensor([[0.3]]), torch.tensor([[0.0]]), visible[:, :1], loops, 5.0)
-    assert safe_actions(*cornered).tolist() == [[True, True, True]]
-    assert safe_actions(*cornered, allow_all_when_cornered=False).tolist() == [[False, False, False]]
+    # cornered by one 0.3 m ahead: the straight step's circles pass 0.31 m from it, the turns' outer
+    # circles 0.53 m; the actions that keep the most are allowed, or none when asked
+    cornered = (torch.tensor([[0.3]]), torch.tensor([[0.0]]), visible[:, :1], loops)
+    torch.testing.assert_close(clearances(*cornered)[0, 1], torch.tensor(1.163 - r), atol=1e-3, rtol=0)
+    assert safe_actions(*cornered, 5.0).tolist() == [[False, True, True]]
+    assert safe_actions(*cornered, 5.0, best_when_cornered=False).tolist() == [[False, False, False]]
 
 
 @pytest.mark.parametrize("masked", [True, False])
@@ -70,7 +72,7 @@ def test_a_random_policy_behind_the_mask_hits_no_landmark_it_could_avoid(masked)
         # and never cornered: some action was safe at every step, from the robot's own scan
         loops = escape_loops(base.action_table, base.dt)
         scan = (data[key][first_episode] for key in ("landmark_range", "landmark_bearing", "landmark_visible"))
-        mask = safe_actions(*scan, loops, clearance + 0.25, allow_all_when_cornered=False)
+        mask = safe_actions(*scan, loops, clearance + 0.25, best_when_cornered=False)
         assert bool(mask.any(-1).all())
     else:
         assert int(hits.sum()) > 0  # the unmasked random walk does hit landmarks here

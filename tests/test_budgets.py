@@ -81,6 +81,13 @@ def test_a_budget_inside_a_run_is_the_run_that_stopped_there_and_changes_nothing
     budget = with_budget / "budgets" / "1000"  # named by the budget asked for
     assert metrics(budget) == metrics(stopped)  # the same held-out episodes, weights and figures
     assert metrics(budget)["train_frames"] == 1024 and metrics(budget)["selected_by"] == "worst_family"
+    # its weights are the stopped run's best.pt, and load as a policy
+    from failsafe_nav.training.checkpoint import load_checkpoint, load_policy
+
+    kept = load_checkpoint(budget / "checkpoints" / "best.pt")["actor"]
+    theirs = load_checkpoint(stopped / "checkpoints" / "best.pt")["actor"]
+    assert kept.keys() == theirs.keys() and all(torch.equal(kept[k], theirs[k]) for k in kept)
+    assert load_policy(budget) is not None
     assert metrics(with_budget) == metrics(without)  # the evaluation left training as it was
     assert read_logs(with_budget) == read_logs(without)
     curves = read_logs(without)

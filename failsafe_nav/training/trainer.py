@@ -265,7 +265,8 @@ class Trainer:
     def evaluate_budget(self, budget: int) -> dict:
         """``train.evaluate_at_frames``: the held-out evaluation that a run of
         ``train.total_frames=budget`` would write (a validation now, at the batch that reaches it, and
-        the weights kept so far), into ``budgets/<budget>/``. Training goes on from the same weights
+        the weights kept so far, saved there as ``checkpoints/best.pt``), into ``budgets/<budget>/``.
+        Training goes on from the same weights
         and RNG states, so the rest of the run is the run without it."""
         if self.validated_at != self.frames:
             self.validate()
@@ -273,6 +274,8 @@ class Trainer:
         if self.cfg.train.keep_best:
             self.agent.actor.load_state_dict(self.best["actor"])
         folder = self.output_dir / BUDGETS / str(budget)
+        # the weights it evaluates, as best.pt (evaluate checkpoint=RUN/budgets/<budget> reads them)
+        save_checkpoint({**self.checkpoint_state(), "actor": self.agent.actor.state_dict()}, folder, BEST)
         summary = self.final_evaluation(self.summary_extra(), folder)
         self.agent.actor.load_state_dict(current)
         GlobalRNGState().load_state_dict(rng)

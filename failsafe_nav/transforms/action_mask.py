@@ -37,31 +37,46 @@ def escape_loops(action_table: torch.Tensor, dt: float) -> tuple[torch.Tensor, t
     return end[:, :2], centres, radii
 
 
+def clearances(
+    ranges: torch.Tensor,
+    bearings: torch.Tensor,
+    visible: torch.Tensor,
+    loops: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+) -> torch.Tensor:
+    """(B, A) m: how far action a keeps from every visible landmark of the scan (``ranges`` m,
+    ``bearings`` rad, robot frame, ``visible``: all (B, L)): the smaller of its step end's distance
+    and the larger of its two circles' (``loops``, :func:`escape_loops`; a landmark's distance to a
+    whole circle is | |p - centre| - radius |); inf with nothing in view."""
+    ends, centres, radii = loops
+    landmarks = torch.stack((ranges * torch.cos(bearings), ranges * torch.sin(bearings)), dim=-1)  # (B, L, 2)
+    unseen = ~visible[:, None]  # (B, 1, L)
+    first = torch.linalg.vector_norm(landmarks[:, None] - ends[None, :, None], dim=-1)  # (B, A, L)
+    first = first.masked_fill(unseen, float("inf")).amin(-1)
+    actions, turns, _ = centres.shape
+    to_centre = torch.linalg.vector_norm(landmarks[:, None] - centres.reshape(1, -1, 1, 2), dim=-1)  # (B, A*C, L)
+    to_circle = (to_centre - radii.repeat(actions)[None, :, None]).abs().masked_fill(unseen, float("inf"))
+    best_loop = to_circle.amin(-1).view(-1, actions, turns).amax(-1)  # (B, A)
+    return torch.minimum(first, best_loop)
+
+
 def safe_actions(
     ranges: torch.Tensor,
     bearings: torch.Tensor,
     visible: torch.Tensor,
     loops: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
     clearance: float,
-    allow_all_when_cornered: bool = True,
+    best_when_cornered: bool = True,
 ) -> torch.Tensor:
-    """(B, A) bool: True where action a's step end and at least one of its circles (``loops``,
-    :func:`escape_loops`) keep more than ``clearance`` m from every visible landmark of the scan
-    (``ranges`` m, ``bearings`` rad, robot frame, ``visible``: all (B, L)); a landmark's distance
-    to a whole circle is | |p - centre| - radius |. A row where no action is safe (cornered) allows
-    every action (a mask that forbids everything would leave the policy nothing to choose; it
-    collides either way), unless ``allow_all_when_cornered`` is False."""
-    ends, centres, radii = loops
-    landmarks = torch.stack((ranges * torch.cos(bearings), ranges * torch.sin(bearings)), dim=-1)  # (B, L, 2)
-    seen = visible[:, None]  # (B, 1, L)
-    first = torch.linalg.vector_norm(landmarks[:, None] - ends[None, :, None], dim=-1)  # (B, A, L)
-    blocked_first = ((first <= clearance) & seen).any(-1)  # (B, A)
-    actions, turns, _ = centres.shape
-    to_centre = torch.linalg.vector_norm(landmarks[:, None] - centres.reshape(1, -1, 1, 2), dim=-1)  # (B, A*C, L)
-    to_circle = (to_centre - radii.repeat(actions)[None, :, None]).abs()
-    blocked_loop = ((to_circle <= clearance) & seen).any(-1).view(-1, actions, turns)  # (B, A, C)
-    safe = ~blocked_first & (~blocked_loop).any(-1)
-    return safe | ~safe.any(-1, keepdim=True) if allow_all_when_cornered else safe
+    """(B, A) bool: True where action a keeps more than ``clearance`` m from every landmark in view
+    (:func:`clearances`). A row where none does (cornered: the noise of the scan and the motion can
+    put the robot there) allows the action or actions that keep the most, so the policy still has a
+    choice and it is the least bad; with ``best_when_cornered`` False such a row is all False."""
+    kept = clearances(ranges, bearings, visible, loops)
+    safe = kept > clearance
+    if not best_when_cornered:
+        return safe
+    best = kept == kept.amax(-1, keepdim=True)
+    return torch.where(safe.any(-1, keepdim=True), safe, best)
 
 
 class ActionMask(Transform):
@@ -72,7 +87,8 @@ class ActionMask(Transform):
     that close (:func:`escape_loops`). The robot drives at a fixed speed, so a mask of one step
     ahead comes too late (into a landmark 1.1 m ahead every turn hits it too); a clear circle can be
     followed for ever. With a noiseless scan and motion a masked policy is never cornered and hits
-    no landmark; the margin covers the noise, and the world's bounds remain. The policy's argmax
+    no landmark; the margin covers the noise, and where the noise corners it anyway, the actions
+    that keep the most distance are allowed. The world's bounds remain. The policy's argmax
     and its random actions read the mask (TorchRL's ``QValueModule`` and ``EGreedyModule``,
     ``action_mask_key``); the TD target does not (a shield in front of the learned values,
     Alshiekh et al. 2018)."""
