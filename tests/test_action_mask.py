@@ -95,3 +95,20 @@ def test_a_masked_agent_trains_evaluates_and_loads_with_its_mask(tmp_path):
     td = env.reset()
     td.set(ACTION_MASK, torch.tensor([[False, False, True, False, False]] * 4))  # only straight on allowed
     assert policy(td)["action"].tolist() == [2, 2, 2, 2]
+
+
+def test_weights_trained_without_the_mask_act_behind_it_when_the_env_carries_it():
+    from omegaconf import OmegaConf
+
+    from failsafe_nav.agents.dqn import DQNAgent
+    from failsafe_nav.training.checkpoint import policy_from_checkpoint
+
+    plain = load_config(["agent.hidden_sizes=[16]"])
+    agent = DQNAgent(plain.agent, 74, make_env(plain, num_envs=1).action_spec_unbatched, "cpu")
+    state = {"config": OmegaConf.to_container(plain, resolve=True), "actor": agent.actor.state_dict()}
+    shielded = make_env(load_config(["agent.hidden_sizes=[16]", "agent.action_mask=true"]), num_envs=4)
+    policy = policy_from_checkpoint(state, env=shielded)
+    assert ACTION_MASK in policy.in_keys
+    td = shielded.reset().set(ACTION_MASK, torch.tensor([[False, False, False, True, False]] * 4))
+    assert policy(td)["action"].tolist() == [3, 3, 3, 3]
+    assert ACTION_MASK not in policy_from_checkpoint(state, env=make_env(plain, num_envs=4)).in_keys

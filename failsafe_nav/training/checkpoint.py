@@ -3,6 +3,7 @@ from one (:func:`load_policy`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 import shutil
@@ -11,6 +12,7 @@ from pathlib import Path
 import torch
 
 from failsafe_nav.arguments import CheckpointError, short_reason
+from failsafe_nav.transforms.action_mask import ACTION_MASK
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -159,7 +161,7 @@ def load_policy(checkpoint_path, env=None, device="cpu"):
 
 def policy_from_checkpoint(state: dict, env=None, device="cpu"):
     """The greedy actor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
-    from omegaconf import OmegaConf
+    from omegaconf import OmegaConf, open_dict
 
     from failsafe_nav.agents.base import env_sizes, env_sizes_of, learning_agent_class
 
@@ -174,6 +176,14 @@ def policy_from_checkpoint(state: dict, env=None, device="cpu"):
                 f"the env has {env_obs} and {env_actions}"
             )
     cls = learning_agent_class(cfg.agent, "checkpoint's agent")
+    if env is not None and ACTION_MASK in env.observation_spec.keys():
+        # the env's chain carries the safety mask (agent.action_mask on this command): the same
+        # weights act behind it, a shield chosen at evaluation
+        options = getattr(cls, "config_class", None)
+        if options is None or "action_mask" not in {f.name for f in dataclasses.fields(options)}:
+            raise ValueError(f"agent.action_mask: the checkpoint's {cls.__name__} cannot act behind the mask")
+        with open_dict(cfg):
+            cfg.agent.action_mask = True
     actor = cls.make_actor(cfg.agent, observation_size, action_spec.to(device), device)
     actor.load_state_dict(state["actor"])
     return actor.eval()
