@@ -91,22 +91,16 @@ class ForeachSoftUpdate(SoftUpdate):
     bit for bit (tests/test_agents.py), in 0.06 against 0.44 ms a gradient step at the paper's
     network (SoftUpdate walks its tensordicts key by key on every step)."""
 
-    def step(self) -> None:
-        if not self.initialized:
-            raise RuntimeError("ForeachSoftUpdate must be initialised (init_()) before step()")
-        sources, targets = self._tensors()
-        torch._foreach_lerp_(targets, sources, 1 - self.eps)
+    def __init__(self, loss_module, *, tau: float):
+        super().__init__(loss_module, tau=tau)
+        # SoftUpdate holds the loss's tensors from its init_() on (the optimiser and load_state_dict
+        # update them in place, the same objects), so they are looked up once
+        keys = list(self._sources.keys(True, True))
+        self._source_tensors = [self._sources.get(key).data for key in keys]
+        self._target_tensors = [self._targets.get(("target_" + key[0], *key[1:])).data for key in keys]
 
-    def _tensors(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        # looked up once: SoftUpdate itself holds the loss's tensors from its init_() on (the
-        # optimiser and load_state_dict update them in place, the same objects)
-        if getattr(self, "_cached", None) is None:
-            keys = list(self._sources.keys(True, True))
-            self._cached = (
-                [self._sources.get(key).data for key in keys],
-                [self._targets.get(("target_" + key[0], *key[1:])).data for key in keys],
-            )
-        return self._cached
+    def step(self) -> None:
+        torch._foreach_lerp_(self._target_tensors, self._source_tensors, 1 - self.eps)
 
 
 def mask_key(agent_cfg: DictConfig) -> str | None:

@@ -266,8 +266,8 @@ class Trainer:
         """``train.evaluate_at_frames``: the held-out evaluation that a run of
         ``train.total_frames=budget`` would write (a validation now, at the batch that reaches it, and
         the weights kept so far, saved there as ``checkpoints/best.pt``), into ``budgets/<budget>/``.
-        Training goes on from the same weights
-        and RNG states, so the rest of the run is the run without it."""
+        Training goes on from the same weights and RNG states, so the rest of the run is the run
+        without it."""
         if self.validated_at != self.frames:
             self.validate()
         rng, current = GlobalRNGState().state_dict(), copy.deepcopy(self.agent.actor.state_dict())
@@ -275,7 +275,7 @@ class Trainer:
             self.agent.actor.load_state_dict(self.best["actor"])
         folder = self.output_dir / BUDGETS / str(budget)
         # the weights it evaluates, as best.pt (evaluate checkpoint=RUN/budgets/<budget> reads them)
-        save_checkpoint({**self.checkpoint_state(), "actor": self.agent.actor.state_dict()}, folder, BEST)
+        save_checkpoint(self.checkpoint_state(), folder, BEST)
         summary = self.final_evaluation(self.summary_extra(), folder)
         self.agent.actor.load_state_dict(current)
         GlobalRNGState().load_state_dict(rng)

@@ -21,7 +21,6 @@ from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 from failsafe_nav.sim.maps.mixed import MixedMap
 from failsafe_nav.transforms.reward import reward_of
 
-SELECTION_RULES = ("mix", "worst_family", "mean_family")
 FAMILY_SCALARS = ("success_rate", "collision_rate", "timeout_rate", "false_goal_rate", "mean_return")
 
 
@@ -40,9 +39,7 @@ class OneFamily(MapGenerator):
 def families(cfg: DictConfig, generator: MapGenerator) -> list[str] | None:
     """The families ``train.select_by`` validates one by one (None: the training map as a whole);
     a family rule on a map that is not a mix is refused in one line."""
-    rule = cfg.train.select_by
-    if rule not in SELECTION_RULES:
-        raise ConfigError(f"train.select_by={rule!r}: expected one of {', '.join(SELECTION_RULES)}")
+    rule = cfg.train.select_by  # one of mix, worst_family, mean_family (the schema checks it)
     if rule == "mix":
         return None
     if not isinstance(generator, MixedMap):

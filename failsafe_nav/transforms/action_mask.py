@@ -99,7 +99,7 @@ class ActionMask(Transform):
         self._loops: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def _geometry(self) -> tuple[tuple[torch.Tensor, torch.Tensor, torch.Tensor], float]:
-        base = self.parent.base_env  # the action table, step and radii are the simulator's
+        base = self.parent.base_env  # the action table (on the env's device), step and radii are the simulator's
         if self._loops is None:
             self._loops = escape_loops(base.action_table, base.dt)
         return self._loops, base.landmark_radius + base.robot_radius + self.margin
@@ -107,7 +107,6 @@ class ActionMask(Transform):
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         loops, clearance = self._geometry()
         ranges, bearings, visible = (next_tensordict.get(key) for key in self.in_keys)
-        loops = tuple(part.to(ranges.device) for part in loops)
         next_tensordict.set(ACTION_MASK, safe_actions(ranges, bearings, visible, loops, clearance))
         return next_tensordict
 
