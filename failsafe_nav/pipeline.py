@@ -9,7 +9,8 @@ import torch
 from omegaconf import DictConfig
 from torchrl.envs import Compose, RewardSum, StepCounter, TransformedEnv
 
-from failsafe_nav.arguments import build_from
+from failsafe_nav.agents.base import Agent, agent_class
+from failsafe_nav.arguments import build_from, import_class
 from failsafe_nav.sim.env import LandmarkNavEnv
 from failsafe_nav.sim.start_goal import EndpointRules
 from failsafe_nav.transforms import LandmarkBinning, RelativeGoal
@@ -133,9 +134,6 @@ def build(cls: type, node: DictConfig):
 
 def run_parts(cfg: DictConfig) -> RunParts:
     """The :class:`RunParts` of ``cfg``: its ``_target_`` classes resolved here, once."""
-    from failsafe_nav.agents.base import Agent, agent_class
-    from failsafe_nav.arguments import import_class
-
     agent = cfg.get("agent")
     learner = agent_class(agent) if isinstance(agent, DictConfig) and "_target_" in agent else None
     learner = learner if isinstance(learner, type) and issubclass(learner, Agent) else None

@@ -10,14 +10,27 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+from collections import defaultdict
 from pathlib import Path
 
 from tqdm import tqdm
 
 from failsafe_nav.config.overrides import override_value
 from failsafe_nav.evaluation import OUTCOME_RATES, OUTCOMES
-from failsafe_nav.reporting.aggregate import AS_TRAINED, aggregate, budgets_of, find_runs, reported_keys, stop_rule_key
+from failsafe_nav.reporting import statistics
+from failsafe_nav.reporting.aggregate import (
+    AS_TRAINED,
+    aggregate,
+    arm_labels,
+    budgets_of,
+    find_runs,
+    reported_keys,
+    stop_rule_key,
+)
 from failsafe_nav.reporting.markdown import pipe_table
+from failsafe_nav.reporting.plots import plot_learning_curves, plot_trajectories
+from failsafe_nav.reporting.stop_rule_figure import plot_stop_rules, pool_stop_rules
+from failsafe_nav.transforms.stop_rule import check_confidences
 
 EXIT_INCOMPLETE = 1
 PERCENT = {
@@ -82,11 +95,6 @@ def markdown_table(rows: list[dict], evaluation: str, budgets: list[float]) -> s
 def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
     """Each arm's stop-rule curve (rates averaged over its seeds) and pooled reliability diagram;
     None where no run of the evaluation scored stop rules."""
-    from collections import defaultdict
-
-    from failsafe_nav.reporting.aggregate import arm_labels
-    from failsafe_nav.reporting.stop_rule_figure import plot_stop_rules, pool_stop_rules
-
     labels = arm_labels(runs)
     by_arm = defaultdict(list)
     for run in runs:
@@ -110,9 +118,6 @@ def write_report(
 ) -> list[Path]:
     """``report.md``, ``report.csv`` and the figures of ``runs`` in ``out_dir``; ``stop_confidences``:
     the confidences the runs' operating points were chosen again on (:func:`find_runs`), said in the text."""
-    from failsafe_nav.reporting import statistics
-    from failsafe_nav.reporting.plots import plot_learning_curves, plot_trajectories
-
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = aggregate(runs)
     budgets = budgets_of(runs)
@@ -185,8 +190,6 @@ def write_report(
 def confidence_list(text: str) -> list[float]:
     """``0.7,0.8`` as [0.7, 0.8] (each in [0, 1): the stop rules' own check); argparse's one-line error
     for anything else."""
-    from failsafe_nav.transforms.stop_rule import check_confidences
-
     try:
         values = [float(c) for c in text.split(",")]
     except ValueError:

@@ -372,7 +372,7 @@ def replay_sample(size: int, observation_size: int, n_steps: bool, seed: int = 0
         {},
         {"double_dqn": False, "loss_function": "l2"},
         {"dueling": True, "n_steps": 1, "loss_function": "l1"},
-        {"reduction": "none"},  # ADVISOR's per-transition loss
+        {"reduction": "none"},  # the per-transition loss a loss term weighs (ADVISOR)
     ],
 )
 def test_the_lean_td_loss_is_torchrls_dqn_loss_bit_for_bit(options):
@@ -381,7 +381,7 @@ def test_the_lean_td_loss_is_torchrls_dqn_loss_bit_for_bit(options):
     config = load_config(["agent.hidden_sizes=[64,64]", *(f"agent.{k}={v}" for k, v in options.items())]).agent
     agent = DQNAgent(config, 74, Categorical(5), "cpu")
     for _ in range(3):  # the target network apart from the online one
-        agent.update(replay_sample(32, 74, config.n_steps > 1, seed=1))
+        agent.update(replay_sample(32, 74, config.n_steps > 1, seed=1), frames=0)
     agent.loss.reduction = reduction
     sample = replay_sample(32, 74, config.n_steps > 1)
     network = agent.actor.module[0].module
@@ -392,7 +392,7 @@ def test_the_lean_td_loss_is_torchrls_dqn_loss_bit_for_bit(options):
         return loss.detach(), [p.grad.clone() for p in network.parameters()]
 
     theirs, their_grads = loss_and_grads(agent.loss(sample.clone())["loss"])
-    ours, our_grads = loss_and_grads(agent.td_loss(sample))
+    ours, our_grads = loss_and_grads(agent.rl_loss(sample) if reduction == "mean" else agent.td_loss(sample))
     assert ours.shape == theirs.shape == ((32,) if reduction == "none" else ())
     assert torch.equal(ours, theirs)
     assert all(torch.equal(a, b) for a, b in zip(our_grads, their_grads, strict=True))
@@ -413,7 +413,7 @@ def test_the_soft_target_update_is_torchrls_bit_for_bit():
         if seed == 3:  # a resume loads the parameters in place: the updater still tracks them
             ours.loss.load_state_dict(theirs.loss.state_dict())
         for agent in (ours, theirs):
-            agent.update(replay_sample(32, 74, False, seed=seed))
+            agent.update(replay_sample(32, 74, False, seed=seed), frames=0)
     target = ours.loss.target_value_network_params
     assert all(
         torch.equal(a, b)
@@ -422,7 +422,7 @@ def test_the_soft_target_update_is_torchrls_bit_for_bit():
         )
     )
     sample = replay_sample(32, 74, False, seed=9)  # the bound target network saw the load as well
-    assert torch.equal(ours.td_loss(sample), ours.loss(sample.clone())["loss"])
+    assert torch.equal(ours.rl_loss(sample), ours.loss(sample.clone())["loss"])
     online = ours.loss.value_network_params
     assert max((a - b).abs().max() for a, b in zip(target.values(True, True), online.values(True, True))) > 1e-6
 

@@ -2,6 +2,7 @@
 imports inside functions (only ``if TYPE_CHECKING:`` blocks are left out)."""
 
 import ast
+import re
 from pathlib import Path
 
 import failsafe_nav
@@ -145,3 +146,52 @@ def test_one_training_start_up_resolves_each_component_class_once(tmp_path, monk
     assert len(map_targets) == 5  # the default mixed map and its four generators
     for target in (cfg.agent._target_, cfg.localiser._target_, cfg.reward._target_, *map_targets):
         assert counts[target] == 1, (target, counts[target])
+
+
+def code_without_docstrings(path: Path) -> str:
+    """A module's code as Python reads it: docstrings and comments left out."""
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
+            if isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+    return ast.unparse(tree)
+
+
+def test_the_agents_hold_no_teacher_code():
+    """The teacher is a loss term (training/teacher.py): an agent offers its RL loss and its actor's
+    scores, and no agent module names a teacher or ADVISOR outside its docstrings."""
+    offenders = [
+        path.name
+        for path in sorted((PACKAGE / "agents").glob("*.py"))
+        if re.search("teacher|advisor", code_without_docstrings(path), re.IGNORECASE)
+    ]
+    assert offenders == []
+    assert re.search("teacher", code_without_docstrings(PACKAGE / "training" / "teacher.py"))  # the check reads code
+
+
+def imports_inside_functions() -> list[tuple[Path, int]]:
+    """(module, line) of each import of the package's own modules inside a function."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for function in ast.walk(ast.parse(path.read_text())):
+            if isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(function):
+                    own = isinstance(node, ast.ImportFrom) and (node.module or "").startswith("failsafe_nav")
+                    own |= isinstance(node, ast.Import) and any(a.name.startswith("failsafe_nav") for a in node.names)
+                    if own and (path, node.lineno) not in found:
+                        found.append((path, node.lineno))
+    return found
+
+
+def test_the_packages_own_imports_sit_at_the_top_but_a_few_that_say_why():
+    """An import inside a function hides an arrow from the reader and from the layering tests: at
+    most ten, each with its reason in a comment on its line or the lines just above (the commands'
+    lazy torch, which keeps --help fast)."""
+    inside = imports_inside_functions()
+    assert 0 < len(inside) <= 10, inside
+    for path, line in inside:
+        lines = path.read_text().splitlines()
+        around = [lines[line - 1], *lines[max(line - 4, 0) : line - 1]]
+        assert any("#" in text for text in around), f"{path.name}:{line} says no reason"

@@ -6,13 +6,19 @@ import torch
 from tensordict import TensorDict
 
 from failsafe_nav import load_config, load_policy
-from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE
-from failsafe_nav.agents.dqn import large_margin_loss
 from failsafe_nav.agents.planner import CoastalPlanner
 from failsafe_nav.arguments import ConfigError
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.training.checkpoint import BEST, load_checkpoint
-from failsafe_nav.training.teacher import Advisor, Teacher, TeacherMixture, linear_schedule
+from failsafe_nav.training.teacher import (
+    TEACHER_ACTION,
+    TEACHER_DROVE,
+    Advisor,
+    Teacher,
+    TeacherMixture,
+    large_margin_loss,
+    linear_schedule,
+)
 from failsafe_nav.training.trainer import Trainer
 from tests.helpers import quiet_overrides, read_logs, run_main
 
@@ -67,18 +73,19 @@ def test_with_advisor_dqn_mixes_td_and_margin_per_transition_as_one_minus_lambda
     label = batch.get("teacher_action")[:, None]
     others = torch.arange(values.shape[-1]) != label  # DQfD: max_a [Q(a) + 0.8 (a != a_E)] - Q(a_E)
     margins = (values + 0.8 * others).amax(-1) - values.gather(-1, label).squeeze(-1)
-    td = agent.loss(batch.clone())["loss"]  # per transition (teach() set reduction="none")
+    td = agent.td_loss(batch.clone())  # per transition
     assert td.shape == (32,)
     advice = torch.rand(32)
-    agent.advisor.weights = lambda observation, label: (advice, torch.tensor(0.0))
+    trainer.imitation.advisor.weights = lambda observation, label: (advice, torch.tensor(0.0))
+    trainer.teacher.weight = lambda frames: 0.5
     lam = 0.5 * advice
     expected = ((1 - lam) * td).mean() + (lam * margins).mean()
     agent.optimiser.step = lambda: None  # the loss of this step, weights unchanged
-    out = agent.update(batch.clone(), imitation_weight=0.5)
+    out = agent.update(batch.clone(), frames=0)
     assert float(out["loss"]) == pytest.approx(float(expected), rel=1e-5)
     assert float(out["advisor_weight"]) == pytest.approx(float(advice.mean()))
-    agent.teacher.advisor_keeps_rl = True  # the RL loss at full weight, ADVISOR's scaling the margin alone
-    out = agent.update(batch.clone(), imitation_weight=0.5)
+    trainer.teacher.advisor_keeps_rl = True  # the RL loss at full weight, ADVISOR's scaling the margin alone
+    out = agent.update(batch.clone(), frames=0)
     assert float(out["loss"]) == pytest.approx(float(td.mean() + (lam * margins).mean()), rel=1e-5)
 
 
@@ -138,7 +145,7 @@ def test_a_users_agent_without_an_imitation_term_is_refused_a_teacher(tmp_path, 
     (tmp_path / "conf" / "agent" / "mine.yaml").write_text("_target_: my_agent.Mine\nname: mine\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     load_config(["agent=mine"], config_dirs=[tmp_path / "conf"])  # fine without a teacher
-    with pytest.raises(ConfigError, match="agent=mine has no imitation term: a teacher needs agent=dqn"):
+    with pytest.raises(ConfigError, match="agent=mine has no imitation term: a teacher needs an agent whose"):
         load_config(["agent=mine", "teacher=coastal_planner"], config_dirs=[tmp_path / "conf"])
 
 
@@ -218,7 +225,7 @@ def test_a_teaching_run_interrupted_and_resumed_equals_an_uninterrupted_one(tmp_
         first.train()
     state = load_checkpoint(resumed_dir)
     if agent.endswith("advisor"):  # ADVISOR's auxiliary actor, mid-training
-        assert set(state["agent"]["advisor"]) == {"network", "optimiser"}
+        assert set(state["teacher"]["advisor"]) == {"network", "optimiser"}
     elif agent == "dqn":  # the aggregated labels
         assert TEACHER_ACTION in state["agent"]["replay"]["data"]["transitions"]
     else:
@@ -258,3 +265,73 @@ def test_the_advisor_tool_bins_the_auxiliary_actors_weight_by_clearance_and_refu
     Trainer(load_config(quiet_overrides(plain, *TINY)), plain).train()
     with pytest.raises(ConfigError, match="was not trained with teacher.weighting=advisor"):
         advisor_weights_by_clearance(plain)
+
+
+USER_STUDENT = '''
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.modules import QValueModule
+
+from failsafe_nav.agents import Agent
+from failsafe_nav.agents.base import gradient_step
+from failsafe_nav.capabilities import Capabilities
+
+
+class HeadingStudent(Agent):
+    """A user's agent in its own package: a linear Q-function whose own loss regresses the values
+    towards the goal's bearing; it declares its Q-values and nothing of any teacher."""
+
+    capabilities = Capabilities(trains=True, imitation_scores="action_value")
+
+    def __init__(self, config, observation_size, action_spec, device):
+        super().__init__(config, observation_size, action_spec, device)
+        self.actor = self.policy = self.make_actor(config, observation_size, action_spec, device)
+        self.optimiser = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+
+    @classmethod
+    def make_actor(cls, config, observation_size, action_spec, device):
+        values = TensorDictModule(torch.nn.Linear(observation_size, action_spec.n), ["observation"], ["action_value"])
+        return TensorDictSequential(values, QValueModule(spec=action_spec))
+
+    def imitation_scores(self, batch):
+        return self.actor[0](batch.select("observation"))["action_value"]
+
+    def rl_loss(self, batch, weights=None, logs=None):
+        heading = batch["observation"][..., -1:]
+        each = (self.imitation_scores(batch) + (heading - torch.linspace(1, -1, 5)).abs()).pow(2).mean(-1)
+        return each.mean() if weights is None else (weights * each).mean()
+
+    def learn(self, batch, frames):
+        logs = {}
+        loss = self.step_loss(batch.reshape(-1), frames, logs)
+        gradient_step(self.optimiser, loss)
+        return {"loss": loss.detach(), **logs}
+'''
+
+
+@pytest.mark.slow  # a training
+def test_a_users_agent_learns_from_a_teacher_without_imitation_code_of_its_own(tmp_path, monkeypatch):
+    import textwrap
+
+    package = tmp_path / "my_students"
+    package.mkdir()
+    (package / "__init__.py").write_text(textwrap.dedent(USER_STUDENT))
+    (tmp_path / "conf" / "agent").mkdir(parents=True)
+    (tmp_path / "conf" / "agent" / "student.yaml").write_text(
+        "_target_: my_students.HeadingStudent\nname: student\nlr: 0.01\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    run_dir = tmp_path / "run"
+    run = [o for o in quiet_overrides(run_dir, *TINY) if not o.startswith("agent.")]
+    dagger = ["teacher.reinforcement=false", "teacher.weight_end=1", "train.total_frames=6144"]
+    cfg = load_config(["agent=student", *run, *dagger], config_dirs=[tmp_path / "conf"])
+    trainer = Trainer(cfg, run_dir)
+    trainer.train()
+    logs = run_dir / "logs/train/scalars/train"
+    agreement = [float(line.split(",")[1]) for line in (logs / "teacher_agreement.csv").read_text().split()]
+    imitation = [float(line.split(",")[1]) for line in (logs / "imitation_loss.csv").read_text().split()]
+    assert imitation[-1] < imitation[0]  # the teacher's large-margin term, on the student's own Q-values
+    # measured (2026-12-24): agreement 0.17 at first, 0.44 over the last four of 24 batches; the
+    # large-margin term 1.13 -> 0.85
+    assert sum(agreement[-4:]) / 4 > agreement[0] + 0.2, agreement
+    assert trainer.agent.carried_keys == (TEACHER_ACTION,)  # what the term reads, kept by the agent

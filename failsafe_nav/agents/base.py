@@ -19,15 +19,40 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Categorical
 from torchrl.envs import Transform
 
-from failsafe_nav.arguments import ConfigError
+from failsafe_nav.arguments import ConfigError, import_class
+from failsafe_nav.capabilities import Capabilities, is_planner
+from failsafe_nav.transforms.binning import observation_size
 
 # what ``agent._target_`` means when a config has none: checkpoints written before agents were
 # selectable by class, and DQN options written without one
 DEFAULT_AGENT = "failsafe_nav.agents.dqn.DQNAgent"
 
-# what a batch holds for every step while a teacher teaches (training/teacher.py)
-TEACHER_ACTION = "teacher_action"  # (B,) index: the teacher's label of the visited state
-TEACHER_DROVE = "teacher_drove"  # (B,) bool: the DAgger mixture took the teacher's action at this step
+
+class LossTerm(abc.ABC):
+    """A term that joins an agent's loss on every gradient step: a privileged teacher's imitation
+    (``training/teacher.py``) is one. The agent computes its RL loss and the scores the term reads
+    (:meth:`Agent.rl_loss`, :meth:`Agent.imitation_scores`) and asks the term for the step's whole
+    loss (:meth:`Agent.step_loss`); the term knows nothing of the algorithm, the agent nothing of it."""
+
+    # per-step keys of the collector's batch the term reads: the agent keeps them in every batch it
+    # learns from (its replay buffer, its sequences, its on-policy batch)
+    keys: tuple[str, ...] = ()
+
+    def check(self, agent: Agent) -> None:  # noqa: B027  (optional hook)
+        """Refuse, in one line, an agent this term cannot join (before any training)."""
+
+    @abc.abstractmethod
+    def loss(self, agent: Agent, batch: TensorDictBase, frames: int, logs: dict) -> torch.Tensor | None:
+        """The loss of one gradient step on ``batch`` (``frames`` collected so far), built from the
+        agent's :meth:`~Agent.rl_loss` and :meth:`~Agent.imitation_scores`; None: no gradient this
+        step. Scalars to log go into ``logs``."""
+
+    def state_dict(self) -> dict:
+        """What an exact resume needs of the term's own training state (none by default)."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:  # noqa: B027  (optional hook)
+        pass
 
 
 class Agent(abc.ABC):
@@ -47,12 +72,12 @@ class Agent(abc.ABC):
     # False while a resume has nothing left to train (set before load_state_dict): no warning then
     # about state the checkpoint left out
     continues_training: bool = True
-    # True where learn() has an imitation term for a privileged teacher's labels (training/teacher.py)
-    learns_from_teacher: bool = False
-    # the teacher whose labels (``teacher_action`` in each batch) learn() imitates: set by teach()
-    teacher = None
-    # ADVISOR's auxiliary actor where the teacher weighs its term per state (teacher.weighting=advisor)
-    advisor = None
+    # what the class can do (failsafe_nav/capabilities.py): a subclass whose actor's per-action scores
+    # an imitation term can read names their key (imitation_scores)
+    capabilities = Capabilities(trains=True)
+    # the term that joins each gradient step's loss (add_loss_term), and the per-step keys it reads
+    loss_term: LossTerm | None = None
+    carried_keys: tuple[str, ...] = ()
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device: torch.device):
         self.config = config
@@ -85,40 +110,31 @@ class Agent(abc.ABC):
         training may read and a policy may not (an asymmetric critic's ``privileged_state``)."""
         return []
 
-    def teach(self, teacher) -> None:
-        """Learn from ``teacher``'s labels (a :class:`~failsafe_nav.training.teacher.Teacher`) from now
-        on: each batch then holds ``teacher_action`` and ``teacher_drove`` for every step."""
-        if not self.learns_from_teacher:
-            raise ConfigError(f"agent={self.config.get('name', '?')} has no imitation term for a teacher")
-        self.teacher = teacher
-        self.advisor = teacher.make_advisor(self.observation_size, self.action_spec.n, self.device)
+    # -- the loss of a gradient step (what a loss term builds on) ----------------------------
+    def add_loss_term(self, term: LossTerm) -> None:
+        """Join ``term`` to every gradient step from now on (the trainer adds a teacher's); the keys it
+        reads stay in every batch the agent learns from."""
+        term.check(self)
+        self.loss_term = term
+        self.carried_keys = tuple(dict.fromkeys([*self.carried_keys, *term.keys]))
 
-    def advised_weights(self, batch: TensorDictBase, weight: float, out: dict) -> torch.Tensor | None:
-        """With ADVISOR (:meth:`teach`): each state's imitation weight ``weight * w`` (``w`` from the
-        auxiliary actor, which learns from this batch's labels too; logged as ``advisor_weight`` and
-        ``advisor_loss`` in ``out``); None without it, where ``weight`` holds for every state."""
-        if self.advisor is None:
-            return None
-        advice, out["advisor_loss"] = self.advisor.weights(batch.get("observation"), batch.get(TEACHER_ACTION))
-        out["advisor_weight"] = advice.mean()
-        return weight * advice
+    def rl_loss(self, batch: TensorDictBase, weights: torch.Tensor | float | None = None, logs=None) -> torch.Tensor:
+        """The agent's own RL loss on ``batch``: its mean over the samples, or with ``weights`` (one
+        per sample, or a number for all) the mean of each sample's loss times its weight. Scalars to
+        log go into ``logs``. Needed by agents that take a loss term (:meth:`step_loss`)."""
+        raise NotImplementedError(f"{type(self).__name__} has no rl_loss(): a loss term cannot join it")
 
-    def rl_share(self, mix: torch.Tensor | None) -> torch.Tensor | None:
-        """Each state's weight of the RL loss beside imitation weights ``mix``: ADVISOR's ``1 - mix``,
-        or None (full weight) without ADVISOR, without imitation, or with ``advisor_keeps_rl``."""
-        if mix is None or self.teacher.advisor_keeps_rl:
-            return None
-        return 1 - mix
+    def imitation_scores(self, batch: TensorDictBase) -> torch.Tensor:
+        """The actor's per-action scores (..., A) on ``batch``'s states, with gradient: what an
+        imitation term reads (the key ``capabilities.imitation_scores`` names)."""
+        raise NotImplementedError(f"{type(self).__name__} has no imitation_scores(): it cannot imitate")
 
-    def teaching_state(self) -> dict:
-        """The part of :meth:`state_dict` a teacher adds: ADVISOR's auxiliary actor."""
-        return {"advisor": self.advisor.checkpoint()} if self.advisor is not None else {}
-
-    def load_teaching_state(self, state: dict) -> None:
-        if self.advisor is not None:
-            if "advisor" not in state:
-                raise ConfigError("the checkpoint holds no ADVISOR actor: its run had teacher.weighting=schedule")
-            self.advisor.restore(state["advisor"])
+    def step_loss(self, batch: TensorDictBase, frames: int, logs: dict) -> torch.Tensor | None:
+        """The loss of one gradient step on ``batch``: :meth:`rl_loss`, or what the loss term (a
+        teacher's imitation) makes of it; None where the step has no gradient."""
+        if self.loss_term is None:
+            return self.rl_loss(batch, None, logs)
+        return self.loss_term.loss(self, batch, frames, logs)
 
     def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict[str, Any]:
         """Extra arguments of the TorchRL collector, given the ``frames`` already collected."""
@@ -137,9 +153,10 @@ class Agent(abc.ABC):
         """Restore :meth:`state_dict`."""
 
     @classmethod
-    def memory_parts(cls, cfg: DictConfig) -> list[tuple[str, float, str]]:
+    def memory_parts(cls, cfg: DictConfig, carried_bytes: int = 0) -> list[tuple[str, float, str]]:
         """The agent's large allocations for the start-up memory check (a replay buffer), each as
-        (what, bytes, the config keys that drive it)."""
+        (what, bytes, the config keys that drive it); ``carried_bytes`` per stored frame for the keys
+        a loss term has it keep."""
         return []
 
     @classmethod  # noqa: B027  (optional hook)
@@ -154,6 +171,17 @@ def adam(parameters, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(parameters, lr=lr, foreach=True)
 
 
+def gradient_step(optimiser: torch.optim.Optimizer, loss: torch.Tensor, parameters=None, max_norm=None):
+    """One optimiser step on ``loss``: gradients zeroed (to None), back-propagated, their norm clipped
+    to ``max_norm`` over ``parameters`` where given, and the step; returns the norm before clipping
+    (a tensor; None without clipping). Every agent's update and ADVISOR's auxiliary actor take it."""
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = torch.nn.utils.clip_grad_norm_(parameters, max_norm) if max_norm is not None else None
+    optimiser.step()
+    return grad_norm
+
+
 def whole_batches(frames: int, frames_per_batch: int) -> int:
     """``frames`` rounded up to whole collector batches."""
     return -(-frames // frames_per_batch) * frames_per_batch
@@ -165,8 +193,6 @@ def agent_target(agent_cfg: DictConfig | dict) -> str:
 
 def agent_class(agent_cfg: DictConfig | dict, key: str = "agent") -> type:
     """The class ``agent._target_`` names (DQN without one), importable and callable."""
-    from failsafe_nav.arguments import import_class
-
     return import_class(agent_target(agent_cfg), key)
 
 
@@ -177,7 +203,7 @@ def learning_agent_class(agent_cfg: DictConfig, key: str = "agent") -> type[Agen
     if isinstance(cls, type) and issubclass(cls, Agent):
         return cls
     name = agent_cfg.get("name", "?")
-    if getattr(cls, "needs_training", True) is False:
+    if is_planner(cls):
         raise ConfigError(
             f"agent={name} is an oracle planner and needs no training: python -m failsafe_nav.evaluate agent={name} ..."
         )
@@ -189,8 +215,6 @@ def learning_agent_class(agent_cfg: DictConfig, key: str = "agent") -> type[Agen
 
 def env_sizes(cfg: DictConfig) -> tuple[int, Categorical]:
     """The observation size and the unbatched action spec the env chain of ``cfg`` has."""
-    from failsafe_nav.transforms.binning import observation_size
-
     size = observation_size(cfg.env.n_bins, bool(cfg.env.get("observe_uncertainty", False)))
     return size, Categorical(len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities))
 

@@ -19,10 +19,13 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater, distance_loss
 
-from failsafe_nav.agents.base import TEACHER_ACTION, Agent, adam, whole_batches
+from failsafe_nav.agents.base import Agent, adam, gradient_step, whole_batches
 from failsafe_nav.agents.qnet import QNetwork
+from failsafe_nav.agents.replay import load_replay_state, replay_state
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
+from failsafe_nav.capabilities import Capabilities
 from failsafe_nav.transforms.action_mask import ACTION_MASK, ActionMask
+from failsafe_nav.transforms.binning import observation_size as observation_size_of
 
 log = logging.getLogger(__name__)
 
@@ -50,20 +53,6 @@ def n_step_transitions(data: TensorDictBase, multi_step: MultiStep, keys=REPLAY_
     for key in ("done", "terminated"):
         out.set(("next", key), data.get(("next", key)).gather(-2, last[..., None]))
     return out
-
-
-def large_margin(action_value: torch.Tensor, teacher_action: torch.Tensor, margin: float) -> torch.Tensor:
-    """DQfD's supervised term (Hester et al. 2018) per state: max_a [Q(s, a) + margin * (a != a_E)] -
-    Q(s, a_E), zero once the teacher's action a_E leads every other by ``margin``. ``action_value``
-    (..., A), ``teacher_action`` (...) indices; the result (...)."""
-    expert = teacher_action.long().unsqueeze(-1)
-    penalty = torch.full_like(action_value, margin).scatter(-1, expert, 0.0)
-    return (action_value + penalty).amax(-1) - action_value.gather(-1, expert).squeeze(-1)
-
-
-def large_margin_loss(action_value: torch.Tensor, teacher_action: torch.Tensor, margin: float) -> torch.Tensor:
-    """:func:`large_margin`'s mean over the batch."""
-    return large_margin(action_value, teacher_action, margin).mean()
 
 
 class EpsilonGreedy(EGreedyModule):
@@ -164,13 +153,12 @@ class DQNAgent(Agent):
     with n-step transitions of each batch, and ``updates_per_batch`` gradient steps per batch once
     ``init_random_frames`` frames (collected uniformly at random) are in.
 
-    With a teacher (:meth:`teach`) the replay buffer also holds its label of every transition (the
-    aggregated DAgger data), each gradient step adds the large-margin term at the teacher's weight
-    (:func:`large_margin_loss`), and the first frames come from the DAgger mixture, not from random
-    actions (learning still starts after ``init_random_frames``)."""
+    A loss term (:meth:`~failsafe_nav.agents.base.Agent.add_loss_term`) builds each gradient step's
+    loss from :meth:`rl_loss` (the TD loss) and :meth:`imitation_scores` (the Q-values); the replay
+    buffer then also holds the keys it reads with every transition."""
 
     config_class = DQNConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
-    learns_from_teacher = True
+    capabilities = Capabilities(trains=True, imitation_scores="action_value")
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)
@@ -215,14 +203,25 @@ class DQNAgent(Agent):
     def env_transforms(cls, config: DictConfig) -> list:
         return [ActionMask(config.action_mask_margin)] if mask_key(config) else []
 
-    def teach(self, teacher) -> None:
-        super().teach(teacher)
-        self.replay_keys = (*self.replay_keys, TEACHER_ACTION)
-        if self.advisor is not None:  # the TD loss per transition, weighed by ADVISOR in update()
-            self.loss.reduction = "none"
+    @property
+    def stored_keys(self) -> tuple:
+        """What the replay buffer keeps of each transition: :data:`REPLAY_KEYS`, the n-step count and
+        the keys a loss term reads."""
+        return (*self.replay_keys, *self.carried_keys)
+
+    def rl_loss(self, batch: TensorDictBase, weights=None, logs=None) -> torch.Tensor:
+        """The TD loss of a sampled ``batch``: its mean, or the mean of ``weights`` times each
+        transition's."""
+        if weights is None:
+            return self.td_loss(batch).mean()
+        return (weights * self.td_loss(batch)).mean()
+
+    def imitation_scores(self, batch: TensorDictBase) -> torch.Tensor:
+        """The online Q-values of the sampled states (a recurrent actor unrolls its sequences)."""
+        return self.actor(batch.select(*self.actor.in_keys, strict=False)).get("action_value")
 
     def td_loss(self, batch: TensorDictBase) -> torch.Tensor:
-        """The TD loss of a sampled ``batch``: its mean, or per transition under ADVISOR.
+        """The TD loss of each transition of a sampled ``batch``.
 
         The same numbers as ``self.loss(batch)["loss"]`` (TorchRL's DQNLoss, whose parameters and
         target parameters it uses), bit for bit (tests/test_agents.py), in 25% less time per gradient
@@ -244,8 +243,7 @@ class DQNAgent(Agent):
                 gamma = gamma ** batch.get("steps_to_next_obs").view_as(reward)
             not_terminated = (~batch.get(("next", "terminated"))).int()
             target = reward + gamma * not_terminated * next_value
-        loss = distance_loss(chosen.squeeze(-1), target.squeeze(-1), self.config.loss_function)
-        return loss if self.loss.reduction == "none" else loss.mean()
+        return distance_loss(chosen.squeeze(-1), target.squeeze(-1), self.config.loss_function)
 
     @property
     def target_network(self) -> torch.nn.Module:
@@ -260,31 +258,17 @@ class DQNAgent(Agent):
         return self._target_network
 
     def collector_kwargs(self, frames: int, frames_per_batch: int) -> dict:
-        if self.teacher is not None:  # the DAgger mixture drives from the first frame (random actions carry no label)
-            return {}
         random_frames = whole_batches(self.config.init_random_frames, frames_per_batch)
         return {"init_random_frames": max(random_frames - frames, 0)}
 
-    def update(self, batch: TensorDictBase, imitation_weight: float = 0.0) -> dict[str, torch.Tensor]:
-        """One gradient step on a sampled ``batch``: the TD loss (unless the teacher's
-        ``reinforcement`` is off) plus ``imitation_weight`` times the large-margin term; with ADVISOR
-        the two mixed per transition, ``(1 - lambda) * TD + lambda * margin``."""
+    def update(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
+        """One gradient step on a sampled ``batch``: the TD loss, or the loss term's loss built on it
+        (:meth:`~failsafe_nav.agents.base.Agent.step_loss`); then the target network follows."""
         out = {}
-        mix = self.advised_weights(batch, imitation_weight, out) if imitation_weight > 0 else None
-        loss = self.td_loss(batch) if self.teacher is None or self.teacher.reinforcement else 0.0
-        if self.advisor is not None:  # the TD loss came per transition (teach())
-            share = self.rl_share(mix)
-            loss = (share * loss).mean() if share is not None else loss.mean()
-        if imitation_weight > 0:
-            # the student's Q-values on the sampled states (a recurrent actor unrolls its sequences)
-            values = self.actor(batch.select(*self.actor.in_keys, strict=False)).get("action_value")
-            margins = large_margin(values, batch.get(TEACHER_ACTION), self.teacher.margin)
-            out["imitation_loss"] = margins.mean()
-            loss = loss + (imitation_weight * out["imitation_loss"] if mix is None else (mix * margins).mean())
-        self.optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
-        self.optimiser.step()
+        loss = self.step_loss(batch, frames, out)
+        if loss is None:
+            return {}
+        grad_norm = gradient_step(self.optimiser, loss, self.loss.parameters(), self.config.grad_clip)
         self.target_updater.step()
         return {"loss": loss.detach(), "grad_norm": grad_norm.detach(), **{k: v.detach() for k, v in out.items()}}
 
@@ -292,37 +276,29 @@ class DQNAgent(Agent):
         """Put a (B, T) collector batch into the replay buffer as (n-step) transitions."""
         if self.multi_step is not None:
             # n-step targets within the batch; steps_to_next_obs tells the loss gamma ** n
-            batch = n_step_transitions(batch, self.multi_step, self.replay_keys)
-        self.buffer.extend(batch.reshape(-1).select(*self.replay_keys))
+            batch = n_step_transitions(batch, self.multi_step, self.stored_keys)
+        self.buffer.extend(batch.reshape(-1).select(*self.stored_keys))
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
         self.store(batch)
         self.exploration.step(batch.numel())
         steps = []
-        weight = self.teacher.weight(frames) if self.teacher is not None else 0.0
         if frames >= self.config.init_random_frames:
             for _ in range(self.config.updates_per_batch):
                 sample = self.buffer.sample()
                 sample.set(("next", "reward"), sample.get(("next", "reward")) * self.config.reward_scale)
-                steps.append(self.update(sample, weight))
-        logged = [key for key in (steps[0] if steps else ()) if "loss" in key or key == "advisor_weight"]
-        out = {key: torch.stack([s[key] for s in steps]).mean() for key in logged}
-        if self.teacher is not None:  # the greedy student's agreement with the teacher on the states it visited
-            greedy = batch.get("action_value").argmax(-1)
-            out["teacher_agreement"] = (greedy == batch.get(TEACHER_ACTION)).float().mean()
-        return out
+                steps.append(self.update(sample, frames))
+        steps = [step for step in steps if step]
+        logged = [key for key in (steps[0] if steps else ()) if key != "grad_norm"]
+        return {key: torch.stack([s[key] for s in steps]).mean() for key in logged}
 
     def scalars(self) -> dict[str, float]:
         return {"epsilon": float(self.exploration.eps)}
 
     def _state_of_buffer(self) -> dict:
-        from failsafe_nav.agents.replay import replay_state
-
         return replay_state(self.buffer)
 
     def _load_buffer(self, state: dict) -> None:
-        from failsafe_nav.agents.replay import load_replay_state
-
         load_replay_state(self.buffer, state)
 
     def state_dict(self, finished: bool = False) -> dict:
@@ -331,7 +307,6 @@ class DQNAgent(Agent):
             "optimiser": self.optimiser.state_dict(),
             "exploration": self.exploration.state_dict(),
             "replay": self._state_of_buffer() if self._keeps_replay(finished) else None,
-            **self.teaching_state(),
         }
 
     def _keeps_replay(self, finished: bool) -> bool:
@@ -342,7 +317,6 @@ class DQNAgent(Agent):
         self.loss.load_state_dict(state["loss"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.exploration.load_state_dict(state["exploration"])
-        self.load_teaching_state(state)
         if state.get("replay") is not None:
             self._load_buffer(state["replay"])
         elif self.continues_training:
@@ -352,12 +326,11 @@ class DQNAgent(Agent):
             )
 
     @classmethod
-    def memory_parts(cls, cfg: DictConfig):
-        from failsafe_nav.transforms.binning import observation_size
-
-        obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
-        # observation and next observation (float32), action and steps_to_next_obs (int64), reward, flags
-        frame = 2 * 4 * obs + 8 + 8 + 4 + 2 + (8 if cfg.get("teacher") else 0)  # and a teacher's label
+    def memory_parts(cls, cfg: DictConfig, carried_bytes: int = 0):
+        obs = observation_size_of(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
+        # observation and next observation (float32), action and steps_to_next_obs (int64), reward,
+        # flags, and the keys a loss term has it carry
+        frame = 2 * 4 * obs + 8 + 8 + 4 + 2 + carried_bytes
         size = cfg.agent.buffer_size
         return [("replay buffer", size * frame, f"agent.buffer_size={size}")]
 

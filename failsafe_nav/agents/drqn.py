@@ -18,9 +18,9 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import InitTracker
 from torchrl.modules import MLP, GRUModule, LSTMModule, QValueModule, set_recurrent_mode
 
-from failsafe_nav.agents.base import TEACHER_ACTION
 from failsafe_nav.agents.dqn import DQNAgent, QLearningConfig
 from failsafe_nav.arguments import ConfigError, at_least, one_of
+from failsafe_nav.transforms.binning import observation_size as observation_size_of
 
 CELLS = {"lstm": LSTMModule, "gru": GRUModule}
 
@@ -50,8 +50,8 @@ class DRQNAgent(DQNAgent):
     ``sequence_length`` steps per env, stored with the recurrent state they started from; a gradient
     step unrolls the network over ``batch_size`` sampled sequences (``set_recurrent_mode``), with the
     state reset wherever an episode starts inside one (``is_init``). One-step targets: the TorchRL
-    DQN loss, double DQN and the target network as in :class:`DQNAgent`; with a teacher, its labels
-    are stored in the sequences and the large-margin term is taken on the unrolled Q-values."""
+    DQN loss, double DQN and the target network as in :class:`DQNAgent`; with a loss term, the keys
+    it reads are stored in the sequences and its scores are the unrolled Q-values."""
 
     config_class = DRQNConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
 
@@ -84,7 +84,7 @@ class DRQNAgent(DQNAgent):
     @property
     def sequence_keys(self) -> list:
         states = [key for key in self.actor[1].in_keys if isinstance(key, str) and key.startswith("recurrent_state")]
-        step = ["observation", "action", "is_init", *states, *([TEACHER_ACTION] if self.teacher is not None else [])]
+        step = ["observation", "action", "is_init", *states, *self.carried_keys]
         return [*step, *(("next", key) for key in (*step[:1], "reward", "done", "terminated", "is_init", *states))]
 
     def store(self, batch: TensorDictBase) -> None:
@@ -98,13 +98,16 @@ class DRQNAgent(DQNAgent):
         sequences.set(("next", "is_init"), torch.cat([starts[:, 1:], torch.zeros_like(starts[:, :1])], 1))
         self.buffer.extend(sequences)
 
-    def td_loss(self, batch: TensorDictBase) -> torch.Tensor:
-        # TorchRL's DQNLoss unrolls the recurrent actor over each sequence (recurrent mode)
-        return self.loss(batch)["loss"]
+    def rl_loss(self, batch: TensorDictBase, weights=None, logs=None) -> torch.Tensor:
+        # TorchRL's DQNLoss unrolls the recurrent actor over each sequence (recurrent mode); with
+        # weights, one loss per step of each sequence
+        self.loss.reduction = "mean" if weights is None else "none"
+        loss = self.loss(batch)["loss"]
+        return loss if weights is None else (weights * loss).mean()
 
-    def update(self, batch: TensorDictBase, imitation_weight: float = 0.0) -> dict[str, torch.Tensor]:
+    def update(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
         with set_recurrent_mode(True):
-            return super().update(batch, imitation_weight)
+            return super().update(batch, frames)
 
     def _state_of_buffer(self) -> dict:
         size = len(self.buffer)
@@ -116,13 +119,11 @@ class DRQNAgent(DQNAgent):
         self.buffer.writer.load_state_dict(state["writer"])
 
     @classmethod
-    def memory_parts(cls, cfg: DictConfig):
-        from failsafe_nav.transforms.binning import observation_size
-
-        obs = observation_size(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
+    def memory_parts(cls, cfg: DictConfig, carried_bytes: int = 0):
+        obs = observation_size_of(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
         states = (2 if cfg.agent.cell == "lstm" else 1) * cfg.agent.hidden_size
         # per step: observation and next (float32), the recurrent state and next's, action, reward, flags
-        step = 4 * (2 * obs + 2 * states) + 8 + 4 + 4 + (8 if cfg.get("teacher") else 0)  # and a teacher's label
+        step = 4 * (2 * obs + 2 * states) + 8 + 4 + 4 + carried_bytes  # and a loss term's keys
         size = cfg.agent.buffer_size
         return [("replay buffer", size * step, f"agent.buffer_size={size} steps")]
 

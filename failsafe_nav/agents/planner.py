@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import dijkstra
 from tensordict import TensorDictBase
 
 from failsafe_nav.arguments import at_least, checked, non_negative, positive
+from failsafe_nav.capabilities import Capabilities
 from failsafe_nav.localisation.base import position_std
 from failsafe_nav.sim.kinematics import unicycle_step
 
@@ -33,8 +34,7 @@ class PlanningPolicy:
     first step (:func:`~failsafe_nav.evaluation.rollout.rollout` does it). Evaluable without a
     checkpoint and usable as a reference (``eval.references``)."""
 
-    needs_training = False
-    reads_true_map = False  # an oracle (PrivilegedPolicy) says True
+    capabilities = Capabilities(trains=False)  # an oracle (PrivilegedPolicy) is privileged too
 
     def bind(self, env) -> None:
         raise NotImplementedError
@@ -43,7 +43,7 @@ class PlanningPolicy:
 class PrivilegedPolicy(PlanningPolicy):
     """A planning policy that reads the true map of the env it drives (an oracle; a teacher must be one)."""
 
-    reads_true_map = True
+    capabilities = Capabilities(trains=False, privileged=True)
 
 
 def grid_centres(bounds, resolution: float) -> np.ndarray:

@@ -17,8 +17,9 @@ from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE, Agent, adam
+from failsafe_nav.agents.base import Agent, adam, gradient_step
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
+from failsafe_nav.capabilities import Capabilities
 from failsafe_nav.transforms.privileged import PRIVILEGED_STATE, PrivilegedState, privileged_size
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
@@ -79,10 +80,10 @@ class PPOAgent(Agent):
     takes the most probable one in validation and evaluation (deterministic), so one module is both
     :attr:`actor` and :attr:`policy`.
 
-    With a teacher (:meth:`teach`) each minibatch adds the cross-entropy of the actor's logits against
-    the teacher's labels at the teacher's weight, and the clipped objective and the critic learn from
-    the steps the student drove only: a step the teacher drove has no log-probability under the
-    policy that collected it.
+    A loss term (:meth:`~failsafe_nav.agents.base.Agent.add_loss_term`) builds each minibatch's loss
+    from :meth:`rl_loss` (the clipped objective, the critic's and the entropy terms) and
+    :meth:`imitation_scores` (the actor's logits); being on-policy, the agent's RL terms then count
+    on the steps its own policy drove (a teacher's step has no log-probability under it).
 
     With ``asymmetric_critic`` the critic reads ``privileged_state`` beside the observation (the
     true pose error, goal and nearest landmarks: :mod:`failsafe_nav.transforms.privileged`), which
@@ -90,7 +91,7 @@ class PPOAgent(Agent):
     """
 
     config_class = PPOConfig  # the schema of its ``agent`` node (failsafe_nav.arguments.schema_of)
-    learns_from_teacher = True
+    capabilities = Capabilities(trains=True, on_policy=True, imitation_scores="logits")
 
     def __init__(self, config: DictConfig, observation_size: int, action_spec: Categorical, device):
         super().__init__(config, observation_size, action_spec, device)
@@ -129,79 +130,50 @@ class PPOAgent(Agent):
         return [PrivilegedState(config.privileged_nearest)] if config.asymmetric_critic else []
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, torch.Tensor]:
-        """``epochs`` passes over the batch; with a teacher, its cross-entropy term on every step and
-        the RL terms on the student's own steps only."""
-        teaching = self.teacher is not None
-        batch = batch.select(*self.learn_keys, *((TEACHER_ACTION, TEACHER_DROVE) if teaching else ()), strict=True)
+        """``epochs`` passes over the batch in shuffled minibatches, one gradient step each."""
+        batch = batch.select(*self.learn_keys, *self.carried_keys, strict=True)
         batch.set(("next", "reward"), batch.get(("next", "reward")) * self.config.reward_scale)
         with torch.no_grad():
             self.advantage(batch)  # over the (envs, steps) batch, whoever drove: time is its last dim
         flat = batch.reshape(-1)
-        weight = self.teacher.weight(frames) if teaching else 0.0
-        reinforce = not teaching or self.teacher.reinforcement
         totals: dict[str, list[torch.Tensor]] = defaultdict(list)
         for _ in range(self.config.epochs):
             order = torch.randperm(flat.numel(), device=flat.device)
             for index in order.split(self.config.minibatch_size):
-                minibatch = own = flat[index]
-                terms = []
-                mix = None
-                if teaching:
-                    logits, labels = self.logits(minibatch), minibatch.get(TEACHER_ACTION).long()
-                    advice: dict[str, torch.Tensor] = {}
-                    mix = self.advised_weights(minibatch, weight, advice) if weight > 0 else None
-                    if mix is None:
-                        imitation = torch.nn.functional.cross_entropy(logits, labels)
-                        terms.append(weight * imitation)
-                    else:  # ADVISOR: each state's cross-entropy at its own weight
-                        per_state = torch.nn.functional.cross_entropy(logits, labels, reduction="none")
-                        imitation = per_state.mean()
-                        terms.append((mix * per_state).mean())
-                    totals["imitation_loss"].append(imitation.detach())
-                    for key, value in advice.items():
-                        totals[key].append(value)
-                    student_steps = ~minibatch.get(TEACHER_DROVE)
-                    own = minibatch[student_steps]
-                if reinforce and (not teaching or own.numel() > 1):
-                    losses = self.loss(own)
-                    if self.advisor is not None:  # per step (teach()): the actor's terms at 1 - lambda
-                        share = self.rl_share(mix)
-                        rest = share[student_steps] if share is not None else 1.0
-                        losses = losses.set("loss_objective", (rest * losses["loss_objective"]).mean())
-                        losses = losses.set("loss_entropy", (rest * losses["loss_entropy"]).mean())
-                        losses = losses.set("loss_critic", losses["loss_critic"].mean())
-                    terms += [losses["loss_objective"], losses["loss_critic"], losses["loss_entropy"]]
-                    for key in ("loss_objective", "loss_critic", "entropy", "clip_fraction"):
-                        totals[key].append(losses[key].detach())
-                loss = sum(terms[1:], terms[0])
-                self.optimiser.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
-                self.optimiser.step()
+                logs: dict[str, torch.Tensor] = {}
+                loss = self.step_loss(flat[index], frames, logs)
+                for key, value in logs.items():
+                    totals[key].append(value)
+                if loss is not None:
+                    gradient_step(self.optimiser, loss, self.loss.parameters(), self.config.grad_clip)
         # entropy in nats (at most log |A|), clip_fraction: share of ratios the clip cut
         out = {key.removeprefix("loss_"): torch.stack(values).float().mean() for key, values in totals.items()}
-        out = {"loss": out.get("objective", out.get("imitation_loss")), **out}
-        if teaching:  # the greedy student's agreement with the teacher on the states it visited
-            greedy = self.logits(flat).argmax(-1)
-            out["teacher_agreement"] = (greedy == flat.get(TEACHER_ACTION)).float().mean().detach()
-        return out
+        return {"loss": out.get("objective", out.get("imitation_loss")), **out}
 
-    def logits(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """The actor's logits on ``tensordict``'s observations (its first module writes them)."""
-        return self.actor.module[0](tensordict.select("observation")).get("logits")
+    def rl_loss(self, batch: TensorDictBase, weights=None, logs=None) -> torch.Tensor:
+        """The clipped objective, the critic's and the entropy terms on ``batch``; with ``weights``,
+        the objective and entropy terms of each step at its weight (the critic's unweighted)."""
+        self.loss.reduction = "mean" if weights is None else "none"
+        losses = self.loss(batch)
+        if weights is not None:
+            losses = losses.set("loss_objective", (weights * losses["loss_objective"]).mean())
+            losses = losses.set("loss_entropy", (weights * losses["loss_entropy"]).mean())
+            losses = losses.set("loss_critic", losses["loss_critic"].mean())
+        if logs is not None:
+            for key in ("loss_objective", "loss_critic", "entropy", "clip_fraction"):
+                logs[key] = losses[key].detach()
+        return losses["loss_objective"] + losses["loss_critic"] + losses["loss_entropy"]
 
-    def teach(self, teacher) -> None:
-        super().teach(teacher)
-        if self.advisor is not None:  # the actor's terms per step, weighed by ADVISOR in learn()
-            self.loss.reduction = "none"
+    def imitation_scores(self, batch: TensorDictBase) -> torch.Tensor:
+        """The actor's logits on ``batch``'s observations (its first module writes them)."""
+        return self.actor.module[0](batch.select("observation")).get("logits")
 
     def state_dict(self, finished: bool = False) -> dict:
-        return {"loss": self.loss.state_dict(), "optimiser": self.optimiser.state_dict(), **self.teaching_state()}
+        return {"loss": self.loss.state_dict(), "optimiser": self.optimiser.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
         self.optimiser.load_state_dict(state["optimiser"])
-        self.load_teaching_state(state)
 
     @classmethod
     def check_config(cls, cfg: DictConfig) -> None:

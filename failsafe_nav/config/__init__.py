@@ -17,20 +17,12 @@ from omegaconf import DictConfig
 
 from failsafe_nav.arguments import ConfigError
 from failsafe_nav.config.cli import register_resolvers
+from failsafe_nav.config.compose import CONFIG_DIR, config_dir
 from failsafe_nav.config.overrides import check_command_overrides
 from failsafe_nav.config.schema import register_all, register_schema
 from failsafe_nav.config.validate import validate
 
 register_resolvers()
-
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "conf"
-
-
-def config_dir() -> str:
-    """The shipped config dir (``failsafe_nav/conf``)."""
-    if not (CONFIG_DIR / "config.yaml").is_file():
-        raise FileNotFoundError(f"config directory {CONFIG_DIR} not found: the failsafe-nav install is incomplete")
-    return str(CONFIG_DIR)
 
 
 def search_path_override(config_dirs: Sequence[str | Path]) -> list[str]:

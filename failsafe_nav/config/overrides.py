@@ -10,6 +10,8 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
 
 from failsafe_nav.arguments import ConfigError
+from failsafe_nav.config.compose import group_options
+from failsafe_nav.config.schema import Config
 
 _PARSER = OverridesParser.create()
 
@@ -70,9 +72,6 @@ def check_deletions(overrides: Iterable[str]) -> None:
     """Raise :class:`ConfigError` for ``~key`` deleting a root key every run needs (``~seed``: a
     crash later; ``~recorder``: the group's option goes but the schema's section stays, so the
     recorder would silently keep recording)."""
-    from failsafe_nav.config.compose import group_options
-    from failsafe_nav.config.schema import Config
-
     required = {f.name for f in dataclasses.fields(Config)}
     for override in overrides:
         parsed = parse_override(override)
@@ -86,8 +85,6 @@ def check_deletions(overrides: Iterable[str]) -> None:
 def check_group_values(overrides: Iterable[str]) -> None:
     """Raise :class:`ConfigError` for a config group set to anything but an option's name (``teacher=null``,
     ``env=-1``, ``map={}``), which Hydra refuses with a traceback."""
-    from failsafe_nav.config.compose import group_options
-
     for override in overrides:
         parsed = parse_override(override)
         if parsed.is_delete() or parsed.is_sweep_override():

@@ -9,22 +9,20 @@ from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from failsafe_nav.arguments import ConfigError, check_values, import_class, schema_of
+from failsafe_nav.capabilities import capabilities_of, is_planner
+from failsafe_nav.config.compose import compose_option, group_options
 from failsafe_nav.config.schema import COMPONENT_GROUPS
 
 # the reward every reward option must extend (its fields drive the endpoint rules and the evaluation)
 REWARD_BASE_PATH = "failsafe_nav.transforms.FailsafeReward"
-# the policy a teacher labels with must be privileged (an oracle planner): a learner teaches nothing
-TEACHER_POLICY_BASE_PATH = "failsafe_nav.agents.planner.PrivilegedPolicy"
-# a reference (eval.references) must be a planner that needs no training, privileged or not
-PLANNING_POLICY_PATH = "failsafe_nav.agents.planner.PlanningPolicy"
 HYDRA_KEYS = ("_target_", "_recursive_", "_convert_", "_partial_", "_args_")
 
 
 def not_privileged(key: str, value: str) -> ConfigError:
     """A teacher whose policy is not an oracle planner (training/teacher.py says it too)."""
     return ConfigError(
-        f"{key}={value} is not a privileged policy (an oracle planner such as agent/coastal_planner, a "
-        "subclass of failsafe_nav.agents.planner.PrivilegedPolicy): there is nothing to learn from it"
+        f"{key}={value} is not a privileged policy (an oracle planner such as agent/coastal_planner, whose "
+        "capabilities say privileged=True): there is nothing to learn from it"
     )
 
 
@@ -68,7 +66,7 @@ def apply_class_schemas(cfg: DictConfig) -> None:
                 f"{key}._target_={node._target_!r} is not a subclass of failsafe_nav.transforms.FailsafeReward: "
                 "the endpoint rules and the evaluation read its fields (goal_tolerance, min_landmarks)"
             )
-        if key == "teacher.policy" and not issubclass(cls, import_class(TEACHER_POLICY_BASE_PATH, key)):
+        if key == "teacher.policy" and not capabilities_of(cls).privileged:  # a learner teaches nothing
             raise not_privileged(f"{key}._target_", repr(node._target_))
         try:
             schema = schema_of(cls) if isinstance(cls, type) else None
@@ -143,13 +141,10 @@ def check_options(cfg: DictConfig) -> None:
 def check_references(cfg: DictConfig) -> None:
     """Each name of ``eval.references`` is an agent option whose class is a planner (needs no
     training); ConfigError in one line otherwise."""
-    from failsafe_nav.config.compose import compose_option, group_options
-
-    base = import_class(PLANNING_POLICY_PATH, "eval.references")
     for name in cfg.eval.references:
         node = compose_option("agent", name, "eval.references")
-        if not issubclass(import_class(node._target_, f"eval.references {name}"), base):
-            planners = [o for o in group_options("agent") if issubclass(option_class(o), base)]
+        if not is_planner(import_class(node._target_, f"eval.references {name}")):
+            planners = [o for o in group_options("agent") if is_planner(option_class(o))]
             raise ConfigError(
                 f"eval.references: agent={name} is a learning agent, not a reference: name planners that need "
                 f"no training ({', '.join(planners)})"
@@ -158,8 +153,6 @@ def check_references(cfg: DictConfig) -> None:
 
 def option_class(name: str) -> type:
     """The class of the shipped agent option ``name``."""
-    from failsafe_nav.config.compose import compose_option
-
     return import_class(compose_option("agent", name, "agent")._target_, "agent")
 
 

@@ -10,7 +10,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from failsafe_nav.arguments import ConfigError
+from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.sim.env import reset_rows
 
 # chi-square points with 2 degrees of freedom, the project's one copy: the 95% bound an honest filter's
@@ -110,7 +110,6 @@ def landmark_slots(cfg) -> int:
     configured = int(cfg.localiser.get("max_landmarks", 0) or 0)
     if configured:
         return configured
-    from failsafe_nav.arguments import build_from
 
     return int(build_from(cfg.map).max_landmarks)
 

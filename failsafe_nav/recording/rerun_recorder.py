@@ -11,6 +11,7 @@ import numpy as np
 import rerun as rr
 
 from failsafe_nav.localisation.base import CHI2_2DOF_95
+from failsafe_nav.localisation.map_quality import map_quality
 from failsafe_nav.recording.blueprint import default_blueprint
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 
@@ -53,8 +54,6 @@ def map_quality_series(episode: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Per step, the localiser's map against the true landmarks (see :func:`map_quality`): landmarks
     seen three times, mapped, duplicates and mean landmark error (m, NaN while the map is empty)."""
     import torch
-
-    from failsafe_nav.localisation.map_quality import map_quality
 
     steps = len(episode["pose"])
     quality = map_quality(

@@ -22,6 +22,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, open_dict
 
+from failsafe_nav.arguments import build_from
 from failsafe_nav.config.compose import compose_option
 from failsafe_nav.evaluation.outcomes import OUTCOMES
 from failsafe_nav.reporting.printout import format_rates
@@ -90,8 +91,6 @@ def evaluate_references(cfg: DictConfig, policy, output_dir: str | Path, device=
     """Each reference of ``cfg`` evaluated into ``output_dir/references/<name>/`` (the true-pose one
     with ``policy`` itself, the planners built from their options), with the paired difference from
     ``output_dir/episodes.csv`` (this evaluation's, written first)."""
-    from failsafe_nav.arguments import build_from
-
     results = {}
     for name, variant in reference_configs(cfg).items():
         folder = Path(output_dir) / REFERENCES / name

@@ -16,6 +16,7 @@ from failsafe_nav.evaluation.episodes import evaluate_policy
 from failsafe_nav.evaluation.outcomes import OUTCOMES, outcome_names
 from failsafe_nav.evaluation.stop_rules import score_stop_rules, summarise_stop_rules
 from failsafe_nav.pipeline import make_env
+from failsafe_nav.recording import RerunRecorder
 from failsafe_nav.recording.trace import EpisodeTrace
 from failsafe_nav.reporting.printout import RolloutProgress, format_nees, format_rates
 from failsafe_nav.reporting.stop_rule_figure import plot_stop_rules
@@ -39,7 +40,6 @@ MAP_PREFIX = "map_"
 def make_recorder(cfg: DictConfig):
     if cfg.recorder.backend == "none" or cfg.recorder.episodes == 0:
         return None
-    from failsafe_nav.recording import RerunRecorder
 
     r = cfg.recorder
     return RerunRecorder(r.episodes, particles=r.particles, rays=r.rays, landmark_radius=cfg.env.landmark_radius)

@@ -8,8 +8,9 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDict
 
-from failsafe_nav.sim.kinematics import unicycle_step
-from failsafe_nav.sim.sensor import observe_landmarks
+from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
+from failsafe_nav.sim.kinematics import INTEGRATORS, unicycle_step, wrap_angle
+from failsafe_nav.sim.sensor import add_outliers, observe_landmarks
 
 
 def ring(n: int, radius: float, phase: float = 0.0) -> torch.Tensor:
@@ -76,8 +77,6 @@ class LoopErrors:
 
 def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, seed: int = 1) -> LoopErrors:
     """Mean position error of FastSLAM 1.0 and 2.0, EKF-SLAM and dead reckoning on the same loops."""
-    from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
-
     landmarks = loop_landmarks()
     scene = LoopScene(batch, landmarks, seed=seed)
     localisers = {
@@ -145,8 +144,6 @@ class LongLoopScene:
         seed=0,
         dt=0.25,
     ):
-        from failsafe_nav.sim.kinematics import INTEGRATORS
-
         self.gen = torch.Generator().manual_seed(seed)
         self.radius, self.dt, self.sensor_range = float(radius), float(dt), float(sensor_range)
         self.integrate = INTEGRATORS[integration]
@@ -163,8 +160,6 @@ class LongLoopScene:
 
     def command(self) -> torch.Tensor:
         """(v, w) (B, 2) that steers the true pose back onto the circle, anticlockwise."""
-        from failsafe_nav.sim.kinematics import wrap_angle
-
         x, y, heading = self.pose.unbind(-1)
         radial_error = torch.sqrt(x * x + y * y) - self.radius
         tangent = torch.atan2(y, x) + math.pi / 2
@@ -174,8 +169,6 @@ class LongLoopScene:
 
     def step(self) -> TensorDict:
         """Move one step; the measurements the localiser sees (odometry and the scan)."""
-        from failsafe_nav.sim.sensor import add_outliers
-
         command = self.command()
         batch = self.pose.shape[0]
         v_std, w_std, range_std, bearing_std = self.noise

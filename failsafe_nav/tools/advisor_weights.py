@@ -38,7 +38,8 @@ def advisor_weights_by_clearance(run_dir: Path, envs: int = 64, steps: int = 400
     teacher = build_from(cfg.teacher)
     teacher.policy.bind(env)
     advisor = teacher.make_advisor(*env_sizes_of(env), "cpu")
-    advisor.network.load_state_dict(state["agent"]["advisor"]["network"])
+    saved = state.get("teacher") or state["agent"]  # ADVISOR's actor was the agent's before it had its own entry
+    advisor.network.load_state_dict(saved["advisor"]["network"])
     base, visited = env.base_env, []
     torch.manual_seed(seed)
     with torch.no_grad():

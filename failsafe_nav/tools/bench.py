@@ -21,7 +21,14 @@ import numpy as np
 import torch
 
 from failsafe_nav.config import load_config
+from failsafe_nav.localisation import ParticleFilterLocaliser
 from failsafe_nav.pipeline import make_base_env, make_env
+from failsafe_nav.testing.reference import ReferenceFastSLAM
+from failsafe_nav.testing.scenes import loop_accuracy
+from failsafe_nav.tools.bench_device import run as run_on_device
+from failsafe_nav.tools.host_reads import chain_host_reads
+from failsafe_nav.tools.training_rate import checkpoint_figures, held_out_success, main_job_rate, side_by_side
+from failsafe_nav.training.trainer import Trainer
 
 
 def _rate(fn, steps: int, batch: int, repeats: int = 3) -> float:
@@ -146,8 +153,6 @@ def particle_update_figures(
     ``visible_per_env`` landmarks in view."""
     from tensordict import TensorDict
 
-    from failsafe_nav.localisation import ParticleFilterLocaliser
-
     gen = torch.Generator().manual_seed(0)
     pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0, compile=compile, proposal="fastslam1")
     start = torch.zeros(batch, 3)
@@ -172,8 +177,6 @@ def particle_update_figures(
 
 def reference_particle_update_us(particles: int, steps: int, slots: int = 40, visible_per_env: int = 5) -> float:
     """The same figure for the per-particle NumPy reference, one env."""
-    from failsafe_nav.testing.reference import ReferenceFastSLAM
-
     gen = torch.Generator().manual_seed(0)
     ref = ReferenceFastSLAM(
         np.zeros(3), particles, 0.25, 0.05, 0.05, 0.05, 0.02, resample_threshold=0.0, max_landmarks=slots
@@ -266,8 +269,6 @@ def localiser_figures(quick: bool, batches=(32, 256), thread_counts=(1, 2)) -> d
 def host_read_figures() -> dict:
     """Host reads per steady-state chain step from this package's code, and from TorchRL's, for
     every localiser chain (64 envs, 20 steps, the GPU code paths: see :mod:`failsafe_nav.tools.host_reads`)."""
-    from failsafe_nav.tools.host_reads import chain_host_reads
-
     figures = {}
     for name, overrides in LOCALISER_CHAINS.items():
         if "particle_filter" in name:
@@ -280,8 +281,6 @@ def host_read_figures() -> dict:
 def teaching_rate(frames: int) -> dict[str, float]:
     """Frames/s of one DQN run on the route study's training (route_mix, EKF-SLAM) without and with
     ``teacher=coastal_planner`` (same frames and warm-up), and the planner's per-episode plan (ms)."""
-    from failsafe_nav.training.trainer import Trainer
-
     common = [
         "+experiment=route_study",
         "arm=belief_route",
@@ -415,9 +414,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     if args.device is not None:
-        from failsafe_nav.tools.bench_device import run
-
-        return run(args.device, large=args.large, smoke=args.smoke)
+        return run_on_device(args.device, large=args.large, smoke=args.smoke)
     cfg = load_config()
     steps = 20 if args.quick else 100
     figures: dict = {"torch_threads": args.threads, "device": "cpu", "torch": torch.__version__}
@@ -441,8 +438,6 @@ def main(argv=None) -> dict:
     if args.only in (None, "host_reads"):
         figures["host_reads_per_step"] = host_read_figures()
     if args.only in (None, "accuracy"):
-        from failsafe_nav.testing.scenes import loop_accuracy
-
         errors = loop_accuracy(batch=32, steps=500, num_particles=100, seed=1)
         figures["scripted_loop_500_steps_32_robots"] = {
             "particle_filter_mean_error_m": errors.particle_filter,
@@ -455,8 +450,6 @@ def main(argv=None) -> dict:
     if args.only in (None, "follower"):
         figures["follower"] = follower_figures(10 if args.quick else 50)
     if args.only in (None, "training") and not args.skip_training:
-        from failsafe_nav.tools.training_rate import checkpoint_figures, held_out_success, main_job_rate, side_by_side
-
         frames = 20_480 if args.quick else 102_400
         if args.against:
             figures["training_side_by_side"] = side_by_side(args.against, frames)

@@ -28,11 +28,15 @@ import warnings
 
 import torch
 
+from failsafe_nav.agents.base import make_agent
 from failsafe_nav.arguments import ConfigError
 from failsafe_nav.config import load_config
+from failsafe_nav.localisation import EKFSLAMLocaliser, ParticleFilterLocaliser
 from failsafe_nav.pipeline import make_env
+from failsafe_nav.testing.scenes import LoopScene, loop_landmarks
 from failsafe_nav.tools.host_reads import chain_host_reads
 from failsafe_nav.training.memory import GB, available_bytes, estimate
+from failsafe_nav.training.trainer import Trainer
 
 CHAINS = {
     "ground_truth": ["localiser=ground_truth"],
@@ -101,9 +105,6 @@ def config(overrides, device: torch.device):
 def self_check(device: torch.device, smoke: bool) -> dict:
     """Localisers on the device against the CPU, step for step; the chains on the device."""
     from tensordict import TensorDict
-
-    from failsafe_nav.localisation import EKFSLAMLocaliser, ParticleFilterLocaliser
-    from failsafe_nav.testing.scenes import LoopScene, loop_landmarks
 
     steps, particles = (10, 20) if smoke else (200, 100)
     results: dict = {}
@@ -186,8 +187,6 @@ def _rate(step, batch: int, steps: int, device: torch.device) -> float:
 def env_rates(cfg, batch: int, steps: int, device: torch.device) -> dict[str, float]:
     """Env-steps/s of the chain alone (random actions) and with the agent's exploring policy choosing
     them, with automatic partial resets as a collector steps."""
-    from failsafe_nav.agents.base import make_agent
-
     env = make_env(cfg, num_envs=batch)
     agent = make_agent(cfg, device)
     state = {"td": env.reset()}
@@ -207,8 +206,6 @@ def env_rates(cfg, batch: int, steps: int, device: torch.device) -> dict[str, fl
 def training_rate(overrides, batch: int, device: torch.device, batches: int, smoke: bool = False) -> float:
     """Frames/s of the (DQN) trainer with ``batch`` envs and 4 B frames per batch, after one batch
     of random frames (its final evaluation is kept to 2 episodes, of 50 steps at most in a smoke run)."""
-    from failsafe_nav.training.trainer import Trainer
-
     frames = 4 * batch
     cfg = config(
         [

@@ -18,6 +18,8 @@ from collections.abc import Iterator
 
 import torch
 
+from failsafe_nav.pipeline import make_env
+
 # Tensor methods that always read the tensor's values on the host
 READING_METHODS = ("item", "tolist", "cpu", "numpy", "__bool__", "__int__", "__float__", "__index__", "nonzero")
 # torch functions that read always (nonzero: the output size) or in a form (where with one argument)
@@ -98,8 +100,6 @@ def chain_host_reads(cfg, batch: int = 64, steps: int = 20, seed: int = 0) -> Ho
     env resets (``env.step``, never ``step_and_maybe_reset``; the first step, which builds
     lazily, is not counted), with random actions."""
     from torchrl.envs.utils import step_mdp
-
-    from failsafe_nav.pipeline import make_env
 
     env = make_env(cfg, num_envs=batch, seed=seed)
     generator = torch.Generator().manual_seed(seed)

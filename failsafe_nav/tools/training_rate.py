@@ -21,6 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from failsafe_nav import load_config
+from failsafe_nav.agents.replay import replay_state
+from failsafe_nav.training.trainer import Trainer
+
 # the README's first command
 MAIN_JOB = ("localiser=ekf_slam", "map=route_mix", "arm=belief_route")
 # the committed 5-seed figure on the main job's own held-out episodes (docs/route_choice.md, route
@@ -32,9 +36,6 @@ def main_job_rate(frames: int, overrides=()) -> dict:
     """Train the main job for ``frames`` (validated halfway and at the end, 200 episodes each, a
     10-episode final evaluation): frames/s and the seconds of the learner (``Agent.learn``: storing,
     sampling, the gradient steps), of validation, and of the rest (the collector: env chain and policy)."""
-    from failsafe_nav import load_config
-    from failsafe_nav.training.trainer import Trainer
-
     cfg = load_config(
         [
             *MAIN_JOB,
@@ -92,9 +93,6 @@ def held_out_success(seeds, frames: int = 400_000, overrides=()) -> dict:
     (validation every 100k frames) and evaluated on the same 200 held-out episodes: success at its
     stop (``reward.goal_confidence``) and at <= 10% false goals (the rule chosen on validation
     episodes), per seed and as mean and sample standard deviation, beside the committed figure."""
-    from failsafe_nav import load_config
-    from failsafe_nav.training.trainer import Trainer
-
     runs = {}
     for seed in seeds:
         cfg = load_config(
@@ -133,10 +131,6 @@ def held_out_success(seeds, frames: int = 400_000, overrides=()) -> dict:
 def checkpoint_figures(frames: int) -> dict[str, float]:
     """The default config's checkpoint sizes and save time after ``frames`` frames."""
     import torch
-
-    from failsafe_nav import load_config
-    from failsafe_nav.agents.replay import replay_state
-    from failsafe_nav.training.trainer import Trainer
 
     cfg = load_config(
         [

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import torch
 
+from failsafe_nav.agents.base import DEFAULT_AGENT, agent_target, env_sizes, env_sizes_of, learning_agent_class
 from failsafe_nav.arguments import CheckpointError, short_reason
 from failsafe_nav.transforms.action_mask import ACTION_MASK
 
@@ -121,7 +122,6 @@ def upgrade_legacy(state: dict) -> dict:
     that its weights load. Its training state stays in the old layout (resume refuses it)."""
     if state.get(FORMAT_KEY, 1) >= 3:
         return state
-    from failsafe_nav.agents.base import DEFAULT_AGENT
 
     saved = state["config"]
     config = {**saved, "agent": dict(saved.get("agent", {})), "train": dict(saved["train"])}
@@ -139,8 +139,6 @@ def checkpoint_agent(state: dict) -> str:
 
 def check_agent(state: dict, agent_cfg, what: str) -> None:
     """Refuse, in one line naming both, a checkpoint of another agent than ``agent_cfg``'s."""
-    from failsafe_nav.agents.base import agent_target
-
     saved, asked = checkpoint_agent(state), agent_target(agent_cfg)
     if saved != asked:
         name = state["config"].get("agent", {}).get("name", saved.rsplit(".", 1)[-1])
@@ -162,8 +160,6 @@ def load_policy(checkpoint_path, env=None, device="cpu"):
 def policy_from_checkpoint(state: dict, env=None, device="cpu"):
     """The greedy actor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
     from omegaconf import OmegaConf, open_dict
-
-    from failsafe_nav.agents.base import env_sizes, env_sizes_of, learning_agent_class
 
     state = upgrade_legacy(state)
     cfg = OmegaConf.create(state["config"])

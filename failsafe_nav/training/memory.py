@@ -9,6 +9,11 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from failsafe_nav.arguments import ConfigError
+from failsafe_nav.localisation import Localiser
+from failsafe_nav.localisation.base import landmark_slots
+from failsafe_nav.pipeline import run_parts
+from failsafe_nav.training.teacher import LABEL_BYTES
+from failsafe_nav.training.validation import validation_env_count
 
 # the update's temporaries (resampling gathers, proposals, Joseph-form products) hold about this
 # many copies of the filter's state at once
@@ -43,10 +48,9 @@ def available_bytes() -> float | None:
 def estimate(cfg: DictConfig, run=None) -> list[MemoryPart]:
     """The large allocations of a training run of ``cfg`` (bytes, an estimate); ``run``, the run's
     :class:`~failsafe_nav.pipeline.RunParts`, when the caller has them."""
-    from failsafe_nav.pipeline import run_parts
-
     run = run or run_parts(cfg)
-    agent = [MemoryPart(*part) for part in run.agent_class.memory_parts(cfg)] if run.agent_class else []
+    carried = LABEL_BYTES if cfg.get("teacher") else 0  # a teacher's label with every stored frame
+    agent = [MemoryPart(*part) for part in run.agent_class.memory_parts(cfg, carried)] if run.agent_class else []
     return [*agent, *env_parts(cfg, run)]
 
 
@@ -54,10 +58,6 @@ def env_parts(cfg: DictConfig, run=None) -> list[MemoryPart]:
     """The filter state and the simulator's landmark slots of the training, validation and
     evaluation envs (bytes, an estimate); ``run``, the run's :class:`~failsafe_nav.pipeline.RunParts`,
     when the caller has them."""
-    from failsafe_nav.localisation.base import landmark_slots
-    from failsafe_nav.pipeline import run_parts
-    from failsafe_nav.training.validation import validation_env_count
-
     run = run or run_parts(cfg)
     parts = []
     validation = validation_env_count(cfg, run.map_generator)  # per family with train.select_by
@@ -96,8 +96,6 @@ def measured_state(run) -> tuple[str, float, str]:
     """The bytes per env of a localiser without a formula (``memory_per_env``): its declared state
     (``RUNTIME_STATE``) measured on a one-env chain of the run's parts after a reset."""
     import torch
-
-    from failsafe_nav.localisation import Localiser
 
     cls = run.localiser_class
     env = run.env(num_envs=1, device="cpu")

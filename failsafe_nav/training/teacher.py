@@ -32,8 +32,7 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from failsafe_nav.agents.base import TEACHER_ACTION, TEACHER_DROVE, adam
-from failsafe_nav.agents.planner import PrivilegedPolicy
+from failsafe_nav.agents.base import Agent, LossTerm, adam, agent_class, gradient_step
 from failsafe_nav.arguments import (
     ConfigError,
     at_least,
@@ -44,10 +43,15 @@ from failsafe_nav.arguments import (
     positive,
     probability,
 )
+from failsafe_nav.capabilities import capabilities_of
 from failsafe_nav.config.validate import not_privileged
 
 # what the teacher reads besides the true map: the belief it would follow (as in evaluation)
 TEACHER_INPUTS = ("pose_estimate", "pose_covariance")
+# what a batch holds for every step while a teacher teaches
+TEACHER_ACTION = "teacher_action"  # (B,) index: the teacher's label of the visited state
+TEACHER_DROVE = "teacher_drove"  # (B,) bool: the DAgger mixture took the teacher's action at this step
+LABEL_BYTES = 8  # a stored label (int64), per frame of a replay buffer (the start-up memory check)
 
 
 def linear_schedule(start: float, end: float, frames: int, anneal_frames: int) -> float:
@@ -113,7 +117,7 @@ class Teacher:
         advisor_keeps_rl: bool = False,
         name: str = "teacher",
     ):
-        if not isinstance(policy, PrivilegedPolicy):
+        if not capabilities_of(policy).privileged:
             raise not_privileged("teacher.policy", type(policy).__name__)
         conflict = advisor_conflict(weighting, reinforcement, weight_init, weight_end)
         if conflict:
@@ -132,8 +136,6 @@ class Teacher:
         """Refuse, in one line, a teacher the run cannot use: a policy without a class, an oracle
         planner as the agent (it learns nothing), an agent without an imitation term, a schedule that
         never teaches (:func:`failsafe_nav.config.validate.check_options` calls it at start-up)."""
-        from failsafe_nav.agents.base import Agent, agent_class
-
         policy = node.get("policy")
         if not (hasattr(policy, "get") and policy.get("_target_")):  # one with a _target_ is checked on typing
             raise not_privileged(f"{key}.policy", repr(policy))
@@ -143,8 +145,8 @@ class Teacher:
                 f"{key}={node.get('name', '?')} with agent={name}: an oracle planner learns nothing, so there is "
                 "nothing to teach (teacher=none, or a learning agent: agent=dqn, agent=ppo)"
             )
-        if not agent.learns_from_teacher:
-            raise ConfigError(f"agent={name} has no imitation term: a teacher needs agent=dqn or ppo, or {key}=none")
+        if capabilities_of(agent).imitation_scores is None:
+            raise ConfigError(no_imitation(name, key))
         if not node.reinforcement and node.weight_init == 0 and node.weight_end == 0:
             raise ConfigError(
                 f"{key}.reinforcement=false with {key}.weight_init=0 and {key}.weight_end=0: "
@@ -168,6 +170,103 @@ class Teacher:
             return None
         sizes, alpha, lr = self.advisor_hidden_sizes, self.advisor_alpha, self.advisor_lr
         return Advisor(observation_size, num_actions, sizes, alpha, lr, device)
+
+
+def no_imitation(agent_name: str, key: str = "teacher") -> str:
+    """The one line refusing a teacher to an agent whose actor's scores no imitation term can read."""
+    return (
+        f"agent={agent_name} has no imitation term: a teacher needs an agent whose capabilities name its "
+        f"imitation_scores (agent=dqn, drqn or ppo), or {key}=none"
+    )
+
+
+def imitation_loss(kind: str, scores: torch.Tensor, labels: torch.Tensor, margin: float, per_state: bool):
+    """The imitation term of scores of ``kind`` (:data:`~failsafe_nav.capabilities.IMITATION_SCORES`)
+    against the teacher's ``labels``: DQfD's large margin on Q-values, the cross-entropy on logits.
+    Returns its mean over the states and, with ``per_state``, each state's term (else None)."""
+    if kind == "action_value":
+        margins = large_margin(scores, labels, margin)
+        return margins.mean(), margins
+    labels = labels.long()
+    if not per_state:
+        return F.cross_entropy(scores, labels), None
+    each = F.cross_entropy(scores, labels, reduction="none")
+    return each.mean(), each
+
+
+def large_margin(action_value: torch.Tensor, teacher_action: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's supervised term (Hester et al. 2018) per state: max_a [Q(s, a) + margin * (a != a_E)] -
+    Q(s, a_E), zero once the teacher's action a_E leads every other by ``margin``. ``action_value``
+    (..., A), ``teacher_action`` (...) indices; the result (...)."""
+    expert = teacher_action.long().unsqueeze(-1)
+    penalty = torch.full_like(action_value, margin).scatter(-1, expert, 0.0)
+    return (action_value + penalty).amax(-1) - action_value.gather(-1, expert).squeeze(-1)
+
+
+def large_margin_loss(action_value: torch.Tensor, teacher_action: torch.Tensor, margin: float) -> torch.Tensor:
+    """:func:`large_margin`'s mean over the batch."""
+    return large_margin(action_value, teacher_action, margin).mean()
+
+
+class Imitation(LossTerm):
+    """The teacher's term in any agent's loss (:class:`~failsafe_nav.agents.base.LossTerm`): each
+    gradient step's loss is the agent's RL loss plus the imitation term of its actor's scores against
+    the teacher's labels at the schedule's weight (:func:`imitation_loss`); with ADVISOR the two mixed
+    per state, ``(1 - lambda) * RL + lambda * imitation`` (``RL + lambda * imitation`` with
+    ``advisor_keeps_rl``); without ``reinforcement``, imitation alone. An on-policy agent's RL terms
+    count on the steps it drove itself. The agent needs only ``rl_loss`` and ``imitation_scores``."""
+
+    def __init__(self, teacher: Teacher, agent: Agent):
+        capabilities = capabilities_of(agent)
+        if capabilities.imitation_scores is None:
+            raise ConfigError(no_imitation(agent.config.get("name", "?")))
+        self.teacher = teacher
+        self.kind = capabilities.imitation_scores
+        self.on_policy = capabilities.on_policy
+        self.keys = (TEACHER_ACTION, TEACHER_DROVE) if self.on_policy else (TEACHER_ACTION,)
+        self.advisor = teacher.make_advisor(agent.observation_size, agent.action_spec.n, agent.device)
+
+    def loss(self, agent: Agent, batch: TensorDictBase, frames: int, logs: dict) -> torch.Tensor | None:
+        weight = self.teacher.weight(frames)
+        labels = batch.get(TEACHER_ACTION)
+        mix = None  # ADVISOR's per-state imitation weight lambda, where the term counts this step
+        if weight > 0 and self.advisor is not None:
+            advice, logs["advisor_loss"] = self.advisor.weights(batch.get("observation"), labels)
+            logs["advisor_weight"] = advice.mean()
+            mix = weight * advice
+        terms = []
+        if self.teacher.reinforcement:
+            own, share = batch, None  # share: each sample's RL weight (None: the agent's plain mean)
+            if self.advisor is not None:
+                share = 1 - mix if mix is not None and not self.teacher.advisor_keeps_rl else 1.0
+            if self.on_policy:  # a step the teacher drove has no log-probability under the student
+                student = ~batch.get(TEACHER_DROVE)
+                own = batch[student]
+                share = share[student] if isinstance(share, torch.Tensor) else share
+            if not self.on_policy or own.numel() > 1:
+                terms.append(agent.rl_loss(own, share, logs))
+        if weight > 0:
+            scores = agent.imitation_scores(batch)
+            mean, each = imitation_loss(self.kind, scores, labels, self.teacher.margin, per_state=mix is not None)
+            logs["imitation_loss"] = mean.detach()
+            terms.append(weight * mean if mix is None else (mix * each).mean())
+        return sum(terms[1:], terms[0]) if terms else None
+
+    def agreement(self, batch: TensorDictBase) -> torch.Tensor:
+        """The share of a collected batch's steps where the student's own choice (its greedy action
+        on the scores it acted with) is the teacher's label."""
+        greedy = batch.get(self.kind).argmax(-1)
+        return (greedy == batch.get(TEACHER_ACTION)).float().mean()
+
+    def state_dict(self) -> dict:
+        """ADVISOR's auxiliary actor (none without it)."""
+        return {"advisor": self.advisor.checkpoint()} if self.advisor is not None else {}
+
+    def load_state_dict(self, state: dict) -> None:
+        if self.advisor is not None:
+            if "advisor" not in state:
+                raise ConfigError("the checkpoint holds no ADVISOR actor: its run had teacher.weighting=schedule")
+            self.advisor.restore(state["advisor"])
 
 
 class Advisor(torch.nn.Module):
@@ -205,9 +304,7 @@ class Advisor(torch.nn.Module):
         ).reshape(labels.shape)
         weight = torch.exp(-self.alpha * cross_entropy.detach())
         loss = cross_entropy.mean()
-        self.optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        self.optimiser.step()
+        gradient_step(self.optimiser, loss)
         return weight, loss.detach()
 
     def checkpoint(self) -> dict:

@@ -25,7 +25,7 @@ from torchrl.collectors import Collector
 from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
-from failsafe_nav.agents.base import TEACHER_DROVE, agent_target, env_sizes_of, learning_agent_class, whole_batches
+from failsafe_nav.agents.base import agent_target, env_sizes_of, learning_agent_class, whole_batches
 from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify
 from failsafe_nav.localisation.base import raise_if_nonfinite
@@ -38,7 +38,7 @@ from failsafe_nav.training.logs import plain_console_logs, truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
 from failsafe_nav.training.run_lock import SWEEP_PID_ENV, RunLock
 from failsafe_nav.training.snapshot import env_state, load_env_state
-from failsafe_nav.training.teacher import TeacherMixture
+from failsafe_nav.training.teacher import TEACHER_DROVE, Imitation, TeacherMixture
 from failsafe_nav.training.validation import Validation
 
 log = logging.getLogger(__name__)
@@ -127,8 +127,10 @@ class Trainer:
         # a privileged teacher labels the states the student visits (DAgger; training/teacher.py): it
         # reads this env's true map, and never the validation or evaluation envs
         self.teacher = build_from(cfg.teacher) if cfg.get("teacher") else None
+        self.imitation: Imitation | None = None  # the teacher's term in the agent's loss
         if self.teacher is not None:
-            self.agent.teach(self.teacher)
+            self.imitation = Imitation(self.teacher, self.agent)
+            self.agent.add_loss_term(self.imitation)
             self.teacher.policy.bind(self.env)
         self.best: dict | None = None
         self.validated_at = -1
@@ -167,6 +169,8 @@ class Trainer:
         }
         if full:
             state["agent"] = self.agent.state_dict(finished=finished)
+            if self.imitation is not None:
+                state["teacher"] = self.imitation.state_dict()
             state["resume"] = {
                 "batches": self.batches,
                 "elapsed": self.elapsed,
@@ -193,6 +197,8 @@ class Trainer:
         # a finished run started again trains no further: what its checkpoint left out does not matter
         self.agent.continues_training = state["frames"] < self.planned_frames
         self.agent.load_state_dict(state["agent"])
+        if self.imitation is not None:  # before the term had its own entry, ADVISOR's actor was the agent's
+            self.imitation.load_state_dict(state.get("teacher", state["agent"]))
         self.frames, self.episodes, self.updates = state["frames"], state["episodes"], state["updates"]
         extra = state["resume"]
         self.batches, self.elapsed, self.best = extra["batches"], extra["elapsed"], extra["best"]
@@ -328,6 +334,7 @@ class Trainer:
             self.mixture.beta = self.teacher.beta(self.frames)
             learnt = {
                 **learnt,
+                "teacher_agreement": self.imitation.agreement(data),
                 "teacher_beta": torch.tensor(self.mixture.beta),
                 "teacher_drove": data.get(TEACHER_DROVE).float().mean(),
             }
@@ -347,6 +354,15 @@ class Trainer:
     def planned_frames(self) -> int:
         """``train.total_frames`` rounded up to whole collector batches: where training stops."""
         return whole_batches(self.cfg.train.total_frames, self.cfg.train.frames_per_batch)
+
+    def collector_kwargs(self) -> dict:
+        """The agent's extra collector arguments; with a teacher, no uniformly random first frames:
+        the DAgger mixture drives from the first frame (a random action carries no label), and
+        learning still waits for the agent's ``init_random_frames``."""
+        kwargs = self.agent.collector_kwargs(self.frames, self.cfg.train.frames_per_batch)
+        if self.teacher is not None:
+            kwargs.pop("init_random_frames", None)
+        return kwargs
 
     def _train(self) -> dict[str, float]:
         cfg = self.cfg.train
@@ -371,7 +387,7 @@ class Trainer:
             compile_policy=cfg.compile_policy or None,
             cudagraph_policy=cfg.cudagraph_policy or None,
             no_cuda_sync=cfg.no_cuda_sync,
-            **self.agent.collector_kwargs(self.frames, cfg.frames_per_batch),
+            **self.collector_kwargs(),
         )
         if self._resume is not None:
             self._continue_collection(collector)

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 import torch
 
-from failsafe_nav.arguments import ConfigError
+from failsafe_nav.arguments import ConfigError, resolve_class
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 
 
@@ -46,8 +46,6 @@ class MixedMap(MapGenerator):
     @classmethod
     def check_option(cls, node, cfg, key: str) -> None:
         """Each component's own rules."""
-        from failsafe_nav.arguments import resolve_class
-
         components = node.get("components") or {}
         if not isinstance(components, Mapping):
             raise ConfigError(f"{key}.components={components!r}: expected the component maps by name")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from failsafe_nav.arguments import ConfigError
+from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator, uniform
 from failsafe_nav.sim.maps.polyline import points_at, segment_lengths
 
@@ -145,8 +145,6 @@ class SceneGenerator(MapGenerator):
     def check_option(cls, node, cfg, key: str) -> None:
         """The generator builds, and its longest intended route fits the episode:
         ``env.max_steps * env.dt * max(v)`` m."""
-        from failsafe_nav.arguments import build_from
-
         budget = cfg.env.max_steps * cfg.env.dt * max(cfg.env.linear_velocities)
         try:
             generator = build_from(node)
