@@ -47,8 +47,8 @@ def test_localiser_on_cuda_matches_cpu(localiser):
     scene = LoopScene(16, loop_landmarks(), seed=1)
     cpu, gpu = make(), make().cuda()
     empty = TensorDict({"landmark_range": torch.zeros(16, 8)}, [16])
-    cpu.initialise(torch.arange(16), scene.pose.clone(), empty)
-    gpu.initialise(torch.arange(16, device="cuda"), scene.pose.cuda(), empty.cuda())
+    cpu.start(torch.arange(16), scene.pose.clone(), empty)
+    gpu.start(torch.arange(16, device="cuda"), scene.pose.cuda(), empty.cuda())
     errors = {"cpu": [], "cuda": []}
     for _ in range(200):
         measured = scene.step()

@@ -9,7 +9,8 @@ from omegaconf import OmegaConf, open_dict
 from tensordict import TensorDictBase
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.localisation.base import NonFiniteInputError, raise_if_nonfinite
+from failsafe_nav.localisation.base import raise_if_nonfinite
+from failsafe_nav.localisation.finite import NonFiniteInputError
 from failsafe_nav.sim.maps.base import MapBatch, MapGenerator
 from failsafe_nav.training.trainer import Trainer, check_transitions
 from tests.helpers import quiet_overrides

@@ -27,7 +27,7 @@ def step_both(ekf, refs, measured, t, count_checks=False):
 
 def make_ekf(batch, slots, start, **kwargs):
     ekf = EKFSLAMLocaliser(dt=DT, **kwargs)
-    ekf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
+    ekf.start(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
     return ekf
 
 
@@ -165,7 +165,7 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
     for _ in range(30):
         ekf.update(scene.step())
     before = {k: getattr(ekf, k).clone() for k in EKFSLAMLocaliser.RUNTIME_STATE}
-    ekf.initialise(torch.tensor([1]), torch.ones(1, 3), TensorDict({"landmark_range": torch.zeros(3, 6)}, [3]))
+    ekf.start(torch.tensor([1]), torch.ones(1, 3), TensorDict({"landmark_range": torch.zeros(3, 6)}, [3]))
     for key, value in before.items():
         assert torch.equal(getattr(ekf, key)[[0, 2]], value[[0, 2]]), key
     assert (
@@ -196,7 +196,7 @@ def test_bad_names_fail_in_one_line():
 
 def test_nees_of_synthetic_gaussian_errors_averages_two_and_flags_a_shrunken_covariance():
     from failsafe_nav.evaluation.localisation import nees_statistics
-    from failsafe_nav.localisation.base import position_nees
+    from failsafe_nav.localisation.uncertainty import position_nees
 
     gen = torch.Generator().manual_seed(0)
     n = 20000
@@ -289,7 +289,8 @@ def test_an_evaluation_reports_the_map_of_a_nearest_association_ekf():
 
 
 def test_oc_jacobians_see_nothing_along_the_unobservable_directions_and_change_least():
-    from failsafe_nav.localisation.ekf_slam import observability_constrained, observation_model, unobservable_directions
+    from failsafe_nav.localisation.ekf_slam.observability import observability_constrained, unobservable_directions
+    from failsafe_nav.localisation.range_bearing import observation_model
 
     gen = torch.Generator().manual_seed(0)
     pose = torch.randn(64, 3, generator=gen, dtype=torch.float64) * 3

@@ -195,3 +195,14 @@ def test_the_packages_own_imports_sit_at_the_top_but_a_few_that_say_why():
         lines = path.read_text().splitlines()
         around = [lines[line - 1], *lines[max(line - 4, 0) : line - 1]]
         assert any("#" in text for text in around), f"{path.name}:{line} says no reason"
+
+
+def test_no_module_of_the_package_is_over_450_lines():
+    """A room that outgrows a reader's sitting is split by concept (EKF-SLAM's algebra, association
+    and filter; the particle maps; the range-bearing model both SLAM filters share)."""
+    long = {
+        path.relative_to(PACKAGE).as_posix(): n
+        for path in PACKAGE.rglob("*.py")
+        if (n := len(path.read_text().splitlines())) > 450
+    }
+    assert long == {}

@@ -22,9 +22,10 @@ class NoisyOdometry(Localiser):
         self.dt, self.jitter = dt, jitter
         self.pose, self.steps, self.rng = torch.zeros(0, 3), torch.zeros(0), torch.Generator().manual_seed(0)
 
+    def allocate(self, batch, tensordict, device):  # the base calls it where no state of this batch exists yet
+        self.pose, self.steps = torch.zeros(batch, 3), torch.zeros(batch)
+
     def initialise(self, rows, start_pose, tensordict):
-        if not self._initialised(tensordict.batch_size[0]):
-            self.pose, self.steps = torch.zeros(tensordict.batch_size[0], 3), torch.zeros(tensordict.batch_size[0])
         self.pose[rows], self.steps[rows] = start_pose, 0.0
 
     def update(self, tensordict):

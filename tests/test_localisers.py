@@ -69,7 +69,7 @@ def test_false_goals_end_truly_outside_the_tolerance_and_successes_inside():
 
 def test_a_localiser_that_keeps_the_base_contract_is_never_reset_to_the_truth_elsewhere():
     """A user's stateful localiser written to the documented interface (initialise, update,
-    outputs; no _initialised of its own): a reset of one env leaves the others' beliefs alone."""
+    outputs; no allocate hook of its own): a reset of one env leaves the others' beliefs alone."""
     from failsafe_nav.localisation.base import Localiser
     from failsafe_nav.sim.kinematics import unicycle_step
 

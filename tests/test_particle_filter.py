@@ -15,7 +15,7 @@ DT = 0.25
 def make_filter(batch, particles, slots, start, **kwargs):
     pf = ParticleFilterLocaliser(num_particles=particles, dt=DT, **kwargs)
     td = TensorDict({"pose": start, "landmark_range": torch.zeros(batch, slots)}, [batch])
-    pf.initialise(torch.arange(batch), start, td)
+    pf.start(torch.arange(batch), start, td)
     return pf
 
 
@@ -141,7 +141,7 @@ def test_partial_reset_keeps_other_rows_bit_for_bit():
         pf.update(measured)
     before = {k: getattr(pf, k).clone() for k in ("poses", "log_weights", "landmarks", "slot_of", "slots_used")}
     td = TensorDict({"pose": torch.zeros(3, 3), "landmark_range": torch.zeros(3, 6)}, [3])
-    pf.initialise(torch.tensor([1]), torch.zeros(1, 3), td)
+    pf.start(torch.tensor([1]), torch.zeros(1, 3), td)
     for key, value in before.items():
         assert torch.equal(getattr(pf, key)[[0, 2]], value[[0, 2]]), key
     assert not pf.landmark_seen[1].any() and bool((pf.poses[1] == 0).all()) and int(pf.slots_used[1]) == 0

@@ -21,7 +21,6 @@ from torchrl.envs import Transform
 
 from failsafe_nav.arguments import ConfigError, import_class
 from failsafe_nav.capabilities import Capabilities, is_planner
-from failsafe_nav.transforms.binning import observation_size
 
 # what ``agent._target_`` means when a config has none: checkpoints written before agents were
 # selectable by class, and DQN options written without one
@@ -213,17 +212,13 @@ def learning_agent_class(agent_cfg: DictConfig, key: str = "agent") -> type[Agen
     )
 
 
-def env_sizes(cfg: DictConfig) -> tuple[int, Categorical]:
-    """The observation size and the unbatched action spec the env chain of ``cfg`` has."""
-    size = observation_size(cfg.env.n_bins, bool(cfg.env.get("observe_uncertainty", False)))
-    return size, Categorical(len(cfg.env.linear_velocities) * len(cfg.env.angular_velocities))
-
-
-def make_agent(cfg: DictConfig, device) -> Agent:
-    """The agent ``cfg.agent`` selects, sized for the env chain of ``cfg``."""
-    cls = learning_agent_class(cfg.agent)
-    size, action_spec = env_sizes(cfg)
-    return cls(cfg.agent, size, action_spec.to(device), device)
+def make_agent(agent_cfg: DictConfig, env, device, cls: type[Agent] | None = None) -> Agent:
+    """The agent ``agent_cfg`` selects (``cls``, where the caller resolved it already), sized from
+    the specs of the env chain it learns in (as TorchRL's sota scripts do: the chain is the one
+    source of the observation size and actions)."""
+    cls = cls or learning_agent_class(agent_cfg)
+    size, _ = env_sizes_of(env)
+    return cls(agent_cfg, size, env.action_spec_unbatched.to(device), device)
 
 
 def env_sizes_of(env) -> tuple[int, int | None]:

@@ -26,7 +26,8 @@ from tensordict import TensorDict
 
 from failsafe_nav.agents.planner import CoastalPlanner, descend, grid_centres
 from failsafe_nav.arguments import ConfigError, checked, non_empty
-from failsafe_nav.localisation.base import Localiser, position_std
+from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.sim.kinematics import wrap_angle
 from failsafe_nav.sim.sensor import true_range_bearing
 from failsafe_nav.transforms.arrival import arrival_probability
@@ -170,7 +171,7 @@ class BeliefSpacePlanner(CoastalPlanner):
         landmarks, mask = base.landmarks[env_rows], base.landmark_mask[env_rows]
         k = len(candidates)
         predictor = self.predictor.to(device)
-        predictor.initialise(
+        predictor.start(
             torch.arange(k, device=device),
             poses[:, 0],
             TensorDict({"landmark_range": torch.zeros(k, landmarks.shape[1], device=device)}, [k]),

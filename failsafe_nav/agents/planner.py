@@ -22,7 +22,7 @@ from tensordict import TensorDictBase
 
 from failsafe_nav.arguments import at_least, checked, non_negative, positive
 from failsafe_nav.capabilities import Capabilities
-from failsafe_nav.localisation.base import position_std
+from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.sim.kinematics import unicycle_step
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # half of the 8-neighbourhood: edges are undirected

@@ -8,8 +8,8 @@ from torchrl.envs import TransformedEnv
 
 from failsafe_nav.evaluation.outcomes import goal_gap
 from failsafe_nav.evaluation.rollout import FinalMap, at_end, step_sum
-from failsafe_nav.localisation.base import CHI2_2DOF_95, position_nees, position_std
 from failsafe_nav.localisation.map_quality import map_quality, summarise_map_quality
+from failsafe_nav.localisation.uncertainty import CHI2_2DOF_95, position_nees, position_std
 from failsafe_nav.sim.kinematics import wrap_angle
 
 

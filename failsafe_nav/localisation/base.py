@@ -11,85 +11,11 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from failsafe_nav.arguments import ConfigError, build_from
+from failsafe_nav.localisation.finite import INPUT_CAUSE, NUMERIC_INPUTS, OUTPUT_CAUSE, FiniteGuard, check_finite
+from failsafe_nav.localisation.uncertainty import position_uncertainty
 from failsafe_nav.sim.env import reset_rows
 
-# chi-square points with 2 degrees of freedom, the project's one copy: the 95% bound an honest filter's
-# position NEES stays below 95% of the time, the 99% gate of a re-observation, and the 99.99% gate
-# beyond which (from every mapped landmark) EKF-SLAM opens a new landmark
-CHI2_2DOF_95 = 5.991
-CHI2_2DOF_99 = 9.21
-CHI2_2DOF_9999 = 18.42
-
 MEASUREMENT_KEYS = ("odometry", "landmark_range", "landmark_bearing", "landmark_visible")
-NUMERIC_INPUTS = ("odometry", "landmark_range", "landmark_bearing")
-
-
-class NonFiniteInputError(ValueError):
-    """NaN or Inf arrived in the localiser's inputs; it is never passed on to the estimate."""
-
-
-INPUT_CAUSE = "the simulator or a transform before the localiser produced it"
-
-
-def check_finite(tensordict: TensorDictBase, keys, where: str, cause: str = INPUT_CAUSE) -> None:
-    """Raise :class:`NonFiniteInputError` naming the key and the env rows that hold NaN or Inf.
-
-    The common case costs one sync: NaN and Inf survive a sum, so only a non-finite total of all
-    inputs triggers the search for the culprit.
-    """
-    values = [tensordict.get(key) for key in keys]
-    if bool(torch.isfinite(sum(value.sum() for value in values))):
-        return
-    for key, value in zip(keys, values):
-        finite = torch.isfinite(value)
-        if not bool(finite.all()):
-            rows = (~finite).reshape(value.shape[0], -1).any(-1).nonzero().squeeze(-1).tolist()
-            raise NonFiniteInputError(
-                f"{where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; {cause}"
-            )
-
-
-OUTPUT_CAUSE = "the localiser's own arithmetic produced it (check its noise settings)"
-
-
-class FiniteGuard:
-    """Watches tensors for NaN and Inf without reading them back every step.
-
-    :meth:`note` adds, on the device, each watched key's per-row sum to a running total: NaN and
-    Inf survive every later sum, so a non-finite total marks the rows of that key that held one
-    since the last check (rows never mix). :meth:`raise_if_any` (one host read) raises
-    :class:`NonFiniteInputError` naming the first such key in watch order, its rows and the cause,
-    and restarts the totals. Call it where a read happens anyway: at a reset, and before a
-    collected batch reaches the replay buffer."""
-
-    def __init__(self, where: str, causes: dict[str, str]):
-        self.where, self.causes = where, dict(causes)  # key -> cause, in the order keys are reported
-        self.totals: torch.Tensor | None = None  # (keys, B): running per-row sums since the last check
-
-    def note(self, tensordict: TensorDictBase) -> None:
-        """Add each watched key's per-row sum to the totals: two batched ops beyond the sums, no read."""
-        batch = tensordict.batch_size[0]
-        sums = torch.stack([tensordict.get(key).reshape(batch, -1).sum(-1, dtype=torch.float32) for key in self.causes])
-        if self.totals is None or self.totals.shape != sums.shape or self.totals.device != sums.device:
-            self.totals = sums
-        else:
-            self.totals.add_(sums)
-
-    def raise_if_any(self) -> None:
-        if self.totals is None:
-            return
-        bad = ~torch.isfinite(self.totals)  # (keys, B)
-        if not bool(bad.any()):
-            self.totals.zero_()  # a bounded total: finite sums cannot grow into a false alarm
-            return
-        i = int(bad.any(-1).nonzero()[0])
-        key = list(self.causes)[i]
-        rows = bad[i].nonzero().squeeze(-1).tolist()
-        self.totals = None
-        raise NonFiniteInputError(
-            f"{self.where}: '{key}' holds NaN or Inf in env row(s) {rows[:8]}{' ...' if len(rows) > 8 else ''}; "
-            f"{self.causes[key]}"
-        )
 
 
 def raise_if_nonfinite(env) -> None:
@@ -114,20 +40,6 @@ def landmark_slots(cfg) -> int:
     return int(build_from(cfg.map).max_landmarks)
 
 
-def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:
-    """sqrt of the trace of the position block of ``covariance`` (B, 3, 3): (B, 1) in m."""
-    trace = covariance[:, 0, 0] + covariance[:, 1, 1]
-    return trace.clamp_min(0).sqrt()[:, None]
-
-
-def position_std(covariance: torch.Tensor) -> torch.Tensor:
-    """The largest standard deviation (B, 1) in m of the position block of ``covariance`` (B, 3, 3):
-    sqrt of its largest eigenvalue, the belief's spread along its worst direction."""
-    a, b, c = covariance[:, 0, 0], covariance[:, 0, 1], covariance[:, 1, 1]
-    largest = 0.5 * (a + c) + torch.sqrt(0.25 * (a - c).square() + b.square())
-    return largest.clamp_min(0).sqrt()[:, None]
-
-
 class Localiser(Transform, abc.ABC):
     """Estimates the robot pose (x m, y m, heading rad) and how sure it is, from what the robot senses.
 
@@ -141,9 +53,9 @@ class Localiser(Transform, abc.ABC):
     **State.** A localiser names the attributes that make up its per-env state in
     ``RUNTIME_STATE``: tensors with the env batch first, and ``torch.Generator`` streams. That
     declaration drives the rest: a reset re-initialises only the rows being reset once the declared
-    tensors hold a row per env (:meth:`_initialised`); checkpoints save and restore exactly those
-    attributes (``training/snapshot.py``), so a resumed run continues bit for bit; :meth:`reseed`
-    restarts the declared generators; and the memory check measures the declared tensors
+    tensors hold a row per env (:meth:`holds_state_for`; :meth:`allocate` creates them); checkpoints
+    save and restore exactly those attributes (``training/snapshot.py``), so a resumed run continues
+    bit for bit; :meth:`reseed` restarts the declared generators; and the memory check measures the declared tensors
     (:meth:`memory_per_env`) unless the class gives a formula of its own.
     """
 
@@ -223,14 +135,27 @@ class Localiser(Transform, abc.ABC):
             tensordict.set(key, value)
         return tensordict
 
+    def allocate(self, batch: int, tensordict: TensorDictBase, device) -> None:  # noqa: B027  (optional hook)
+        """Create the declared state for ``batch`` rows on ``device``, shaped from the reset's
+        ``tensordict`` (its scan); :meth:`start` calls it where no state of that batch exists yet,
+        then :meth:`initialise` fills every row. A localiser without state needs none."""
+
+    def start(self, rows: torch.Tensor, start_pose: torch.Tensor, tensordict: TensorDictBase) -> None:
+        """Start ``rows`` at ``start_pose`` (what a reset does): the state allocated first where
+        none of this batch exists (:meth:`allocate`), then :meth:`initialise`."""
+        batch = tensordict.batch_size[0]
+        if not self.holds_state_for(batch):
+            self.allocate(batch, tensordict, start_pose.device)
+        self.initialise(rows, start_pose, tensordict)
+
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         batch = tensordict_reset.batch_size[0]
-        rows = reset_rows(tensordict, batch) if self._initialised(batch) else None
+        rows = reset_rows(tensordict, batch) if self.holds_state_for(batch) else None
         if rows is None:
             rows = torch.arange(batch, device=tensordict_reset.device)
         self.raise_if_nonfinite()  # a reset reads anyway: report what the steps since the last check saw
         check_finite(tensordict_reset, ("pose",), f"{type(self).__name__} reset")
-        self.initialise(rows, tensordict_reset.get("pose")[rows], tensordict_reset)
+        self.start(rows, tensordict_reset.get("pose")[rows], tensordict_reset)
         self._initialised_batch = batch
         self._write(tensordict_reset)
         check_finite(
@@ -242,7 +167,7 @@ class Localiser(Transform, abc.ABC):
         """The attributes ``RUNTIME_STATE`` names, by name (None where not yet set)."""
         return {name: getattr(self, name, None) for name in self.RUNTIME_STATE}
 
-    def _initialised(self, batch: int) -> bool:
+    def holds_state_for(self, batch: int) -> bool:
         """Whether state exists for a batch of ``batch`` rows (else the first reset sets up all rows):
         every declared tensor has ``batch`` rows (true after a checkpoint restored them too).
 
@@ -286,17 +211,3 @@ class Localiser(Transform, abc.ABC):
         for key, spec in self.extra_specs().items():
             observation_spec[key] = spec.expand(*batch, *spec.shape).to(device)
         return observation_spec
-
-
-SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined
-
-
-def position_nees(estimate: torch.Tensor, truth: torch.Tensor, covariance: torch.Tensor) -> torch.Tensor:
-    """Normalised estimation error squared ``e^T Sigma^-1 e`` of the position (B,) for estimated
-    and true poses (B, 3) and the believed ``covariance`` (B, 3, 3); NaN where the position
-    block is singular (ground truth reports zeros: NEES has no meaning there)."""
-    e1, e2 = estimate[:, 0] - truth[:, 0], estimate[:, 1] - truth[:, 1]
-    a, b, c = covariance[:, 0, 0].double(), covariance[:, 0, 1].double(), covariance[:, 1, 1].double()
-    det = a * c - b * b
-    nees = (c * e1 * e1 - 2 * b * e1 * e2 + a * e2 * e2) / det
-    return torch.where(det > SINGULAR_DETERMINANT, nees, torch.nan).float()

@@ -48,11 +48,11 @@ class DeadReckoningLocaliser(Localiser):
         self.register_buffer("estimate", torch.zeros(0, 3), persistent=False)
         self.register_buffer("covariance", torch.zeros(0, 3, 3), persistent=False)
 
+    def allocate(self, batch, tensordict, device):
+        self.estimate = torch.zeros(batch, 3, device=device)
+        self.covariance = torch.zeros(batch, 3, 3, device=device)
+
     def initialise(self, rows, start_pose, tensordict):
-        batch = tensordict.batch_size[0]
-        if not self._initialised(batch):
-            self.estimate = torch.zeros(batch, 3, device=start_pose.device)
-            self.covariance = torch.zeros(batch, 3, 3, device=start_pose.device)
         self.estimate[rows] = start_pose
         self.covariance[rows] = 0.0
 

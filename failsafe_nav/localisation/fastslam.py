@@ -12,9 +12,14 @@ import math
 
 import torch
 
+from failsafe_nav.localisation.range_bearing import (  # the measurement model both SLAM filters share
+    MIN_RANGE,
+    gaussian_log_likelihood,
+    innovation_covariance,
+    predict_measurement,
+)
 from failsafe_nav.sim.kinematics import unicycle_step, wrap_angle
 
-MIN_RANGE = 1e-3  # m: below this the range-bearing Jacobian is singular
 COVARIANCE_FLOOR = 1e-6  # m^2 added to new landmark covariances so they stay invertible
 
 
@@ -26,42 +31,6 @@ def sample_motion(
     v = odometry[:, None, 0] + v_std * noise[..., 0]
     w = odometry[:, None, 1] + w_std * noise[..., 1]
     return unicycle_step(poses, v, w, dt)
-
-
-def predict_measurement(poses: torch.Tensor, means: torch.Tensor):
-    """Expected range (m), bearing (rad) of landmarks ``means`` (..., 2) seen from ``poses``
-    (..., 3), and the Jacobian ``H`` (h11, h12, h21, h22) of (range, bearing) w.r.t. the landmark."""
-    dx = means[..., 0] - poses[..., 0]
-    dy = means[..., 1] - poses[..., 1]
-    q = (dx * dx + dy * dy).clamp_min(MIN_RANGE**2)
-    r = q.sqrt()
-    bearing = wrap_angle(torch.atan2(dy, dx) - poses[..., 2])
-    return r, bearing, (dx / r, dy / r, -dy / q, dx / q)
-
-
-def innovation_covariance(H, cov: torch.Tensor, range_var: float, bearing_var: float):
-    """``S = H Sigma H^T + R`` as (s11, s12, s22), and ``P = H Sigma`` as (p11, p12, p21, p22)."""
-    h11, h12, h21, h22 = H
-    a, b, c = cov.unbind(-1)
-    p11, p12 = h11 * a + h12 * b, h11 * b + h12 * c
-    p21, p22 = h21 * a + h22 * b, h21 * b + h22 * c
-    s11 = p11 * h11 + p12 * h12 + range_var
-    s12 = p11 * h21 + p12 * h22
-    s22 = p21 * h21 + p22 * h22 + bearing_var
-    return (s11, s12, s22), (p11, p12, p21, p22)
-
-
-def mahalanobis_squared(innovation: tuple[torch.Tensor, torch.Tensor], S) -> torch.Tensor:
-    """``nu^T S^-1 nu`` for 2-D innovations ``nu`` and covariances ``S`` = (s11, s12, s22)."""
-    s11, s12, s22 = S
-    n1, n2 = innovation
-    return (s22 * n1 * n1 - 2 * s12 * n1 * n2 + s11 * n2 * n2) / (s11 * s22 - s12 * s12)
-
-
-def gaussian_log_likelihood(innovation: tuple[torch.Tensor, torch.Tensor], S) -> torch.Tensor:
-    """log N(nu; 0, S) for 2-D innovations ``nu`` and covariances ``S`` = (s11, s12, s22)."""
-    s11, s12, s22 = S
-    return -0.5 * mahalanobis_squared(innovation, S) - 0.5 * torch.log(s11 * s22 - s12 * s12) - math.log(2 * math.pi)
 
 
 def ekf_update(means: torch.Tensor, cov: torch.Tensor, innovation, S, P):
@@ -172,13 +141,6 @@ def weighted_pose(poses: torch.Tensor, log_weights: torch.Tensor):
     residual = torch.cat([poses[..., :2] - xy[:, None], wrap_angle(poses[..., 2:] - heading[:, None, None])], -1)
     covariance = torch.einsum("bp,bpi,bpj->bij", w, residual, residual)
     return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
-
-
-def pose_jacobian(H) -> torch.Tensor:
-    """Jacobian (..., 2, 3) of (range, bearing) w.r.t. the robot pose, from the landmark one ``H``."""
-    h11, h12, h21, h22 = H
-    zero = torch.zeros_like(h11)
-    return torch.stack([torch.stack([-h11, -h12, zero], -1), torch.stack([-h21, -h22, zero - 1], -1)], -2)
 
 
 def noise_jacobian(H, V, dt: float):

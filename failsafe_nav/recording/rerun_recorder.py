@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import rerun as rr
 
-from failsafe_nav.localisation.base import CHI2_2DOF_95
 from failsafe_nav.localisation.map_quality import map_quality
+from failsafe_nav.localisation.uncertainty import CHI2_2DOF_95
 from failsafe_nav.recording.blueprint import default_blueprint
 from failsafe_nav.transforms.reward import TERMINATION_CAUSES
 

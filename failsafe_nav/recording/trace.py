@@ -9,7 +9,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from failsafe_nav.localisation.base import Localiser, localiser_of, position_nees
+from failsafe_nav.localisation.base import Localiser, localiser_of
+from failsafe_nav.localisation.uncertainty import position_nees
 
 FLAGS = ("lost", "collision", "reached_goal", "success", "done", "terminated", "termination")
 OPTIONAL_SCALARS = ("pose_uncertainty", "effective_sample_size")

@@ -102,11 +102,11 @@ def evaluate_references(cfg: DictConfig, policy, output_dir: str | Path, device=
 
 
 def evaluate_with_references(
-    cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None
+    cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None, parts=None
 ) -> dict:
-    """:func:`~failsafe_nav.reporting.run_folder.evaluate_to_dir`, then its references on the same
-    episodes, kept in the summary's ``references`` and in metrics.json."""
-    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra)
+    """:func:`~failsafe_nav.reporting.run_folder.evaluate_to_dir` (with the caller's ``parts``),
+    then its references on the same episodes, kept in the summary's ``references`` and in metrics.json."""
+    summary = evaluate_to_dir(cfg, policy, output_dir, device, extra, parts)
     references = evaluate_references(cfg, policy, output_dir, device)
     if references:
         summary["references"] = references

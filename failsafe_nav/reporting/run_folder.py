@@ -15,7 +15,7 @@ from torchrl.envs import TransformedEnv
 from failsafe_nav.evaluation.episodes import evaluate_policy
 from failsafe_nav.evaluation.outcomes import OUTCOMES, outcome_names
 from failsafe_nav.evaluation.stop_rules import score_stop_rules, summarise_stop_rules
-from failsafe_nav.pipeline import make_env
+from failsafe_nav.pipeline import RunParts, run_parts
 from failsafe_nav.recording import RerunRecorder
 from failsafe_nav.recording.trace import EpisodeTrace
 from failsafe_nav.reporting.printout import RolloutProgress, format_nees, format_rates
@@ -76,19 +76,29 @@ def write_metrics(summary: dict, cfg: DictConfig, output_dir: Path) -> None:
     (output_dir / METRICS).write_text(json.dumps({**summary, "config": config}, indent=2))
 
 
-def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None, extra: dict | None = None) -> dict:
+def evaluate_to_dir(
+    cfg: DictConfig,
+    policy,
+    output_dir: str | Path,
+    device=None,
+    extra: dict | None = None,
+    parts: RunParts | None = None,
+) -> dict:
     """``cfg.eval.episodes`` seeded greedy episodes (``cfg.eval.seed``) of ``policy`` in the chain of
     ``cfg``; writes the summary (plus ``extra`` and the config) to ``metrics.json``, one row per
     episode to ``episodes.csv``, the first ``eval.trace_episodes`` step by step to
     ``trajectories.npz`` and the first ``recorder.episodes`` to ``recordings/episode_<i>.rrd``.
     With ``eval.stop_confidences`` the summary's ``stop_rules`` holds every stop rule scored on the
     same episodes (and on ``eval.stop_validation_seed``'s, which choose the confidence of each
-    false-goal budget), drawn in ``stop_rules.png``."""
+    false-goal budget), drawn in ``stop_rules.png``. ``parts``: the caller's
+    :class:`~failsafe_nav.pipeline.RunParts` of ``cfg`` (the trainer's, the evaluate command's), so
+    that the chain is built from the classes resolved once; without, they are resolved here."""
+    parts = parts if parts is not None and parts.cfg is cfg else run_parts(cfg)
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     recorder = make_recorder(cfg)
     traced = max(cfg.eval.trace_episodes, recorder.episodes if recorder is not None else 0)
-    env = make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.seed, device=device)
+    env = parts.env(num_envs=cfg.eval.episodes, seed=cfg.eval.seed, device=device)
     trace = EpisodeTrace(traced) if traced else None
     bar = cfg.train.progress_bar
     summary, records = evaluate_policy(
@@ -99,7 +109,7 @@ def evaluate_to_dir(cfg: DictConfig, policy, output_dir: str | Path, device=None
             cfg,
             policy,
             env,
-            lambda: make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.stop_validation_seed, device=device),
+            lambda: parts.env(num_envs=cfg.eval.episodes, seed=cfg.eval.stop_validation_seed, device=device),
         )
         plot_stop_rules({"this policy": summary["stop_rules"]}, output_dir / STOP_RULES_PLOT)
     summary.update(extra or {})

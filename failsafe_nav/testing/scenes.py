@@ -89,7 +89,7 @@ def loop_accuracy(batch: int = 32, steps: int = 500, num_particles: int = 100, s
     }
     empty = TensorDict({"landmark_range": torch.zeros(batch, len(landmarks))}, [batch])
     for localiser in localisers.values():
-        localiser.initialise(torch.arange(batch), scene.pose.clone(), empty)
+        localiser.start(torch.arange(batch), scene.pose.clone(), empty)
     errors = {name: [] for name in localisers}
     for _ in range(steps):
         measured = scene.step()

@@ -27,8 +27,14 @@ from failsafe_nav.testing.reference import ReferenceFastSLAM
 from failsafe_nav.testing.scenes import loop_accuracy
 from failsafe_nav.tools.bench_device import run as run_on_device
 from failsafe_nav.tools.host_reads import chain_host_reads
-from failsafe_nav.tools.training_rate import checkpoint_figures, held_out_success, main_job_rate, side_by_side
-from failsafe_nav.training.trainer import Trainer
+from failsafe_nav.tools.planner_rates import follower_figures
+from failsafe_nav.tools.training_rate import (
+    checkpoint_figures,
+    held_out_success,
+    main_job_rate,
+    side_by_side,
+    teaching_rate,
+)
 
 
 def _rate(fn, steps: int, batch: int, repeats: int = 3) -> float:
@@ -156,7 +162,7 @@ def particle_update_figures(
     gen = torch.Generator().manual_seed(0)
     pf = ParticleFilterLocaliser(num_particles=particles, resample_threshold=0.0, compile=compile, proposal="fastslam1")
     start = torch.zeros(batch, 3)
-    pf.initialise(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
+    pf.start(torch.arange(batch), start, TensorDict({"landmark_range": torch.zeros(batch, slots)}, [batch]))
     odometry = torch.tensor([[1.0, 0.0]]).expand(batch, 2)
     scans = [_scan(batch, slots, visible_per_env, gen) for _ in range(4)]
     noise = torch.randn(batch, particles, 2, generator=gen)
@@ -276,86 +282,6 @@ def host_read_figures() -> dict:
         counts = chain_host_reads(load_config(overrides))
         figures[name] = {"failsafe_nav": counts.from_package("failsafe_nav"), "torchrl": counts.from_package("torchrl")}
     return figures
-
-
-def teaching_rate(frames: int) -> dict[str, float]:
-    """Frames/s of one DQN run on the route study's training (route_mix, EKF-SLAM) without and with
-    ``teacher=coastal_planner`` (same frames and warm-up), and the planner's per-episode plan (ms)."""
-    common = [
-        "+experiment=route_study",
-        "arm=belief_route",
-        f"train.total_frames={frames}",
-        "agent.init_random_frames=2560",
-        "train.validation_every_frames=0",
-        "train.checkpoint_every_frames=0",
-        "train.validation_episodes=10",
-        "logger=none",
-        "eval.episodes=2",
-        "eval.trace_episodes=0",
-        "recorder=none",
-    ]
-    rates, plan_ms = {}, float("nan")
-    for teacher in ("none", "coastal_planner"):
-        with tempfile.TemporaryDirectory() as tmp:
-            trainer = Trainer(load_config([*common, f"teacher={teacher}"]), tmp)
-            rates[teacher] = trainer.train()["train_frames_per_s"]
-            if trainer.teacher is not None:
-                planner, plans = trainer.teacher.policy, 10
-                start = time.perf_counter()
-                for _ in range(plans):
-                    planner.field_for(0, planner.blind_cost)
-                plan_ms = (time.perf_counter() - start) / plans * 1e3
-    return {
-        "rl_only_frames_per_s": rates["none"],
-        "with_teacher_frames_per_s": rates["coastal_planner"],
-        "slowdown": rates["none"] / rates["coastal_planner"],
-        "coastal_plan_ms": plan_ms,
-    }
-
-
-def follower_figures(calls: int, batch: int = 256) -> dict[str, float]:
-    """ms per call of the coastal planner's follower (5 x 5 rollouts of 4 steps per env, ``batch``
-    envs of ``map=strait``, plans made beforehand), its cost-to-go read per cell and bilinearly
-    (``agent.smooth_field``), and the seen-map planner per step with its replans (:func:`seen_map_step_ms`)."""
-    from hydra.utils import instantiate
-
-    figures = {}
-    for smooth in (False, True):
-        cfg = load_config(["agent=coastal_planner", "map=strait", f"agent.smooth_field={str(smooth).lower()}"])
-        env = make_env(cfg, num_envs=batch, seed=1, device="cpu")
-        planner = instantiate(cfg.agent)
-        planner.bind(env)
-        state = env.reset()
-        planner(state.clone())  # plans every env's episode: not the per-step cost
-        start = time.perf_counter()
-        for _ in range(calls):
-            planner(state.clone())
-        figures[f"{'bilinear' if smooth else 'per_cell'}_ms_per_call_B{batch}"] = (
-            (time.perf_counter() - start) / calls * 1e3
-        )
-    figures[f"seen_map_ms_per_step_B{batch}"] = seen_map_step_ms(calls, batch)
-    return figures
-
-
-def seen_map_step_ms(steps: int, batch: int) -> float:
-    """ms per call of the seen-map planner over the first ``steps`` steps of ``batch`` EKF-SLAM
-    episodes of ``map=strait``, its replans included (it replans as its map grows and every 10
-    steps; the env's own step is not timed)."""
-    from hydra.utils import instantiate
-    from torchrl.envs.utils import step_mdp
-
-    cfg = load_config(["agent=seen_map_planner", "localiser=ekf_slam", "map=strait"])
-    env = make_env(cfg, num_envs=batch, seed=1, device="cpu")
-    planner = instantiate(cfg.agent)
-    td = env.reset()
-    planner.bind(env)
-    spent = 0.0
-    for _ in range(steps):
-        start = time.perf_counter()
-        td = planner(td)
-        spent += time.perf_counter() - start
-        td = step_mdp(env.step(td))
-    return spent / steps * 1e3
 
 
 GROUPS = ("startup", "env", "particle_filter", "localisers", "host_reads", "accuracy", "follower", "training")

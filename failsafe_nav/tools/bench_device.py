@@ -118,8 +118,8 @@ def self_check(device: torch.device, smoke: bool) -> dict:
         scene = LoopScene(16, loop_landmarks(), seed=1)
         cpu, here = make(), make().to(device)
         empty = TensorDict({"landmark_range": torch.zeros(16, 8)}, [16])
-        cpu.initialise(torch.arange(16), scene.pose.clone(), empty)
-        here.initialise(torch.arange(16, device=device), scene.pose.to(device), empty.to(device))
+        cpu.start(torch.arange(16), scene.pose.clone(), empty)
+        here.start(torch.arange(16, device=device), scene.pose.to(device), empty.to(device))
         gap, errors = 0.0, {"cpu": 0.0, "device": 0.0}
         for _ in range(steps):
             measured = scene.step()
@@ -188,7 +188,7 @@ def env_rates(cfg, batch: int, steps: int, device: torch.device) -> dict[str, fl
     """Env-steps/s of the chain alone (random actions) and with the agent's exploring policy choosing
     them, with automatic partial resets as a collector steps."""
     env = make_env(cfg, num_envs=batch)
-    agent = make_agent(cfg, device)
+    agent = make_agent(cfg.agent, env, device)
     state = {"td": env.reset()}
 
     def random_step():

@@ -20,7 +20,7 @@ import yaml
 from failsafe_nav.config import load_config
 from failsafe_nav.config.overrides import override_root
 from failsafe_nav.evaluation.episodes import evaluate_policy
-from failsafe_nav.localisation.base import CHI2_2DOF_9999
+from failsafe_nav.localisation.uncertainty import CHI2_2DOF_9999
 from failsafe_nav.pipeline import make_env
 from failsafe_nav.reporting.markdown import pipe_table
 from failsafe_nav.training.checkpoint import load_policy

@@ -22,8 +22,8 @@ import torch
 from tensordict import TensorDict
 
 from failsafe_nav.localisation import DeadReckoningLocaliser, EKFSLAMLocaliser, ParticleFilterLocaliser
-from failsafe_nav.localisation.base import CHI2_2DOF_95, CHI2_2DOF_9999, position_nees
 from failsafe_nav.localisation.map_quality import map_quality
+from failsafe_nav.localisation.uncertainty import CHI2_2DOF_95, CHI2_2DOF_9999, position_nees
 from failsafe_nav.reporting.markdown import pipe_table
 from failsafe_nav.testing.scenes import LongLoopScene, ring
 
@@ -127,7 +127,7 @@ def long_run(layout: str, noise: str, world: str, estimator: str, batch: int, st
     if cls in (EKFSLAMLocaliser, ParticleFilterLocaliser):
         extra["sensor_range"] = scene.sensor_range  # where a tentative landmark should have been seen
     localiser = cls(dt=scene.dt, v_std=odometry_std, w_std=odometry_std, **extra, **kwargs)
-    localiser.initialise(
+    localiser.start(
         torch.arange(batch),
         scene.pose.clone(),
         TensorDict({"landmark_range": torch.zeros(batch, len(landmarks))}, [batch]),

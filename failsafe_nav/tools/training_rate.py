@@ -219,3 +219,38 @@ def main(argv=None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def teaching_rate(frames: int) -> dict[str, float]:
+    """Frames/s of one DQN run on the route study's training (route_mix, EKF-SLAM) without and with
+    ``teacher=coastal_planner`` (same frames and warm-up), and the planner's per-episode plan (ms)."""
+    common = [
+        "+experiment=route_study",
+        "arm=belief_route",
+        f"train.total_frames={frames}",
+        "agent.init_random_frames=2560",
+        "train.validation_every_frames=0",
+        "train.checkpoint_every_frames=0",
+        "train.validation_episodes=10",
+        "logger=none",
+        "eval.episodes=2",
+        "eval.trace_episodes=0",
+        "recorder=none",
+    ]
+    rates, plan_ms = {}, float("nan")
+    for teacher in ("none", "coastal_planner"):
+        with tempfile.TemporaryDirectory() as tmp:
+            trainer = Trainer(load_config([*common, f"teacher={teacher}"]), tmp)
+            rates[teacher] = trainer.train()["train_frames_per_s"]
+            if trainer.teacher is not None:
+                planner, plans = trainer.teacher.policy, 10
+                start = time.perf_counter()
+                for _ in range(plans):
+                    planner.field_for(0, planner.blind_cost)
+                plan_ms = (time.perf_counter() - start) / plans * 1e3
+    return {
+        "rl_only_frames_per_s": rates["none"],
+        "with_teacher_frames_per_s": rates["coastal_planner"],
+        "slowdown": rates["none"] / rates["coastal_planner"],
+        "coastal_plan_ms": plan_ms,
+    }

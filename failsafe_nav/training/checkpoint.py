@@ -10,9 +10,11 @@ import shutil
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf, open_dict
 
-from failsafe_nav.agents.base import DEFAULT_AGENT, agent_target, env_sizes, env_sizes_of, learning_agent_class
+from failsafe_nav.agents.base import DEFAULT_AGENT, agent_target, env_sizes_of, learning_agent_class
 from failsafe_nav.arguments import CheckpointError, short_reason
+from failsafe_nav.pipeline import run_parts
 from failsafe_nav.transforms.action_mask import ACTION_MASK
 
 LATEST = "latest.pt"
@@ -158,21 +160,16 @@ def load_policy(checkpoint_path, env=None, device="cpu"):
 
 
 def policy_from_checkpoint(state: dict, env=None, device="cpu"):
-    """The greedy actor of an already loaded checkpoint ``state`` (see :func:`load_policy`)."""
-    from omegaconf import OmegaConf, open_dict
-
+    """The greedy actor of an already loaded checkpoint ``state`` (see :func:`load_policy`), sized
+    from the specs of ``env``'s chain, or without one of the chain its run trained in (one env of
+    the stored config)."""
     state = upgrade_legacy(state)
     cfg = OmegaConf.create(state["config"])
-    observation_size, action_spec = env_sizes(cfg)
-    if env is not None:
-        env_obs, env_actions = env_sizes_of(env)
-        if (env_obs, env_actions) != (observation_size, action_spec.n):
-            raise ValueError(
-                f"checkpoint expects observation size {observation_size} and {action_spec.n} actions; "
-                f"the env has {env_obs} and {env_actions}"
-            )
+    if env is None:
+        env = run_parts(cfg).env(num_envs=1, device="cpu")
+    observation_size, actions = env_sizes_of(env)
     cls = learning_agent_class(cfg.agent, "checkpoint's agent")
-    if env is not None and ACTION_MASK in env.observation_spec.keys():
+    if ACTION_MASK in env.observation_spec.keys():
         # the env's chain carries the safety mask (agent.action_mask on this command): the same
         # weights act behind it, a shield chosen at evaluation
         options = getattr(cls, "config_class", None)
@@ -180,6 +177,12 @@ def policy_from_checkpoint(state: dict, env=None, device="cpu"):
             raise ValueError(f"agent.action_mask: the checkpoint's {cls.__name__} cannot act behind the mask")
         with open_dict(cfg):
             cfg.agent.action_mask = True
-    actor = cls.make_actor(cfg.agent, observation_size, action_spec.to(device), device)
-    actor.load_state_dict(state["actor"])
+    actor = cls.make_actor(cfg.agent, observation_size, env.action_spec_unbatched.to(device), device)
+    try:
+        actor.load_state_dict(state["actor"])
+    except RuntimeError as err:  # a chain of another size: torch names every mismatched tensor
+        raise ValueError(
+            f"the checkpoint's actor does not fit the env's chain (observation size {observation_size}, "
+            f"{actions} actions): {short_reason(err, 160)}"
+        ) from None
     return actor.eval()

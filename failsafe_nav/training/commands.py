@@ -145,9 +145,9 @@ def evaluate_into(cfg: DictConfig, output_dir: str, overrides: list[str], search
     device = resolve_device(cfg.device)
     set_torch_threads(cfg.train.num_threads)  # as in training, so the same episodes give the same numbers
     torch.manual_seed(cfg.seed)
-    policy, extra = load_for_evaluation(cfg, device, planner, agent_given)
+    policy, extra, parts = load_for_evaluation(cfg, device, planner, agent_given)
     summary = evaluate_with_references(
-        cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited}
+        cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited}, parts=parts
     )
     if planner:
         # a planner's evaluation dir is its run: the same extra evaluations a training run ends with

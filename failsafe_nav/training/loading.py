@@ -124,14 +124,16 @@ def trained_with(checkpoint_config: dict, cfg: DictConfig) -> list[str]:
     return lines
 
 
-def load_for_evaluation(cfg: DictConfig, device, planner: bool, agent_given: bool = False) -> tuple[object, dict]:
-    """The policy to evaluate and what metrics.json records of where it came from: an oracle
+def load_for_evaluation(cfg: DictConfig, device, planner: bool, agent_given: bool = False):
+    """The policy to evaluate, what metrics.json records of where it came from, and the
+    :class:`~failsafe_nav.pipeline.RunParts` its chain is built from (None for a planner): an oracle
     planner built from ``cfg.agent``, or the greedy policy of ``cfg.checkpoint``, rebuilt by the
-    agent class that trained it. An ``agent=`` of this command (``agent_given``) must be that agent;
-    otherwise ``cfg.agent`` becomes the checkpoint's (its env transforms join the chain)."""
+    agent class that trained it and sized from the chain's specs. An ``agent=`` of this command
+    (``agent_given``) must be that agent; otherwise ``cfg.agent`` becomes the checkpoint's (its env
+    transforms join the chain)."""
     if planner:
         policy = build_from(cfg.agent)
-        return policy, {"agent": cfg.agent.name, "planner": True, "oracle": capabilities_of(policy).privileged}
+        return policy, {"agent": cfg.agent.name, "planner": True, "oracle": capabilities_of(policy).privileged}, None
     try:
         state = load_checkpoint(cfg.checkpoint, "cpu", prefer=BEST)
     except (FileNotFoundError, RuntimeError, EOFError) as err:
@@ -144,9 +146,10 @@ def load_for_evaluation(cfg: DictConfig, device, planner: bool, agent_given: boo
             cfg.agent = OmegaConf.create(state["config"]["agent"])
     for line in trained_with(state.get("config", {}), cfg):
         log.info(line)
-    probe = run_parts(cfg).env(num_envs=1, device=device)  # the policy is sized from the chain's specs
+    parts = run_parts(cfg)  # after the agent is known: its env transforms join the chain
+    probe = parts.env(num_envs=1, device=device)  # the policy is sized from the chain's specs
     try:
         policy = policy_from_checkpoint(state, env=probe, device=device)
     except ValueError as err:
         raise CheckpointError(f"checkpoint={cfg.checkpoint}: {short_reason(err)}") from None
-    return policy, {"checkpoint": str(cfg.checkpoint)}
+    return policy, {"checkpoint": str(cfg.checkpoint)}, parts

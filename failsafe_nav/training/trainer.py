@@ -25,7 +25,7 @@ from torchrl.collectors import Collector
 from torchrl.record.loggers import get_logger
 from tqdm import tqdm
 
-from failsafe_nav.agents.base import agent_target, env_sizes_of, learning_agent_class, whole_batches
+from failsafe_nav.agents.base import agent_target, learning_agent_class, make_agent, whole_batches
 from failsafe_nav.arguments import ConfigError, build_from
 from failsafe_nav.evaluation import OUTCOMES, classify
 from failsafe_nav.localisation.base import raise_if_nonfinite
@@ -120,10 +120,7 @@ class Trainer:
         check_device_memory(cfg, self.device)
         self.env = parts.env(seed=cfg.seed, device=self.device, training=True)
         self.validation = Validation(parts, cfg, self.device)  # the mix's episodes, or each family's
-        # sized from the env's specs (as TorchRL's sota scripts do): the chain is the one source
-        observation_size, _ = env_sizes_of(self.env)
-        action_spec = self.env.action_spec_unbatched.to(self.device)
-        self.agent = parts.agent_class(cfg.agent, observation_size, action_spec, self.device)
+        self.agent = make_agent(cfg.agent, self.env, self.device, parts.agent_class)  # sized from the chain's specs
         # a privileged teacher labels the states the student visits (DAgger; training/teacher.py): it
         # reads this env's true map, and never the validation or evaluation envs
         self.teacher = build_from(cfg.teacher) if cfg.get("teacher") else None
@@ -251,7 +248,7 @@ class Trainer:
         under = evaluate_under(self.cfg, self.agent.actor, output_dir, self.device)
         if under:
             extra = {**extra, "under": under}
-        summary = evaluate_with_references(self.cfg, self.agent.actor, output_dir, self.device, extra)
+        summary = evaluate_with_references(self.cfg, self.agent.actor, output_dir, self.device, extra, self.parts)
         self.agent.actor.train()
         return summary
 
@@ -369,9 +366,7 @@ class Trainer:
         total = self.planned_frames
         if self.frames >= total:
             log.info(
-                "the checkpoint is at %d frames, train.total_frames=%d: nothing left to train",
-                self.frames,
-                cfg.total_frames,
+                "the checkpoint is at %d frames, train.total_frames=%d: nothing left", self.frames, cfg.total_frames
             )
         policy = self.agent.policy
         if self.teacher is not None:
@@ -400,13 +395,8 @@ class Trainer:
         )
         # the whole batches it trains (its total), shown on a terminal only (disable=None: no
         # carriage-return updates in a log file)
-        bar = tqdm(
-            total=total,
-            initial=self.frames,
-            disable=None if cfg.progress_bar else True,
-            unit="frame",
-            dynamic_ncols=True,
-        )
+        shown = None if cfg.progress_bar else True
+        bar = tqdm(total=total, initial=self.frames, disable=shown, unit="frame", dynamic_ncols=True)
         started, last_log, last_frames = time.perf_counter() - self.elapsed, time.perf_counter(), self.frames
         with self.stop:  # SIGINT/SIGTERM handlers (main thread only) while collecting
             try:

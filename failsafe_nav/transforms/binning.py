@@ -9,7 +9,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from failsafe_nav.localisation.base import position_std
+from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.transforms.rows import call_on_reset_rows
 
 

@@ -11,7 +11,7 @@ from torchrl.data import Categorical, Composite
 from torchrl.envs.transforms import Transform
 
 from failsafe_nav.arguments import at_least, checked, non_negative, one_of, positive, unit_interval_open
-from failsafe_nav.localisation.base import position_std
+from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.transforms.stop_rule import ARRIVAL_TESTS, StopRule
 
 # Why an episode ended, written by the reward as ``termination`` (B, 1) int64, an index into this

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
-from failsafe_nav.localisation.base import position_std
+from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.transforms.arrival import arrival_probability
 
 ARRIVAL_TESTS = ("exact", "bound")  # how a confidence is tested (reward.arrival_test)
