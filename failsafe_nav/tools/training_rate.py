@@ -209,18 +209,6 @@ def side_by_side(revision: str, frames: int, rounds: int = 2, overrides=()) -> d
     }
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=102_400)
-    parser.add_argument("overrides", nargs="*", help="key=value overrides of the main job")
-    args = parser.parse_args(argv)
-    print(json.dumps(main_job_rate(args.frames, args.overrides)))
-
-
-if __name__ == "__main__":
-    main()
-
-
 def teaching_rate(frames: int) -> dict[str, float]:
     """Frames/s of one DQN run on the route study's training (route_mix, EKF-SLAM) without and with
     ``teacher=coastal_planner`` (same frames and warm-up), and the planner's per-episode plan (ms)."""
@@ -254,3 +242,15 @@ def teaching_rate(frames: int) -> dict[str, float]:
         "slowdown": rates["none"] / rates["coastal_planner"],
         "coastal_plan_ms": plan_ms,
     }
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=102_400)
+    parser.add_argument("overrides", nargs="*", help="key=value overrides of the main job")
+    args = parser.parse_args(argv)
+    print(json.dumps(main_job_rate(args.frames, args.overrides)))
+
+
+if __name__ == "__main__":
+    main()
