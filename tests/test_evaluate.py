@@ -92,7 +92,7 @@ def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
             "checkpoint error: checkpoint=/no/such/run: checkpoint /no/such/run does not exist",
         ),
         ([], "checkpoint error: checkpoint is required"),
-        (["env.n_bins=12"], "the env has 26 and 5"),
+        (["env.n_bins=12"], "fit the env's chain (observation size 26, 5 actions): its module.0.module"),
     ],
 )
 def test_evaluate_errors_are_one_line(trained_run, tmp_path, args, message):

@@ -178,11 +178,17 @@ def policy_from_checkpoint(state: dict, env=None, device="cpu"):
         with open_dict(cfg):
             cfg.agent.action_mask = True
     actor = cls.make_actor(cfg.agent, observation_size, env.action_spec_unbatched.to(device), device)
-    try:
-        actor.load_state_dict(state["actor"])
-    except RuntimeError as err:  # a chain of another size: torch names every mismatched tensor
+    own, saved = actor.state_dict(), state["actor"]
+    wrong = [
+        (key, list(value.shape), list(own[key].shape))
+        for key, value in saved.items()
+        if key in own and own[key].shape != value.shape
+    ]
+    if wrong or set(own) != set(saved):  # a chain of another size (env.n_bins, the velocities), said in one line
+        detail = f"its {wrong[0][0]} is {wrong[0][1]}, the chain's {wrong[0][2]}" if wrong else "other parameter names"
         raise ValueError(
             f"the checkpoint's actor does not fit the env's chain (observation size {observation_size}, "
-            f"{actions} actions): {short_reason(err, 160)}"
-        ) from None
+            f"{actions} actions): {detail}"
+        )
+    actor.load_state_dict(saved)
     return actor.eval()
