@@ -13,7 +13,7 @@ from failsafe_nav.agents.base import Agent, agent_class
 from failsafe_nav.arguments import build_from, import_class
 from failsafe_nav.sim.env import LandmarkNavEnv
 from failsafe_nav.sim.start_goal import EndpointRules
-from failsafe_nav.transforms import LandmarkBinning, RelativeGoal
+from failsafe_nav.transforms import LandmarkBinning, MappedLandmarkBinning, RelativeGoal
 
 
 def resolve_device(name: str) -> torch.device:
@@ -99,13 +99,17 @@ class RunParts:
     def env(
         self, num_envs: int | None = None, seed: int | None = None, device=None, training: bool = False
     ) -> TransformedEnv:
-        """The whole chain: simulator -> localiser -> relative goal -> binning -> step counter ->
+        """The whole chain: simulator -> localiser -> relative goal -> binning (-> the mapped landmarks,
+        with ``env.observe_map``) -> step counter ->
         reward -> episode return, then the transforms the agent's modules need (a recurrent policy's
         primer) and, with ``training``, those of its training alone (an asymmetric critic's privileged
         state). ``num_envs``/``seed``/``device`` override the config's."""
         cfg = self.cfg
         base = make_base_env(cfg, num_envs, seed, device, self.map_generator)
         e = cfg.env
+        mapped = (
+            [MappedLandmarkBinning(e.n_bins, e.sensor_range, e.map_range, e.uncertainty_scale)] if e.observe_map else []
+        )
         transforms = Compose(
             build(self.localiser_class, cfg.localiser),
             RelativeGoal(),
@@ -117,6 +121,7 @@ class RunParts:
                 e.observe_uncertainty,
                 e.uncertainty_scale,
             ),
+            *mapped,
             StepCounter(max_steps=e.max_steps),
             build(self.reward_class, cfg.reward),
             RewardSum(),

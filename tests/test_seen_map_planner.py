@@ -8,11 +8,12 @@ import torch
 from tensordict import TensorDict
 
 from failsafe_nav.agents.planner import CoastalPlanner
-from failsafe_nav.agents.seen_map_planner import ENV_READS, STEP_READS, SeenMapPlanner, sighted_positions
+from failsafe_nav.agents.seen_map_planner import ENV_READS, STEP_READS, SeenMapPlanner
 from failsafe_nav.config import load_config
 from failsafe_nav.evaluation import run_episodes
 from failsafe_nav.localisation.base import Localiser
 from failsafe_nav.pipeline import make_env
+from failsafe_nav.transforms.mapped_landmarks import sighted_positions
 
 EPISODES, SEED = 8, 3
 

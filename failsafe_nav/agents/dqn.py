@@ -25,7 +25,7 @@ from failsafe_nav.agents.replay import load_replay_state, replay_state
 from failsafe_nav.arguments import ConfigError, at_least, non_empty, non_negative, one_of, positive, probability
 from failsafe_nav.capabilities import Capabilities
 from failsafe_nav.transforms.action_mask import ACTION_MASK, ActionMask
-from failsafe_nav.transforms.binning import observation_size as observation_size_of
+from failsafe_nav.transforms.binning import env_observation_size
 
 log = logging.getLogger(__name__)
 
@@ -327,7 +327,7 @@ class DQNAgent(Agent):
 
     @classmethod
     def memory_parts(cls, cfg: DictConfig, carried_bytes: int = 0):
-        obs = observation_size_of(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
+        obs = env_observation_size(cfg.env)
         # observation and next observation (float32), action and steps_to_next_obs (int64), reward,
         # flags, and the keys a loss term has it carry
         frame = 2 * 4 * obs + 8 + 8 + 4 + 2 + carried_bytes

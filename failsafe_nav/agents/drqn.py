@@ -20,7 +20,7 @@ from torchrl.modules import MLP, GRUModule, LSTMModule, QValueModule, set_recurr
 
 from failsafe_nav.agents.dqn import DQNAgent, QLearningConfig
 from failsafe_nav.arguments import ConfigError, at_least, one_of
-from failsafe_nav.transforms.binning import observation_size as observation_size_of
+from failsafe_nav.transforms.binning import env_observation_size
 
 CELLS = {"lstm": LSTMModule, "gru": GRUModule}
 
@@ -120,7 +120,7 @@ class DRQNAgent(DQNAgent):
 
     @classmethod
     def memory_parts(cls, cfg: DictConfig, carried_bytes: int = 0):
-        obs = observation_size_of(cfg.env.n_bins, bool(cfg.env.observe_uncertainty))
+        obs = env_observation_size(cfg.env)
         states = (2 if cfg.agent.cell == "lstm" else 1) * cfg.agent.hidden_size
         # per step: observation and next (float32), the recurrent state and next's, action, reward, flags
         step = 4 * (2 * obs + 2 * states) + 8 + 4 + 4 + carried_bytes  # and a loss term's keys

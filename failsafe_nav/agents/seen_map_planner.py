@@ -29,6 +29,7 @@ from tensordict import TensorDictBase
 from failsafe_nav.agents.planner import GridPlanner
 from failsafe_nav.arguments import at_least, checked
 from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.transforms.mapped_landmarks import sighted_positions
 
 # the env attributes the planner may read: the arena and the batch layout (never the map or the pose)
 ENV_READS = ("bounds", "num_envs", "device")
@@ -43,16 +44,6 @@ def own_map_of(env) -> Localiser | None:
     if localiser is None or localiser.estimated_landmarks() is None:
         return None
     return localiser
-
-
-def sighted_positions(tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-    """Where this step's scan puts each landmark slot, seen from the believed pose: (B, L, 2) m and
-    the slots seen (B, L) bool (the sensor's own association: one reading per landmark slot)."""
-    pose = tensordict.get("pose_estimate")  # (B, 3)
-    reach = tensordict.get("landmark_range")  # (B, L) m
-    angle = pose[:, 2:3] + tensordict.get("landmark_bearing")  # (B, L) rad, world frame
-    offset = torch.stack([reach * torch.cos(angle), reach * torch.sin(angle)], -1)
-    return pose[:, None, :2] + offset, tensordict.get("landmark_visible").bool()
 
 
 class SeenMapPlanner(GridPlanner):

@@ -81,6 +81,11 @@ class EnvConfig:
     # m: 1 m, twice the goal tolerance, is where a belief can no longer tell arrival from a miss, so
     # the clip loses nothing a policy could use; the filters' spreads here (0.02-0.3 m) stay well inside
     uncertainty_scale: Annotated[float, positive()] = 1.0
+    # append the localiser's own map beyond sensor_range, binned like the scan (3 x n_bins entries:
+    # nearest distance / map_range, count, smallest spread / uncertainty_scale); what the
+    # information-fair planner plans on (transforms/mapped_landmarks.py). Needs a localiser with a map
+    observe_map: bool = False
+    map_range: Annotated[float, positive()] = 20.0  # m: mapped distances are divided by it, clipped to 1
 
 
 @dataclass

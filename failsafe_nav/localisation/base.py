@@ -110,6 +110,17 @@ class Localiser(Transform, abc.ABC):
         """The localiser's own map, means (B, M, 2) m and known mask (B, M), where it keeps one."""
         return None
 
+    def estimated_landmark_spread(self) -> torch.Tensor | None:
+        """Each slot of :meth:`estimated_landmarks`' map: its position's largest standard deviation
+        (B, M) in m (the filter's own marginal), where the localiser keeps a map."""
+        return None
+
+    @classmethod
+    def keeps_map(cls) -> bool:
+        """Whether the class overrides :meth:`estimated_landmarks` (``env.observe_map`` reads that map;
+        without one it keeps a map of sightings itself)."""
+        return cls.estimated_landmarks is not Localiser.estimated_landmarks
+
     def belief(self, tensordict: TensorDictBase | None) -> dict[str, torch.Tensor]:
         """:meth:`outputs` plus ``pose_uncertainty`` (B, 1, m) computed from ``pose_covariance``."""
         outputs = self.outputs(tensordict)

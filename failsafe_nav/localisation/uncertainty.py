@@ -23,9 +23,14 @@ def position_uncertainty(covariance: torch.Tensor) -> torch.Tensor:
 def position_std(covariance: torch.Tensor) -> torch.Tensor:
     """The largest standard deviation (B, 1) in m of the position block of ``covariance`` (B, 3, 3):
     sqrt of its largest eigenvalue, the belief's spread along its worst direction."""
-    a, b, c = covariance[:, 0, 0], covariance[:, 0, 1], covariance[:, 1, 1]
-    largest = 0.5 * (a + c) + torch.sqrt(0.25 * (a - c).square() + b.square())
-    return largest.clamp_min(0).sqrt()[:, None]
+    return largest_std(covariance[:, 0, 0], covariance[:, 0, 1], covariance[:, 1, 1])[:, None]
+
+
+def largest_std(xx: torch.Tensor, xy: torch.Tensor, yy: torch.Tensor) -> torch.Tensor:
+    """sqrt of the largest eigenvalue of the 2 x 2 covariances ``[[xx, xy], [xy, yy]]`` (m^2, any
+    shape): the standard deviation in m along the worst direction."""
+    largest = 0.5 * (xx + yy) + torch.sqrt(0.25 * (xx - yy).square() + xy.square())
+    return largest.clamp_min(0).sqrt()
 
 
 SINGULAR_DETERMINANT = 1e-18  # m^4: a position covariance this flat claims certainty, so its NEES is undefined

@@ -13,6 +13,12 @@ from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.transforms.rows import call_on_reset_rows
 
 
+def bearing_bins(bearing: torch.Tensor, n_bins: int) -> torch.Tensor:
+    """The bin (long, same shape) of each ``bearing`` in rad: bin ``k`` covers [-pi + k w, -pi + (k + 1) w),
+    w = 2 pi / n_bins (bearings outside [-pi, pi) go to the end bins)."""
+    return torch.add(bearing, math.pi).div_(2 * math.pi / n_bins).long().clamp_(0, n_bins - 1)
+
+
 def bin_landmarks(
     ranges: torch.Tensor,
     bearing: torch.Tensor,
@@ -28,8 +34,7 @@ def bin_landmarks(
 
     ``out`` (B, 2 n_bins), if given, receives [nearest | counts], and the two returned are views
     of it (the env chain writes them straight into the observation)."""
-    width = 2 * math.pi / n_bins
-    index = torch.add(bearing, math.pi).div_(width).long().clamp_(0, n_bins - 1)
+    index = bearing_bins(bearing, n_bins)
     empty = 1.0 if normalise else sensor_range
     values = torch.where(visible, ranges.clamp_max(sensor_range), sensor_range)
     if normalise:  # dividing before the minimum gives the same numbers: division by sensor_range is monotone
@@ -42,9 +47,15 @@ def bin_landmarks(
     return nearest, counts
 
 
-def observation_size(n_bins: int, observe_uncertainty: bool) -> int:
-    """Entries of the DQN state: 2 per bin, the relative goal, and 2 with ``observe_uncertainty``."""
-    return 2 * n_bins + 2 + (2 if observe_uncertainty else 0)
+def observation_size(n_bins: int, observe_uncertainty: bool, observe_map: bool = False) -> int:
+    """Entries of the DQN state: 2 per bin, the relative goal, 2 with ``observe_uncertainty`` and
+    3 per bin with ``observe_map`` (:mod:`failsafe_nav.transforms.mapped_landmarks`)."""
+    return 2 * n_bins + 2 + (2 if observe_uncertainty else 0) + (3 * n_bins if observe_map else 0)
+
+
+def env_observation_size(env_cfg) -> int:
+    """:func:`observation_size` of an ``env`` config section."""
+    return observation_size(env_cfg.n_bins, bool(env_cfg.observe_uncertainty), bool(env_cfg.get("observe_map", False)))
 
 
 class LandmarkBinning(Transform):

@@ -15,7 +15,7 @@ from failsafe_nav.localisation.ekf_slam.association import LandmarkAssociation
 from failsafe_nav.localisation.ekf_slam.gaussian import POSE, joint_innovation, joseph_update, landmark_columns
 from failsafe_nav.localisation.ekf_slam.observability import observability_constrained
 from failsafe_nav.localisation.range_bearing import inverse_observation, mahalanobis_squared, observation_model
-from failsafe_nav.localisation.uncertainty import CHI2_2DOF_9999
+from failsafe_nav.localisation.uncertainty import CHI2_2DOF_9999, largest_std
 from failsafe_nav.sim.kinematics import unicycle_jacobians, unicycle_step, wrap_angle
 
 BIAS = 2  # state entries of the relative odometry bias (v, w), where the filter estimates it
@@ -376,3 +376,11 @@ class EKFSLAMLocaliser(LandmarkAssociation, Localiser):
             return means, self.sightings[:, :slots] >= self.confirm_sightings
         used = torch.arange(slots, device=means.device)[None, :] < self.slots_used[:, None]
         return means, used
+
+    def estimated_landmark_spread(self) -> torch.Tensor:
+        """Each map slot's largest position standard deviation (B, M) in m, from its 2 x 2 block of
+        the joint covariance (0 for an unused slot)."""
+        start, stop = self.map_start, self.map_start + 2 * self.num_slots
+        diagonal = self.covariance.diagonal(dim1=1, dim2=2)[:, start:stop]
+        beside = self.covariance.diagonal(offset=1, dim1=1, dim2=2)[:, start:stop:2]  # each block's xy
+        return largest_std(diagonal[:, 0::2], beside, diagonal[:, 1::2]).float()

@@ -15,6 +15,7 @@ from failsafe_nav.localisation import fastslam as fs
 from failsafe_nav.localisation.base import Localiser, landmark_slots
 from failsafe_nav.localisation.particle_filter.maps import ParticleMaps
 from failsafe_nav.localisation.range_bearing import innovation_covariance, predict_measurement
+from failsafe_nav.localisation.uncertainty import largest_std
 from failsafe_nav.sim.kinematics import control_jacobian_entries, unicycle_step, wrap_angle
 
 PROPOSALS = ("fastslam1", "fastslam2")
@@ -351,3 +352,10 @@ class ParticleFilterLocaliser(ParticleMaps, Localiser):
         if self.tentative:  # the confirmed landmarks: a tentative one is not yet part of the map
             known = known & (self.sightings[rows, best, :-1] >= self.confirm_sightings)
         return best_map[..., :2], known
+
+    def estimated_landmark_spread(self) -> torch.Tensor:
+        """Each map slot's largest position standard deviation (B, M) in m, in the most likely
+        particle's map (:meth:`estimated_landmarks`'; 0 for an unknown slot)."""
+        best = self.log_weights.argmax(-1)
+        covariance = self.landmarks[torch.arange(len(best), device=best.device), best, :-1, 2:]
+        return largest_std(covariance[..., 0], covariance[..., 1], covariance[..., 2])

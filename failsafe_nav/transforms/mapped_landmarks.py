@@ -1,0 +1,152 @@
+"""What the robot has mapped beyond its sensor: the localiser's own landmarks, binned as the scan is.
+
+The information-fair planner (``agent=seen_map_planner``) plans on the localiser's map; the paper's
+74-d state shows only what the sensor sees now (5 m). With ``env.observe_map`` the policy gets the
+rest of what the robot knows: every landmark of the localiser's map (its estimated positions,
+:meth:`~failsafe_nav.localisation.base.Localiser.estimated_landmarks`) farther than the sensor range
+from the believed pose, in the believed robot frame, binned by bearing like the scan, with the
+filter's own spread of each. Under a localiser that keeps no map (ground truth, dead reckoning) the
+map is what the planner builds there: each landmark slot's sightings projected through the believed
+pose and averaged (:func:`sighted_positions`), with the belief's mean position spread at those
+sightings. Nothing here is privileged: the map, the pose and the spreads are the robot's beliefs
+(tests/test_mapped_landmarks.py).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from failsafe_nav.localisation.base import Localiser
+from failsafe_nav.localisation.uncertainty import position_std
+from failsafe_nav.sim.env import reset_rows
+from failsafe_nav.sim.kinematics import wrap_angle
+from failsafe_nav.transforms.binning import bearing_bins, bin_landmarks
+
+MAP_ENTRIES_PER_BIN = 3  # nearest mapped distance, mapped count, smallest spread
+
+
+def sighted_positions(tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where this step's scan puts each landmark slot, seen from the believed pose: (B, L, 2) m and
+    the slots seen (B, L) bool (the sensor's own association: one reading per landmark slot)."""
+    pose = tensordict.get("pose_estimate")  # (B, 3)
+    reach = tensordict.get("landmark_range")  # (B, L) m
+    angle = pose[:, 2:3] + tensordict.get("landmark_bearing")  # (B, L) rad, world frame
+    offset = torch.stack([reach * torch.cos(angle), reach * torch.sin(angle)], -1)
+    return pose[:, None, :2] + offset, tensordict.get("landmark_visible").bool()
+
+
+def map_observation(
+    means: torch.Tensor,
+    known: torch.Tensor,
+    spread: torch.Tensor,
+    pose: torch.Tensor,
+    n_bins: int,
+    sensor_range: float,
+    map_range: float,
+    spread_scale: float,
+) -> torch.Tensor:
+    """(B, 3 n_bins) from the localiser's map (``means`` (B, M, 2) m, ``known`` (B, M) bool, ``spread``
+    (B, M) m) seen from the believed ``pose`` (B, 3): per bearing bin (bins as
+    :func:`~failsafe_nav.transforms.binning.bin_landmarks`'), over the known landmarks farther than
+    ``sensor_range`` m, the nearest one's distance / ``map_range`` (clipped to 1; 1 where none), their
+    count, and the smallest spread / ``spread_scale`` (clipped to 1; 1 where none: nothing known)."""
+    delta = means - pose[:, None, :2]
+    distance = torch.linalg.vector_norm(delta, dim=-1)
+    bearing = wrap_angle(torch.atan2(delta[..., 1], delta[..., 0]) - pose[:, 2:3])
+    beyond = known & (distance > sensor_range)
+    out = torch.empty(means.shape[0], MAP_ENTRIES_PER_BIN * n_bins, dtype=means.dtype, device=means.device)
+    bin_landmarks(distance, bearing, beyond, n_bins, map_range, normalise=True, out=out[:, : 2 * n_bins])
+    spreads = torch.where(beyond, spread.div(spread_scale).clamp_max(1.0), 1.0)
+    out[:, 2 * n_bins :].fill_(1.0).scatter_reduce_(1, bearing_bins(bearing, n_bins), spreads, "amin")
+    return out
+
+
+class MappedLandmarkBinning(Transform):
+    """Appends :func:`map_observation` (3 ``n_bins`` entries) to ``observation``; sits after
+    :class:`~failsafe_nav.transforms.binning.LandmarkBinning` and after the localiser whose map it
+    reads (found in the chain on first use). Under a localiser without a map of its own it keeps
+    the sightings map itself (``RUNTIME_STATE``, so a resumed run continues it exactly).
+
+    Args:
+        n_bins: bearing bins (the scan's, 36).
+        sensor_range: m; mapped landmarks nearer than this are left to the scan.
+        map_range: m; distances are divided by it and clipped to 1.
+        spread_scale: m; spreads are divided by it and clipped to 1 (``env.uncertainty_scale``).
+    """
+
+    RUNTIME_STATE = ("sighting_sum", "sighting_count", "sighting_spread")
+
+    def __init__(self, n_bins: int = 36, sensor_range: float = 5.0, map_range: float = 20.0, spread_scale: float = 1.0):
+        super().__init__(in_keys=["observation", "pose_estimate"], out_keys=["observation"])
+        self.n_bins, self.sensor_range = int(n_bins), float(sensor_range)
+        self.map_range, self.spread_scale = float(map_range), float(spread_scale)
+        self._localiser: Localiser | None = None
+        self._looked_up = False
+        # without a localiser map, per env and landmark slot: sum of sighted positions (m), sightings,
+        # sum of the belief's position std at them (m); grown to the scan's slots on first use
+        self.sighting_sum = torch.zeros(0, 0, 2)
+        self.sighting_count = torch.zeros(0, 0)
+        self.sighting_spread = torch.zeros(0, 0)
+
+    @property
+    def localiser(self) -> Localiser | None:
+        """The chain's localiser where it keeps a map, else None (the sightings map is used)."""
+        if not self._looked_up:
+            found = [t for t in self.parent.transform if isinstance(t, Localiser)] if self.parent is not None else []
+            self._localiser = found[0] if found and type(found[0]).keeps_map() else None
+            self._looked_up = True
+        return self._localiser
+
+    def sightings_map(self, tensordict: TensorDictBase, fresh: torch.Tensor | None):
+        """The running means of each slot's sightings (B, L, 2), known (B, L) and spreads (B, L) m,
+        after clearing the rows of ``fresh`` (1-D long; None: none) and adding this step's scan."""
+        seen_at, seen = sighted_positions(tensordict)
+        if self.sighting_count.shape != seen.shape or self.sighting_count.device != seen.device:
+            self.sighting_sum = torch.zeros_like(seen_at)
+            self.sighting_count = torch.zeros(seen.shape, dtype=seen_at.dtype, device=seen.device)
+            self.sighting_spread = torch.zeros_like(self.sighting_count)
+        if fresh is not None:
+            self.sighting_sum[fresh] = 0.0
+            self.sighting_count[fresh] = 0.0
+            self.sighting_spread[fresh] = 0.0
+        seen_float = seen.to(seen_at.dtype)
+        self.sighting_sum += seen_at * seen_float[..., None]
+        self.sighting_count += seen_float
+        self.sighting_spread += position_std(tensordict.get("pose_covariance")) * seen_float
+        count = self.sighting_count.clamp_min(1.0)
+        return self.sighting_sum / count[..., None], self.sighting_count > 0, self.sighting_spread / count
+
+    def mapped(self, tensordict: TensorDictBase, fresh: torch.Tensor | None) -> torch.Tensor:
+        if self.localiser is not None:
+            means, known = self.localiser.estimated_landmarks()
+            spread = self.localiser.estimated_landmark_spread()
+        else:
+            means, known, spread = self.sightings_map(tensordict, fresh)
+        pose = tensordict.get("pose_estimate")
+        return map_observation(
+            means, known, spread, pose, self.n_bins, self.sensor_range, self.map_range, self.spread_scale
+        )
+
+    def _append(self, tensordict: TensorDictBase, fresh: torch.Tensor | None) -> TensorDictBase:
+        observation = tensordict.get("observation")
+        mapped = self.mapped(tensordict, fresh).to(observation.dtype)
+        return tensordict.set("observation", torch.cat([observation, mapped], -1))
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self._append(next_tensordict, None)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        # every row: the map is the whole batch's (rows.py's gathering does not apply); the rows
+        # starting anew lose their sightings first
+        batch = tensordict_reset.batch_size[0]
+        rows = reset_rows(tensordict, batch)
+        fresh = torch.arange(batch, device=tensordict_reset.device) if rows is None else rows
+        return self._append(tensordict_reset, fresh)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        size = observation_spec["observation"].shape[-1] + MAP_ENTRIES_PER_BIN * self.n_bins
+        observation_spec["observation"] = Unbounded((*observation_spec.shape, size), device=observation_spec.device)
+        return observation_spec
