@@ -345,3 +345,30 @@ def test_spread_cost_charges_each_step_of_a_belief_wider_than_the_threshold():
     assert goal["reward"].item() == 600.0
     with pytest.raises(ValueError, match="spread_cost"):
         BeliefReward(spread_cost=-1.0)
+
+
+def test_clearance_cost_charges_each_metre_inside_the_clearance_of_the_nearest_landmark_in_view():
+    reward = FailsafeReward(min_landmarks=0, clearance_cost=10.0, clearance=2.0)
+    assert "landmark_range" in reward.in_keys and "landmark_range" not in FailsafeReward().in_keys
+    now = TensorDict({"goal_distance": torch.full((4, 1), 5.0)}, [4])
+    # nearest reading in view: 1.5 m (0.5 inside), 3 m (outside), 1.2 m in view beside a 0.5 m one out of
+    # view (0.8 inside), nothing in view
+    ranges = torch.tensor([[1.5, 4.0], [3.0, 6.0], [1.2, 0.5], [0.3, 0.4]])
+    visible = torch.tensor([[True, True], [True, False], [True, False], [False, False]])
+    nxt = TensorDict(
+        {
+            "landmark_visible": visible,
+            "landmark_range": ranges,
+            "collision": torch.zeros(4, 1, dtype=torch.bool),
+            "goal_distance": torch.full((4, 1), 4.75),
+            "pose": torch.zeros(4, 3),
+            "goal": torch.tensor([[5.0, 0.0]] * 4),
+            "terminated": torch.zeros(4, 1, dtype=torch.bool),
+            "done": torch.zeros(4, 1, dtype=torch.bool),
+        },
+        [4],
+    )
+    out = reward._step(now, nxt)
+    torch.testing.assert_close(out["reward"][:, 0], torch.tensor([2.5 - 5.0, 2.5, 2.5 - 8.0, 2.5]))
+    with pytest.raises(ValueError, match="clearance"):
+        FailsafeReward(clearance=0.0)

@@ -62,13 +62,17 @@ class FailsafeReward(Transform):
         spread_cost: Annotated[float, non_negative()] = 0.0,
         spread_threshold: Annotated[float, non_negative()] = 0.25,
         arrival_test: Annotated[str, one_of(*ARRIVAL_TESTS)] = "exact",
+        clearance_cost: Annotated[float, non_negative()] = 0.0,
+        clearance: Annotated[float, positive()] = 2.0,
     ):
         reads_belief = goal_confidence > 0 or uncertainty_factor > 0 or spread_cost > 0
         super().__init__(
             in_keys=["landmark_visible", "collision", "goal_distance", "pose", "goal"]
-            + (["pose_estimate", "pose_covariance"] if reads_belief else []),
+            + (["pose_estimate", "pose_covariance"] if reads_belief else [])
+            + (["landmark_range"] if clearance_cost > 0 else []),
             out_keys=["reward", "lost", "reached_goal", "success", "termination"],
         )
+        self.clearance_cost, self.clearance = float(clearance_cost), float(clearance)
         self.uncertainty_factor, self.spread_cost = float(uncertainty_factor), float(spread_cost)
         self.spread_threshold = float(spread_threshold)
         self.goal_confidence, self.arrival_test = float(goal_confidence), arrival_test
@@ -119,11 +123,16 @@ class FailsafeReward(Transform):
         reward for tightening the belief (a potential difference: over an episode it sums to the
         change of the spread), and ``- spread_cost * max(0, sigma_t - spread_threshold)``, a cost
         per step of a belief wider than ``spread_threshold`` m; sigma is the belief's largest
-        position std (m) from ``pose_covariance``."""
+        position std (m) from ``pose_covariance``. With ``clearance_cost`` (reward per m per step)
+        a landmark in view nearer than ``clearance`` m costs ``clearance_cost * (clearance - r)``,
+        r the nearest reading (m, what the range bins hold; a collision is at 1 m): a clearance
+        term, not the paper's."""
         previous = tensordict.get("goal_distance", None)
         if previous is None:
             raise KeyError(f"{type(self).__name__} needs 'goal_distance' of the previous step in the input tensordict")
         reward = self.distance_factor * (previous - next_tensordict.get("goal_distance"))
+        if self.clearance_cost:
+            reward = reward - self.clearance_cost * self.intrusion(next_tensordict)
         if self.uncertainty_factor == 0 and self.spread_cost == 0:
             return reward
         after = position_std(next_tensordict.get("pose_covariance"))
@@ -132,6 +141,14 @@ class FailsafeReward(Transform):
         if self.spread_cost:
             reward = reward - self.spread_cost * (after - self.spread_threshold).clamp_min(0.0)
         return reward
+
+    def intrusion(self, td: TensorDictBase) -> torch.Tensor:
+        """(B, 1) m: how far the nearest landmark in view is inside ``clearance`` (0 where none is)."""
+        ranges = td.get("landmark_range").masked_fill(~td.get("landmark_visible").bool(), float("inf"))
+        nearest = (
+            ranges.amin(-1, keepdim=True) if ranges.shape[-1] else torch.full_like(td.get("goal_distance"), torch.inf)
+        )
+        return (self.clearance - nearest).clamp_min(0.0)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         lost, reached = self._flags(next_tensordict)
