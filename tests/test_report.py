@@ -264,7 +264,8 @@ def test_an_agents_or_teachers_own_options_make_another_arm_compared_with_the_ot
         for i, (overrides, success) in enumerate(arms)
         for s in range(3)
     ]
-    (comparison,) = statistics.compare(runs, AS_TRAINED, reference=reference)
+    # 200 bootstrap draws: the point estimates asserted here do not depend on them
+    (comparison,) = statistics.compare(runs, AS_TRAINED, reference=reference, reps=200)
     assert comparison.context == "all runs"
     assert set(comparison.seeds) == {reference, *expected}
     assert {arm: comparison.improvement[arm][0] for arm in expected} == expected

@@ -60,8 +60,9 @@ def _env(localiser: str):
 @pytest.mark.parametrize("localiser", ["ekf_slam", "ground_truth"])
 def test_the_seen_map_planner_reads_nothing_privileged(localiser):
     env, cfg = _env(localiser)
-    free = run_episodes(env, SeenMapPlanner(), SEED, cfg.env.max_steps)
-    viewed = run_episodes(env, ThroughRobotView(SeenMapPlanner()), SEED, cfg.env.max_steps)
+    steps = 80  # long enough to map, replan and drive (the length check below), shorter than an episode
+    free = run_episodes(env, SeenMapPlanner(), SEED, steps)
+    viewed = run_episodes(env, ThroughRobotView(SeenMapPlanner()), SEED, steps)
     # the same episodes step for step: what it reads through the view is all it ever read
     for key in ("outcome", "length", "path_length", "return"):
         assert torch.equal(free[key], viewed[key]), key

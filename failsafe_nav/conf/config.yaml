@@ -14,6 +14,7 @@ defaults:
   - noise: default
   - world: default
   - optional arm: null
+  - optional lever: null  # a safety lever of issue 40 (lever=clearance, collision_x3, one_step)
   - _self_
 
 seed: 0
@@ -37,7 +38,7 @@ hydra:
         train.total_frames=${train.total_frames}  train.frames_per_batch=${train.frames_per_batch}
         train.validation_every_frames=${train.validation_every_frames}  train.progress_bar=${train.progress_bar}
         env.num_envs=${env.num_envs}  env.max_steps=${env.max_steps}  env.sensor_range=${env.sensor_range} (m)
-        env.observe_uncertainty=${env.observe_uncertainty}
+        env.observe_uncertainty=${env.observe_uncertainty}  env.observe_map=${env.observe_map}
         reward.goal_tolerance=${reward.goal_tolerance} (m)  reward.goal_confidence=${reward.goal_confidence}
         eval.episodes=${eval.episodes}  eval.seed=${eval.seed}  recorder.episodes=${recorder.episodes}
         resume=RUN_DIR          continue a run in place

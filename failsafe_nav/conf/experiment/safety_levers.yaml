@@ -17,5 +17,5 @@ hydra:
     params:
       noise: default
       arm: belief_route
-      +lever: collision_x3,clearance,one_step
+      lever: collision_x3,clearance,one_step
       seed: 0,1,2
