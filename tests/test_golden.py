@@ -11,7 +11,8 @@ per-rule `declarable_rate`, `calibration_error` and `reliability` (issue 38), wh
 `reliability`, and `stop_ceiling` renamed `closest_believed_approach_inside` (same values); and the
 `references` (the true-pose one) with their `eval` keys, every other value unchanged; by hand, the
 metrics bit for bit, `train.select_by`, `train.evaluate_at_frames`, DQN's `action_mask` keys and
-the metrics' `selected_by` (issue 40).
+the metrics' `selected_by` (issue 40); by hand, the metrics bit for bit, `env.observe_map`,
+`env.map_range`, `reward.clearance_cost` and `reward.clearance` (issue 40, off by default).
 """
 
 import json

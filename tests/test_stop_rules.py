@@ -216,3 +216,34 @@ def test_bad_stop_rule_settings_fail_in_one_line_naming_the_key(override, key):
     with pytest.raises(ConfigError, match=key) as err:
         load_config([override])
     assert "\n" not in str(err.value)
+
+
+def test_the_exact_rule_on_the_cpu_computes_the_rows_inside_the_radius_alone_with_the_same_answers():
+    from tensordict import TensorDict
+
+    from failsafe_nav.transforms.arrival import arrival_probability
+    from failsafe_nav.transforms.stop_rule import StopRule
+
+    generator = torch.Generator().manual_seed(0)
+    b = 64
+    goal = torch.randn(b, 2, generator=generator)
+    offset = 0.6 * torch.randn(b, 2, generator=generator)  # about half of the rows inside 0.5 m
+    root = 0.1 * torch.randn(b, 3, 3, generator=generator)
+    covariance = root @ root.transpose(1, 2)
+    covariance[3, 0, 1] = 5.0  # not symmetric: NaN, never declares
+    td = TensorDict(
+        {
+            "pose_estimate": torch.cat([goal + offset, torch.zeros(b, 1)], -1),
+            "goal": goal,
+            "pose_covariance": covariance,
+            "goal_distance": offset.norm(dim=-1, keepdim=True),
+        },
+        [b],
+    )
+    rule = StopRule(0.5, 0.6)
+    inside = td["goal_distance"] < 0.5
+    everywhere = inside & (arrival_probability(offset, covariance, 0.5) >= 0.6)[:, None]
+    assert 5 < int(inside.sum()) < b - 5 and int(everywhere.sum()) > 2
+    assert torch.equal(rule.passes(td), everywhere)
+    nobody = td.clone().set("goal_distance", torch.ones(b, 1))
+    assert not rule.passes(nobody).any()

@@ -3,7 +3,10 @@
 recorded in ``tests/data/teacher_golden.json``, bit for bit. Each run anneals the DAgger mixture and
 the imitation weight inside its frames (to 0, but DAgger alone's), so every branch of the imitation
 term runs. Recorded at 703fe23, before the teacher left the agents (issue 41); a deliberate change
-rewrites it: ``python -m tests.test_teacher_golden --write``, and the commit says why."""
+rewrites it: ``python -m tests.test_teacher_golden --write``, and the commit says why. DRQN's
+weights round otherwise on an AMD EPYC than on the machine of the record (the same digest at
+4ad5461 and after it there, every other run and metric equal): ``actor_elsewhere`` keeps that digest
+(``--write`` drops it: rerun on the other machine to add it back)."""
 
 import hashlib
 import json
@@ -83,7 +86,14 @@ def fingerprint(run_dir: Path, name: str) -> dict:
 
 @pytest.mark.parametrize("name", sorted(RUNS))
 def test_a_seeded_teacher_run_ends_with_the_recorded_weights(tmp_path, name):
-    assert fingerprint(tmp_path, name) == json.loads(GOLDEN.read_text())[name]
+    recorded = json.loads(GOLDEN.read_text())[name]
+    # the same code rounds DRQN's recurrent network otherwise on another CPU (an AMD EPYC against the
+    # machine of the record): each digest seen for one commit's code is kept
+    elsewhere = recorded.pop("actor_elsewhere", [])
+    measured = fingerprint(tmp_path, name)
+    if measured["actor"] in elsewhere:
+        measured["actor"] = recorded["actor"]
+    assert measured == recorded
 
 
 if __name__ == "__main__" and sys.argv[1:] == ["--write"]:

@@ -92,7 +92,17 @@ class StopRule:
         if self.test == "bound":
             spread = position_std(td.get("pose_covariance"))
             return td.get("goal_distance") < confident_tolerance(self.goal_tolerance, self.confidence, spread)
-        return inside & (self.arrival_probability(td) >= self.confidence)[:, None]  # NaN never passes
+        if inside.device.type != "cpu":  # the whole batch: a row count would wait for the device
+            return inside & (self.arrival_probability(td) >= self.confidence)[:, None]  # NaN never passes
+        # on the CPU a row count costs nothing: the quadrature for the rows inside the radius alone
+        # (the others cannot declare), the same numbers row for row; 4% of the main job's loop
+        rows = inside[:, 0].nonzero().squeeze(-1)
+        passes = torch.zeros_like(inside)
+        if len(rows):
+            offset = td.get("pose_estimate")[rows, :2] - td.get("goal")[rows]
+            probability = arrival_probability(offset, td.get("pose_covariance")[rows], self.goal_tolerance)
+            passes[rows, 0] = probability >= self.confidence  # NaN never passes
+        return passes
 
     def passes_at(self, td: TensorDictBase, confidences: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Every confidence of ``confidences`` (R,) at once under this rule's tolerance and test:
