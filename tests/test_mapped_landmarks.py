@@ -59,6 +59,10 @@ def test_under_ekf_slam_the_appended_entries_are_the_filters_map_and_the_scan_pa
     assert observed.shape == (40, 6, PLAIN + 3 * 36)
     assert torch.equal(observed[..., :PLAIN], unmapped)  # the option draws nothing and changes nothing else
     localiser = next(t for t in with_map.transform if isinstance(t, Localiser))
+    mapping = next(t for t in with_map.transform if isinstance(t, MappedLandmarkBinning))
+    assert mapping.localiser is localiser and not list(mapping.children())  # read, not owned
+    copied = mapping.clone()  # a clone leaves the chain: it looks its localiser up again where it lands
+    assert copied.parent is None and copied.localiser is None
     means, known = localiser.estimated_landmarks()
     spread = localiser.estimated_landmark_spread()
     expected = map_observation(means, known, spread, td["pose_estimate"], 36, 5.0, 20.0, 1.0)

@@ -14,10 +14,12 @@ sightings. Nothing here is privileged: the map, the pose and the spreads are the
 
 from __future__ import annotations
 
+import weakref
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
-from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms import Compose, Transform
 
 from failsafe_nav.localisation.base import Localiser
 from failsafe_nav.localisation.uncertainty import position_std
@@ -83,22 +85,47 @@ class MappedLandmarkBinning(Transform):
         super().__init__(in_keys=["observation", "pose_estimate"], out_keys=["observation"])
         self.n_bins, self.sensor_range = int(n_bins), float(sensor_range)
         self.map_range, self.spread_scale = float(map_range), float(spread_scale)
-        self._localiser: Localiser | None = None
-        self._looked_up = False
+        self.forget_localiser()
         # without a localiser map, per env and landmark slot: sum of sighted positions (m), sightings,
         # sum of the belief's position std at them (m); grown to the scan's slots on first use
         self.sighting_sum = torch.zeros(0, 0, 2)
         self.sighting_count = torch.zeros(0, 0)
         self.sighting_spread = torch.zeros(0, 0)
 
+    def forget_localiser(self) -> None:
+        """Look the localiser up again on next use (a new chain). Kept outside the module's
+        attributes: an ``nn.Module`` attribute would make the localiser a submodule of this one."""
+        self.__dict__["_found_localiser"] = None
+
+    def set_container(self, container) -> None:
+        self.forget_localiser()
+        super().set_container(container)
+
+    def reset_parent(self) -> None:
+        self.forget_localiser()
+        super().reset_parent()
+
+    def clone(self):
+        copied = super().clone()  # TorchRL's clone copies the instance dict: the lookup must not travel
+        copied.forget_localiser()
+        return copied
+
     @property
     def localiser(self) -> Localiser | None:
         """The chain's localiser where it keeps a map, else None (the sightings map is used)."""
-        if not self._looked_up:
-            found = [t for t in self.parent.transform if isinstance(t, Localiser)] if self.parent is not None else []
-            self._localiser = found[0] if found and type(found[0]).keeps_map() else None
-            self._looked_up = True
-        return self._localiser
+        found = self.__dict__.get("_found_localiser")
+        if found is None:
+            # the env's own transforms, not ``self.parent``'s: TorchRL's parent holds clones, whose
+            # state a filter that reassigns its tensors (resampling) would leave behind
+            env = self.container  # the TransformedEnv, through any Compose
+            chain = getattr(env, "transform", None) if env is not None else None
+            siblings = list(chain) if isinstance(chain, Compose) else []
+            before = siblings[: [t is self for t in siblings].index(True)] if self in siblings else siblings
+            chain = [t for t in before if isinstance(t, Localiser)]
+            keeper = chain[0] if chain and type(chain[0]).keeps_map() else None
+            found = (weakref.ref(keeper) if keeper is not None else None,)
+            self.__dict__["_found_localiser"] = found
+        return found[0]() if found[0] is not None else None
 
     def sightings_map(self, tensordict: TensorDictBase, fresh: torch.Tensor | None):
         """The running means of each slot's sightings (B, L, 2), known (B, L) and spreads (B, L) m,
