@@ -29,7 +29,7 @@ from tensordict import TensorDictBase
 from failsafe_nav.agents.planner import GridPlanner
 from failsafe_nav.arguments import at_least, checked
 from failsafe_nav.localisation.base import Localiser
-from failsafe_nav.transforms.mapped_landmarks import sighted_positions
+from failsafe_nav.transforms.mapped_landmarks import add_sightings
 
 # the env attributes the planner may read: the arena and the batch layout (never the map or the pose)
 ENV_READS = ("bounds", "num_envs", "device")
@@ -73,6 +73,7 @@ class SeenMapPlanner(GridPlanner):
         self.map_known = torch.zeros(b, 0, dtype=torch.bool, device=device)
         self.sighting_sum = torch.zeros(b, 0, 2, device=device)  # without a localiser map: per slot
         self.sighting_count = torch.zeros(b, 0, device=device)
+        self.sighting_spread = torch.zeros(b, 0, device=device)
         self.planned_count = torch.full((b,), -1, dtype=torch.long, device=device)
         self.steps_since_plan = torch.zeros(b, dtype=torch.long, device=device)
 
@@ -94,13 +95,9 @@ class SeenMapPlanner(GridPlanner):
             means, known = self.localiser.estimated_landmarks()
             self.map_means, self.map_known = means.clone(), known.clone()
             return
-        seen_at, seen = sighted_positions(tensordict)
-        if self.sighting_sum.shape[1] != seen.shape[1]:
-            self.sighting_sum = torch.zeros_like(seen_at)
-            self.sighting_count = torch.zeros(seen.shape, device=seen.device)
-        fresh = new_episode[:, None]
-        self.sighting_sum = torch.where(fresh[..., None], 0.0, self.sighting_sum) + seen_at * seen[..., None]
-        self.sighting_count = torch.where(fresh, 0.0, self.sighting_count) + seen
+        self.sighting_sum, self.sighting_count, self.sighting_spread = add_sightings(
+            self.sighting_sum, self.sighting_count, self.sighting_spread, tensordict, new_episode
+        )
         self.map_known = self.sighting_count > 0
         self.map_means = self.sighting_sum / self.sighting_count.clamp_min(1.0)[..., None]
 

@@ -40,6 +40,31 @@ def sighted_positions(tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.T
     return pose[:, None, :2] + offset, tensordict.get("landmark_visible").bool()
 
 
+def add_sightings(
+    sums: torch.Tensor,
+    counts: torch.Tensor,
+    spreads: torch.Tensor,
+    tensordict: TensorDictBase,
+    new_episode: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A map of sightings, one step on: each landmark slot's summed sighted positions ``sums`` (B, L,
+    2) m, its sightings ``counts`` (B, L) and the summed position spread of the belief at them
+    ``spreads`` (B, L) m, with the rows of ``new_episode`` (B,) bool started anew and this step's
+    scan added (:func:`sighted_positions`). Zeros of the scan's shape replace sums of another (the
+    first step). The running mean ``sums / counts`` is the map a localiser without one gives the
+    seen-map planner and ``env.observe_map``."""
+    seen_at, seen = sighted_positions(tensordict)
+    if counts.shape != seen.shape or counts.device != seen.device:
+        sums, counts = torch.zeros_like(seen_at), torch.zeros(seen.shape, dtype=seen_at.dtype, device=seen.device)
+        spreads = torch.zeros_like(counts)
+    fresh = new_episode[:, None]
+    seen = seen.to(seen_at.dtype)
+    sums = torch.where(fresh[..., None], 0.0, sums) + seen_at * seen[..., None]
+    counts = torch.where(fresh, 0.0, counts) + seen
+    spreads = torch.where(fresh, 0.0, spreads) + position_std(tensordict.get("pose_covariance")) * seen
+    return sums, counts, spreads
+
+
 def map_observation(
     means: torch.Tensor,
     known: torch.Tensor,
@@ -130,19 +155,12 @@ class MappedLandmarkBinning(Transform):
     def sightings_map(self, tensordict: TensorDictBase, fresh: torch.Tensor | None):
         """The running means of each slot's sightings (B, L, 2), known (B, L) and spreads (B, L) m,
         after clearing the rows of ``fresh`` (1-D long; None: none) and adding this step's scan."""
-        seen_at, seen = sighted_positions(tensordict)
-        if self.sighting_count.shape != seen.shape or self.sighting_count.device != seen.device:
-            self.sighting_sum = torch.zeros_like(seen_at)
-            self.sighting_count = torch.zeros(seen.shape, dtype=seen_at.dtype, device=seen.device)
-            self.sighting_spread = torch.zeros_like(self.sighting_count)
+        new_episode = torch.zeros(tensordict.batch_size[0], dtype=torch.bool, device=tensordict.device)
         if fresh is not None:
-            self.sighting_sum[fresh] = 0.0
-            self.sighting_count[fresh] = 0.0
-            self.sighting_spread[fresh] = 0.0
-        seen_float = seen.to(seen_at.dtype)
-        self.sighting_sum += seen_at * seen_float[..., None]
-        self.sighting_count += seen_float
-        self.sighting_spread += position_std(tensordict.get("pose_covariance")) * seen_float
+            new_episode[fresh] = True
+        self.sighting_sum, self.sighting_count, self.sighting_spread = add_sightings(
+            self.sighting_sum, self.sighting_count, self.sighting_spread, tensordict, new_episode
+        )
         count = self.sighting_count.clamp_min(1.0)
         return self.sighting_sum / count[..., None], self.sighting_count > 0, self.sighting_spread / count
 
