@@ -316,6 +316,30 @@ def test_the_failsafe_study_composes_every_job(experiment, jobs):
 
 
 @pytest.mark.parametrize(
+    "lever, key, value",
+    [
+        ("collision_x3", "reward.r_collision", -1000.0),
+        ("clearance", "reward.clearance_cost", 10.0),
+        ("one_step", "agent.n_steps", 1),
+        ("single_dqn", "agent.double_dqn", False),
+    ],
+)
+def test_each_safety_lever_changes_its_one_setting_and_the_lever_study_sweeps_them_all(lever, key, value):
+    from hydra import compose, initialize_config_dir
+
+    from failsafe_nav.config import config_dir
+
+    plain, levered = load_config([]), load_config([f"lever={lever}"])
+    section, name = key.split(".")
+    assert levered[section][name] == value and plain[section][name] != value
+    with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+        params = compose(
+            config_name="config", overrides=["+experiment=safety_levers"], return_hydra_config=True
+        ).hydra.sweeper.params
+    assert lever in str(params.lever).split(",")
+
+
+@pytest.mark.parametrize(
     "old, new",
     [
         ("train.eval_every_frames", "train.validation_every_frames"),

@@ -46,6 +46,7 @@ def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
         "failsafe_nav.evaluate",
         f"checkpoint={run_dir}",
         "localiser=particle_filter_paper",
+        "+localiser@eval.under.ground_truth=ground_truth",
         *EVAL,
         f"hydra.run.dir={out}",
     )
@@ -82,6 +83,10 @@ def test_evaluate_a_run_dir_under_another_localiser(trained_run, tmp_path):
     assert metrics["success_rate"] == under["success_rate"]
     assert metrics["position_error_rmse"] == pytest.approx(under["position_error_rmse"])
     assert sorted(p.name for p in (out / "recordings").iterdir()) == ["episode_000.rrd", "episode_001.rrd"]
+    # and the extra evaluations of eval.under, as a training run ends with them
+    truth = json.loads((out / "eval_under" / "ground_truth" / "metrics.json").read_text())
+    assert truth["episodes"] == 6 and truth["position_error_rmse"] == 0.0
+    assert truth["config"]["localiser"]["_target_"].endswith("GroundTruthLocaliser")
 
 
 @pytest.mark.parametrize(

@@ -14,7 +14,7 @@ defaults:
   - noise: default
   - world: default
   - optional arm: null
-  - optional lever: null  # a safety lever of issue 40 (lever=clearance, collision_x3, one_step)
+  - optional lever: null  # a safety lever of issue 40 (lever=clearance, collision_x3, one_step, single_dqn)
   - _self_
 
 seed: 0

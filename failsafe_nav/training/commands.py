@@ -149,9 +149,9 @@ def evaluate_into(cfg: DictConfig, output_dir: str, overrides: list[str], search
     summary = evaluate_with_references(
         cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited}, parts=parts
     )
-    if planner:
-        # a planner's evaluation dir is its run: the same extra evaluations a training run ends with
-        evaluate_under(cfg, policy, output_dir, device)
+    # the same extra evaluations a training run ends with (eval.under, eval.maps: for a checkpoint,
+    # its run's own unless this command overrides them), so an evaluation dir reads like a run in a report
+    evaluate_under(cfg, policy, output_dir, device)
     rates = format_rates(summary)
     print(
         f"{policy_label(extra)}{summary['episodes']} episodes: {rates}\n"
