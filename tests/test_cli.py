@@ -31,6 +31,11 @@ pytestmark = pytest.mark.slow  # many composed configs: the slow tier
         ("hydra.run.dir=/proc/run", "config error: output dir /proc/run is not writable (/proc: permission denied)"),
         ("resume=/no/such/run", "checkpoint error: resume=/no/such/run: checkpoint /no/such/run does not exist"),
         ("~seed", "config error: ~seed deletes a key every run needs: set seed=... instead"),
+        (
+            "checkpoint=runs/seed=0,arm=x",  # a sweep job's dir, unquoted
+            "config error: override 'checkpoint=runs/seed=0,arm=x' is not Hydra override syntax: mismatched input '=' "
+            "expecting <EOF> (a value holding = or , is quoted: checkpoint=\"'runs/seed=0,arm=x'\" in the shell)",
+        ),
         ("teacher=null", "config error: teacher=null: the teacher group takes an option's name (options: "),
         # found by the override fuzz (tests/test_override_fuzz.py): tracebacks before
         ("env=-1", "config error: env=-1: the env group takes an option's name (options: default)"),

@@ -315,6 +315,14 @@ def test_the_failsafe_study_composes_every_job(experiment, jobs):
         assert env.observation_spec["observation"].shape[-1] == (76 if belief else 74)
 
 
+def test_extra_evaluations_false_skips_the_studys_maps_and_localisers(tmp_path):
+    from failsafe_nav.reporting.run_folder import evaluate_under
+
+    cfg = load_config(["+experiment=route_study", "eval.extra_evaluations=false"])
+    assert len(cfg.eval.maps) == 6 and list(cfg.eval.under) == ["ground_truth"]  # still composed
+    assert evaluate_under(cfg, None, tmp_path) == {} and not any(tmp_path.iterdir())  # never rolled out
+
+
 @pytest.mark.parametrize(
     "lever, key, value",
     [

@@ -21,8 +21,18 @@ def parse_override(override: str) -> Override:
     try:
         (parsed,) = _PARSER.parse_overrides([override])
     except Exception as err:  # noqa: BLE001  (Hydra raises OverrideParseException and others)
-        raise ConfigError(f"override {override!r} is not Hydra override syntax: {str(err).splitlines()[0]}") from None
+        raise ConfigError(
+            f"override {override!r} is not Hydra override syntax: {str(err).splitlines()[0]}{quoting_hint(override)}"
+        ) from None
     return parsed
+
+
+def quoting_hint(override: str) -> str:
+    """How to pass a value holding Hydra's own characters (a sweep job's dir: ``seed=0,arm=x``), when it does."""
+    key, _, value = override.partition("=")
+    if not any(mark in value for mark in "=,") or value[:1] in "'\"":
+        return ""
+    return f" (a value holding = or , is quoted: {key}=\"'{value}'\" in the shell)"
 
 
 def override_key(override: str) -> str:

@@ -147,6 +147,9 @@ class EvalConfig:
     # extra maps to evaluate the final policy on (with the run's localiser), name -> map config;
     # e.g. ``/map@eval.maps.crossing: file`` and ``eval.maps.crossing.path``
     maps: dict[str, Any] = field(default_factory=dict)
+    # false: the held-out evaluation alone, without eval.under and eval.maps (which a composed study
+    # fills; Hydra merges ``eval.maps={}`` into them rather than emptying them)
+    extra_evaluations: bool = True
 
 
 @dataclass

@@ -125,7 +125,10 @@ def evaluate_to_dir(
 
 def evaluate_under(cfg: DictConfig, policy, run_dir: str | Path, device=None) -> dict[str, dict]:
     """The same evaluation under each localiser of ``cfg.eval.under``, into ``run_dir/eval_under/<name>/``,
-    and on each map of ``cfg.eval.maps`` (with the run's own localiser), into ``eval_under/map_<name>/``."""
+    and on each map of ``cfg.eval.maps`` (with the run's own localiser), into ``eval_under/map_<name>/``;
+    none with ``eval.extra_evaluations=false``."""
+    if not cfg.eval.get("extra_evaluations", True):
+        return {}
     variants = [(name, with_localiser(cfg, localiser)) for name, localiser in cfg.eval.under.items()]
     variants += [
         (MAP_PREFIX + name, with_section(cfg, "map", map_cfg)) for name, map_cfg in cfg.eval.get("maps", {}).items()
