@@ -1,6 +1,7 @@
 """``python -m failsafe_nav.report SWEEP_DIR``: tables and plots across the arms and seeds of a sweep.
 
-Writes ``SWEEP_DIR/report/`` (``report.md``, ``report.csv``, ``learning_curves.png``,
+Writes ``SWEEP_DIR/report/`` (``report.md``, ``report.csv``, ``runs.csv``: each run's own figures,
+``learning_curves.png``,
 ``trajectories_<evaluation>.png``). With incomplete runs it lists them, reports the complete
 ones into ``report_partial/`` (a complete report is never overwritten by a partial one) and exits 1.
 """
@@ -24,6 +25,7 @@ from failsafe_nav.reporting.aggregate import (
     arm_labels,
     budgets_of,
     find_runs,
+    per_run,
     reported_keys,
     stop_rule_key,
 )
@@ -125,8 +127,13 @@ def write_report(
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    seeds = per_run(runs)
+    with (out_dir / "runs.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(seeds[0]))
+        writer.writeheader()
+        writer.writerows(seeds)
     evaluations = list(dict.fromkeys(row["evaluation"] for row in rows))
-    written = [out_dir / "report.csv"]
+    written = [out_dir / "report.csv", out_dir / "runs.csv"]
     lines = [
         f"# Report: {sweep_dir.name}",  # the sweep's name, not this machine's path
         "",

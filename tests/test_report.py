@@ -103,6 +103,11 @@ def test_report_aggregates_arms_over_seeds(sweep):
     assert float(failsafe["success_rate_mean"]) == pytest.approx(0.7)
     assert float(failsafe["success_rate_std"]) == pytest.approx(np.std([0.8, 0.6], ddof=1))
     assert float(by_arm["reward=baseline", "as trained"]["position_error_rmse_mean"]) == pytest.approx(0.5)
+    # each run's own figures, the ones the means are taken of
+    seeds = list(csv.DictReader((sweep / "report" / "runs.csv").open()))
+    assert len(seeds) == 8 and {row["seed"] for row in seeds} == {"0", "1"}
+    mine = [row for row in seeds if row["arm"] == "reward=failsafe" and row["evaluation"] == "particle_filter"]
+    assert [(row["seed"], float(row["success_rate"])) for row in mine] == [("0", 0.8), ("1", 0.6)]
     text = (sweep / "report" / "report.md").read_text()
     assert "| reward=failsafe | 2 | 70.0 ± 14.1 |" in text
     assert "| landmarks mapped | duplicates % | landmark error m |" in text

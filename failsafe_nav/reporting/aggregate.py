@@ -207,6 +207,19 @@ def aggregate(runs: list[Run]) -> list[dict]:
     return rows
 
 
+def per_run(runs: list[Run]) -> list[dict]:
+    """One row per (run, evaluation): its arm, seed and dir name, and each reported metric as the run
+    measured it (the values :func:`aggregate` averages), so a later rerun can be checked seed by seed."""
+    labels = arm_labels(runs)
+    keys = reported_keys(budgets_of(runs))
+    rows = []
+    for run in sorted(runs, key=lambda r: (labels[r.arm_overrides], r.seed, r.path.name)):
+        for evaluation, metrics in sorted(run.evaluations.items(), key=lambda item: (item[0] != AS_TRAINED, item[0])):
+            row = {"arm": labels[run.arm_overrides], "evaluation": evaluation, "seed": run.seed, "run": run.path.name}
+            rows.append({**row, "episodes": metrics["episodes"], **{key: metrics.get(key) for key in keys}})
+    return rows
+
+
 def rechosen_operating_points(
     section: dict, confidences: Sequence[float] | None = None, budgets: Sequence[float] | None = None
 ) -> list[dict]:
