@@ -9,6 +9,8 @@
 #   python -m failsafe_nav.train -m +experiment=budget_study hydra/launcher=joblib hydra.sweep.dir=multirun/budget_study
 #   python -m failsafe_nav.evaluate -m +experiment=route_study agent=coastal_planner,seen_map_planner \
 #     arm=belief_route noise=default seed=0 hydra.sweep.dir=multirun/route_study_planners
+# Behind the safety mask, as the README's main job trains (docs/learnable_gap.md: 3 seeds to 4M):
+#   ... +experiment=budget_study agent.action_mask=true hydra.sweep.dir=multirun/budget_study_mask
 # Checkpoint selection per family is an axis of its own: add train.select_by=mix,worst_family.
 # Rerunning with the same hydra.sweep.dir continues it (finished jobs are skipped, interrupted ones
 # resume exactly from their last checkpoint); a run of 4M frames is about 30 min on 2 cores.
