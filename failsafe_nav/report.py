@@ -109,6 +109,14 @@ def plot_arm_stop_rules(runs, evaluation: str, path: Path) -> Path | None:
     return path
 
 
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` (dicts with the same keys) as a CSV file with a header."""
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def write_report(
     sweep_dir: Path,
     out_dir: Path,
@@ -123,15 +131,8 @@ def write_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = aggregate(runs)
     budgets = budgets_of(runs)
-    with (out_dir / "report.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    seeds = per_run(runs)
-    with (out_dir / "runs.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(seeds[0]))
-        writer.writeheader()
-        writer.writerows(seeds)
+    write_csv(out_dir / "report.csv", rows)
+    write_csv(out_dir / "runs.csv", per_run(runs))
     evaluations = list(dict.fromkeys(row["evaluation"] for row in rows))
     written = [out_dir / "report.csv", out_dir / "runs.csv"]
     lines = [

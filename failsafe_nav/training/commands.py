@@ -149,8 +149,8 @@ def evaluate_into(cfg: DictConfig, output_dir: str, overrides: list[str], search
     summary = evaluate_with_references(
         cfg, policy, output_dir, device, extra={**extra, "training_overrides": inherited}, parts=parts
     )
-    # the same extra evaluations a training run ends with (eval.under, eval.maps: for a checkpoint,
-    # its run's own unless this command overrides them), so an evaluation dir reads like a run in a report
+    # the same extra evaluations a training run ends with (eval.under, eval.maps; for a run dir, those
+    # its overrides composed), so an evaluation dir reads like a run in a report
     evaluate_under(cfg, policy, output_dir, device)
     rates = format_rates(summary)
     print(
