@@ -191,3 +191,42 @@ def test_a_training_run_that_cannot_write_its_checkpoint_stops_in_one_line_with_
     trainer.lock.release()
     assert load_checkpoint(tmp_path / "checkpoints" / "latest.pt", "cpu")["frames"] == 1024
     assert caught.value.label == "checkpoint error"  # the entry points' one line starts with it
+
+
+def test_a_run_that_predates_a_key_at_its_default_is_the_same_run_and_any_other_change_is_not():
+    """A run saved before ``eval.extra_evaluations`` and ``agent.double_dqn`` existed continues
+    under the code that has them at their defaults (they keep the old behaviour); the same keys set
+    otherwise, or a key the run had and the code lost, are differences that refuse it."""
+    from omegaconf import OmegaConf
+
+    from failsafe_nav.training.resume import config_differences, with_new_keys
+
+    current = OmegaConf.to_container(load_config(["recorder=none"]), resolve=True)
+    saved = OmegaConf.to_container(load_config(["recorder=none"]), resolve=True)
+    del saved["eval"]["extra_evaluations"], saved["agent"]["double_dqn"]
+    assert config_differences(saved, current) == []
+    changed = OmegaConf.to_container(load_config(["recorder=none", "agent.double_dqn=false"]), resolve=True)
+    assert config_differences(saved, changed) == ["agent.double_dqn: None -> False"]
+    saved["train"]["retired_key"] = 3
+    assert config_differences(saved, current) == ["train.retired_key: 3 -> None"]
+    # resume= reads the run's own config: the root keys it predates take their defaults
+    assert with_new_keys(saved).eval.extra_evaluations is True
+    assert with_new_keys(saved).train.total_frames == saved["train"]["total_frames"]
+
+
+@pytest.mark.slow  # a training
+def test_a_finished_run_that_predates_a_key_is_continued_by_the_same_command(finished, tmp_path):
+    """The same sweep started again after a key was added (its default keeping the old behaviour)
+    finds its finished run instead of refusing it as another run."""
+    run_dir, trainer = finished
+    state = load_checkpoint(run_dir)
+    del state["config"]["eval"]["extra_evaluations"]
+    torch.save(state, tmp_path / "latest.pt")
+    copy = tmp_path / "copy"
+    (copy / "checkpoints").mkdir(parents=True)
+    (tmp_path / "latest.pt").rename(copy / "checkpoints" / "latest.pt")
+    assert existing_run(trainer.cfg, copy)["frames"] == trainer.frames
+    other = trainer.cfg.copy()
+    other.eval.extra_evaluations = False
+    with pytest.raises(CheckpointError, match=r"holds another run .*eval.extra_evaluations: None -> False"):
+        existing_run(other, copy)

@@ -7,7 +7,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from failsafe_nav.arguments import import_class, schema_of
 from failsafe_nav.config.overrides import override_key, without_keys
+from failsafe_nav.config.schema import COMPONENT_GROUPS, Config
 from failsafe_nav.training.checkpoint import (
     LATEST,
     CheckpointError,
@@ -41,14 +43,42 @@ def flatten(tree: dict, prefix: str = "") -> dict[str, object]:
     return out
 
 
+def schema_defaults(config: dict) -> dict[str, object]:
+    """Every leaf's default under this code, flat: the root schema's for the root sections (env,
+    train, eval, ...) and, for a component group naming its class (``agent._target_``), the class's
+    for its own arguments. A nested component's arguments (a map's components) have none here."""
+    defaults = flatten(OmegaConf.to_container(OmegaConf.structured(Config)))
+    for group in COMPONENT_GROUPS:
+        node = config.get(group)
+        target = node.get("_target_") if isinstance(node, dict) else None
+        schema = schema_of(import_class(target, f"{group}._target_")) if isinstance(target, str) else None
+        if schema is not None:
+            defaults.update(flatten(OmegaConf.to_container(OmegaConf.structured(schema)), f"{group}."))
+    return defaults
+
+
 def config_differences(saved: dict, current: dict) -> list[str]:
-    """``key: saved -> current`` for every leaf that differs, ignoring RESUMABLE_OVERRIDES."""
+    """``key: saved -> current`` for every leaf that differs, ignoring RESUMABLE_OVERRIDES and the
+    keys the saved run predates that hold their default now: an option added to the code keeps the
+    old behaviour at its default (the project's rule for new keys), so the same run continues."""
     a, b = flatten(saved), flatten(current)
+    added = set(b) - set(a)
+    defaults = schema_defaults(current) if added else {}
     return [
         f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
         for k in sorted(set(a) | set(b))
-        if k not in RESUMABLE_OVERRIDES and a.get(k) != b.get(k)
+        if k not in RESUMABLE_OVERRIDES
+        and a.get(k) != b.get(k)
+        and not (k in added and k in defaults and b[k] == defaults[k])
     ]
+
+
+def with_new_keys(saved: dict) -> DictConfig:
+    """``saved`` (a run's stored config) with the root keys it predates at their defaults, so that
+    the code reads every key it knows (a component's missing arguments take its class's defaults
+    when it is built)."""
+    root = OmegaConf.to_container(OmegaConf.structured(Config))
+    return OmegaConf.merge(OmegaConf.create(root), OmegaConf.create(saved))
 
 
 def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
@@ -62,7 +92,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, di
             f"may change (got {' '.join(refused)})"
         )
     state = load_resumable(cfg.resume, f"resume={cfg.resume}")
-    saved = OmegaConf.create(state["config"])
+    saved = with_new_keys(state["config"])
     for key in RESUMABLE_OVERRIDES:
         if any(override_key(o) == key for o in given):
             OmegaConf.update(saved, key, OmegaConf.select(cfg, key))
