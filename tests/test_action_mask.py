@@ -7,7 +7,7 @@ import torch
 from torchrl.modules import EGreedyModule
 
 from failsafe_nav import load_config, make_env
-from failsafe_nav.transforms.action_mask import ACTION_MASK, clearances, escape_loops, safe_actions
+from failsafe_nav.transforms.action_mask import ACTION_MASK, clearances, escape_loops, in_view, safe_actions
 
 NOISELESS = [
     "env.motion_noise.v_std=0",
@@ -43,6 +43,38 @@ def test_the_escape_circles_and_the_mask_forbid_the_steps_with_no_clear_way_on()
     torch.testing.assert_close(clearances(*cornered)[0, 1], torch.tensor(1.163 - r), atol=1e-3, rtol=0)
     assert safe_actions(*cornered, 5.0).tolist() == [[False, True, True]]
     assert safe_actions(*cornered, 5.0, best_when_cornered=False).tolist() == [[False, False, False]]
+
+
+@pytest.mark.parametrize("batch", [1, 7, 128])
+def test_the_scan_cut_to_the_landmarks_in_view_gives_the_same_clearances_to_the_bit(batch):
+    """``in_view`` keeps K columns (the most landmarks a row sees) of a map's slots: every visible
+    landmark of every row stays, and the clearances (and so the mask) equal the full scan's exactly."""
+    table = torch.tensor([[1.0, -1.0], [1.0, -0.5], [1.0, 0.0], [1.0, 0.5], [1.0, 1.0]])
+    loops = escape_loops(table, 0.25)
+    generator = torch.Generator().manual_seed(batch)
+    for share in (0.0, 0.05, 0.3, 1.0):  # none, a few, many and every slot in view
+        ranges = torch.rand(batch, 50, generator=generator) * 6
+        bearings = (torch.rand(batch, 50, generator=generator) - 0.5) * 6.3
+        visible = torch.rand(batch, 50, generator=generator) < share
+        cut = in_view(ranges, bearings, visible)
+        assert cut[2].shape[-1] == max(int(visible.sum(-1).max()), 1)
+        assert torch.equal(cut[2].sum(-1), visible.sum(-1))  # no visible landmark left out
+        scan = (ranges, bearings, visible, loops)
+        assert torch.equal(clearances(*scan), over_every_slot(clearances, *scan))
+        assert torch.equal(safe_actions(*scan, 0.85), over_every_slot(safe_actions, *scan, 0.85))
+
+
+def over_every_slot(function, *args):
+    """``function`` (:func:`clearances`, :func:`safe_actions`) over every slot of the scan, as it
+    computed before ``in_view``."""
+    import failsafe_nav.transforms.action_mask as module
+
+    kept = module.in_view
+    module.in_view = lambda *scan: scan
+    try:
+        return function(*args)
+    finally:
+        module.in_view = kept
 
 
 @pytest.mark.parametrize("masked", [True, False])

@@ -37,6 +37,22 @@ def escape_loops(action_table: torch.Tensor, dt: float) -> tuple[torch.Tensor, t
     return end[:, :2], centres, radii
 
 
+def in_view(
+    ranges: torch.Tensor, bearings: torch.Tensor, visible: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The scan cut to K columns, K the most landmarks one row sees (at least 1): each row's visible
+    landmarks and, where it sees fewer, some unseen ones that stay masked. The minima over the
+    visible landmarks are the same to the bit, over far fewer pairs (a map's 50 slots, 2-11 in
+    view). On the CPU only: K is a host read, which a GPU step avoids."""
+    if visible.device.type != "cpu":
+        return ranges, bearings, visible
+    most = max(int(visible.sum(-1).max()), 1)
+    if most == visible.shape[-1]:
+        return ranges, bearings, visible
+    columns = visible.to(torch.uint8).topk(most, dim=-1, sorted=False).indices  # the visible first
+    return ranges.gather(-1, columns), bearings.gather(-1, columns), visible.gather(-1, columns)
+
+
 def clearances(
     ranges: torch.Tensor,
     bearings: torch.Tensor,
@@ -48,6 +64,7 @@ def clearances(
     and the larger of its two circles' (``loops``, :func:`escape_loops`; a landmark's distance to a
     whole circle is | |p - centre| - radius |); inf with nothing in view."""
     ends, centres, radii = loops
+    ranges, bearings, visible = in_view(ranges, bearings, visible)
     landmarks = torch.stack((ranges * torch.cos(bearings), ranges * torch.sin(bearings)), dim=-1)  # (B, L, 2)
     unseen = ~visible[:, None]  # (B, 1, L)
     first = torch.linalg.vector_norm(landmarks[:, None] - ends[None, :, None], dim=-1)  # (B, A, L)
