@@ -230,3 +230,29 @@ def test_a_finished_run_that_predates_a_key_is_continued_by_the_same_command(fin
     other.eval.extra_evaluations = False
     with pytest.raises(CheckpointError, match=r"holds another run .*eval.extra_evaluations: None -> False"):
         existing_run(other, copy)
+
+
+@pytest.mark.slow  # a training
+def test_a_finished_run_started_again_returns_its_metrics_without_evaluating_again(finished, tmp_path, monkeypatch):
+    """The same sweep rerun for more seeds: a finished job's metrics.json (of the checkpoint's
+    frames) stands, and nothing is trained or evaluated; one that stopped before its held-out
+    evaluation wrote it evaluates again."""
+    import json
+    import shutil
+
+    run_dir, trainer = finished
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    stored = json.loads((copy / "metrics.json").read_text())
+
+    def no_evaluation(*args, **kwargs):
+        raise AssertionError("a finished run was evaluated again")
+
+    monkeypatch.setattr(Trainer, "final_evaluation", no_evaluation)
+    summary = Trainer(trainer.cfg, copy, resume=existing_run(trainer.cfg, copy)).train()
+    assert summary["success_rate"] == stored["success_rate"] and summary["train_frames"] == trainer.frames
+    assert "config" not in summary
+    # metrics.json of an earlier, shorter end (or none): the held-out evaluation runs again
+    (copy / "metrics.json").write_text(json.dumps({**stored, "train_frames": trainer.frames - 256}))
+    monkeypatch.setattr(Trainer, "final_evaluation", lambda self, extra, output_dir=None: {"evaluated": True})
+    assert Trainer(trainer.cfg, copy, resume=existing_run(trainer.cfg, copy)).train() == {"evaluated": True}
