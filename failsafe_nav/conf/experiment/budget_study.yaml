@@ -12,9 +12,10 @@
 # Behind the safety mask, as the README's main job trains (docs/learnable_gap.md: 3 seeds to 4M):
 #   ... +experiment=budget_study agent.action_mask=true hydra.sweep.dir=multirun/budget_study_mask
 # Checkpoint selection per family is an axis of its own: add train.select_by=mix,worst_family.
-# Rerunning with the same hydra.sweep.dir continues it (finished jobs keep their metrics.json and are
-# neither trained nor evaluated again, interrupted ones resume exactly from their last checkpoint); a run of 4M frames with its three evaluations took about
-# an hour as one of two one-thread joblib jobs on 2 cores (2026-12-24).
+# Rerunning with the same hydra.sweep.dir continues it: finished jobs keep their metrics.json and are
+# neither trained nor evaluated again, interrupted ones resume exactly from their last checkpoint. A
+# run of 4M frames with its three evaluations took about an hour as one of two one-thread joblib jobs
+# on 2 cores (2026-12-24).
 defaults:
   - route_study
   - _self_
