@@ -3,6 +3,7 @@ of a rerun (a cluster job requeued after preemption, the same multirun started a
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -10,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 from failsafe_nav.arguments import import_class, schema_of
 from failsafe_nav.config.overrides import override_key, without_keys
 from failsafe_nav.config.schema import COMPONENT_GROUPS, Config
+from failsafe_nav.reporting.run_folder import METRICS
 from failsafe_nav.training.checkpoint import (
     LATEST,
     CheckpointError,
@@ -114,3 +116,18 @@ def existing_run(cfg: DictConfig, output_dir: str | Path) -> dict | None:
             f"{differences[0]}): choose a new output dir, or continue it with resume={output_dir}"
         )
     return state
+
+
+def finished_summary(run_dir: Path, frames: int) -> dict | None:
+    """The summary in ``run_dir``'s ``metrics.json`` when it evaluates the checkpoint of ``frames``
+    (a finished run started again, as the same sweep rerun for more seeds; its config is this run's,
+    :func:`existing_run` checks that), else None (stopped before or during its held-out evaluation,
+    or the file is unreadable): then the evaluation runs again."""
+    try:
+        stored = json.loads((Path(run_dir) / METRICS).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(stored, dict) or stored.get("train_frames") != frames:
+        return None
+    stored.pop("config", None)
+    return stored

@@ -11,7 +11,6 @@ exact resume needs.
 from __future__ import annotations
 
 import copy
-import json
 import logging
 import os
 import signal
@@ -37,6 +36,7 @@ from failsafe_nav.reporting.run_folder import BUDGETS, METRICS, evaluate_under
 from failsafe_nav.training.checkpoint import BEST, save_checkpoint
 from failsafe_nav.training.logs import plain_console_logs, truncate_csv_logs
 from failsafe_nav.training.memory import check_device_memory, check_memory
+from failsafe_nav.training.resume import finished_summary
 from failsafe_nav.training.run_lock import SWEEP_PID_ENV, RunLock
 from failsafe_nav.training.snapshot import env_state, load_env_state
 from failsafe_nav.training.teacher import TEACHER_DROVE, Imitation, TeacherMixture
@@ -353,20 +353,6 @@ class Trainer:
         """``train.total_frames`` rounded up to whole collector batches: where training stops."""
         return whole_batches(self.cfg.train.total_frames, self.cfg.train.frames_per_batch)
 
-    def finished_summary(self) -> dict | None:
-        """The summary in the run dir's ``metrics.json`` when it evaluates this checkpoint's frames
-        (a finished run started again: the same sweep rerun for more seeds; its config is this run's,
-        training/resume.py checks that), else None (it was stopped before or during its held-out
-        evaluation, or the file is unreadable): then the evaluation runs again."""
-        try:
-            stored = json.loads((self.output_dir / METRICS).read_text())
-        except (OSError, ValueError):
-            return None
-        if not isinstance(stored, dict) or stored.get("train_frames") != self.frames:
-            return None
-        stored.pop("config", None)
-        return stored
-
     def collector_kwargs(self) -> dict:
         """The agent's extra collector arguments; with a teacher, no uniformly random first frames:
         the DAgger mixture drives from the first frame (a random action carries no label), and
@@ -380,7 +366,7 @@ class Trainer:
         cfg = self.cfg.train
         total = self.planned_frames
         if self.frames >= total:
-            stored = self.finished_summary()
+            stored = finished_summary(self.output_dir, self.frames)
             if stored is not None:
                 log.info(
                     "the run finished at %d frames and its %s stands: nothing to train or evaluate",
