@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -107,6 +108,32 @@ def written_outputs(output_dir: str | Path) -> list[str]:
     return found
 
 
+# a sweep's record of its failed jobs (one file per job number), cleared when the sweep starts: the
+# jobs of this launch, not the error.txt of an earlier one, and also those whose dir is not theirs
+# to write (a dir holding another run keeps no error.txt of the job refused there)
+FAILED_JOBS_DIR = ".failed_jobs"
+
+
+def clear_failed_jobs(sweep_dir: str | Path) -> None:
+    """Forget the failures of an earlier launch of the sweep in ``sweep_dir``."""
+    shutil.rmtree(Path(sweep_dir) / FAILED_JOBS_DIR, ignore_errors=True)
+
+
+def record_failed_job(sweep_dir: str | Path, job_number: int, job_dir: str | Path, message: str) -> None:
+    """Note that job ``job_number`` of this launch failed in ``job_dir`` with ``message``."""
+    folder = Path(sweep_dir) / FAILED_JOBS_DIR
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"{job_number}.json").write_text(json.dumps({"job_dir": str(job_dir), "message": message}))
+    except OSError:
+        pass  # an unwritable sweep dir: the job printed its failure already
+
+
 def failed_jobs(sweep_dir: str | Path) -> dict[Path, str]:
-    """Job dir -> error message for every job below ``sweep_dir`` that left an ``error.txt``."""
-    return {path.parent: path.read_text().strip() for path in sorted(Path(sweep_dir).rglob(ERROR_FILE))}
+    """Job dir -> error message for every failed job of the sweep's latest launch in ``sweep_dir``."""
+    records = sorted((Path(sweep_dir) / FAILED_JOBS_DIR).glob("*.json"), key=lambda p: int(p.stem))
+    found = {}
+    for path in records:
+        record = json.loads(path.read_text())
+        found[Path(record["job_dir"])] = record["message"].strip()
+    return found

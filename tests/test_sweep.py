@@ -75,3 +75,22 @@ def test_paper_ablation_through_submitit_local(tmp_path):
         metrics = json.loads((job / "metrics.json").read_text())
         assert metrics["under"]["particle_filter"]["episodes"] == 4
         assert (job / "eval_under" / "particle_filter" / "episodes.csv").is_file()
+
+
+def test_a_sweep_reports_its_own_launchs_failures_and_leaves_another_runs_dir_alone(tmp_path):
+    """One job dir, three launches: a bad value fails (error.txt); the same job done right succeeds
+    and its old error.txt goes (the sweep exits 0, the report sees a finished run); a job with
+    another config refused there fails the sweep and leaves that run as it was (no error.txt
+    beside its metrics.json, which would hide it from a report)."""
+    job = ["hydra.sweep.subdir=job", f"hydra.sweep.dir={tmp_path}"]
+    bad = run_cli("failsafe_nav.train", "-m", "seed=0", *TINY, "env.dt=-1", *job)
+    assert bad.returncode == 2 and (tmp_path / "job" / "error.txt").is_file()
+    first = run_cli("failsafe_nav.train", "-m", "seed=0", *TINY, *job)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert not (tmp_path / "job" / "error.txt").exists() and "failed" not in first.stderr
+    metrics = (tmp_path / "job" / "metrics.json").read_text()
+    other = run_cli("failsafe_nav.train", "-m", "seed=0", *TINY, "env.dt=0.1", *job)
+    assert other.returncode == 2 and "holds another run" in other.stderr and "env.dt: 0.25 -> 0.1" in other.stderr
+    assert "1 job(s) of the sweep failed" in other.stderr
+    assert not (tmp_path / "job" / "error.txt").exists()
+    assert (tmp_path / "job" / "metrics.json").read_text() == metrics

@@ -4,8 +4,10 @@ A bad value, a bad map file or a missing checkpoint prints one line naming the k
 exits with status 2, before any work starts (a single run's config is validated before Hydra
 creates its output dir: :class:`OutputDirCheck`); ``FAILSAFE_NAV_DEBUG=1`` shows the traceback too.
 A crash leaves ``error.txt`` (the traceback) beside the run's log. In a multirun the failing job
-writes its message to ``error.txt`` in its own dir and returns, so the other jobs still run;
-:class:`SweepSummary` lists the failures at the end and makes the sweep exit non-zero.
+writes its message to ``error.txt`` in its own dir (not in a dir that holds another run) and to the
+sweep's record of this launch, and returns, so the other jobs still run; :class:`SweepSummary` lists
+the failures at the end and makes the sweep exit non-zero. A job started again drops its old
+``error.txt``.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ def hydra_task(task):
     def run(cfg):
         hydra_cfg = HydraConfig.get()
         output_dir = hydra_cfg.runtime.output_dir
+        if hydra_cfg.mode == RunMode.MULTIRUN:  # a new attempt at this job: its earlier failure is gone
+            with contextlib.suppress(OSError):
+                (Path(output_dir) / run_dirs.ERROR_FILE).unlink(missing_ok=True)
         try:
             validate(cfg)
             run_dirs.check_writable(output_dir)
@@ -53,6 +58,8 @@ def hydra_task(task):
             if isinstance(user_error, ConfigError):
                 return report_user_error(user_error, hydra_cfg, output_dir)
             run_dirs.write_crash_report(output_dir)
+            if hydra_cfg.mode == RunMode.MULTIRUN:
+                run_dirs.record_failed_job(hydra_cfg.sweep.dir, hydra_cfg.job.num, output_dir, f"crash: {err!r}")
             raise
 
     return run
@@ -70,8 +77,12 @@ def report_user_error(err: Exception, hydra_cfg, output_dir: str):
     message = user_error_line(err)
     if hydra_cfg.mode == RunMode.MULTIRUN:
         print(f"job {hydra_cfg.job.num} ({hydra_cfg.job.override_dirname}) failed: {message}", file=sys.stderr)
-        with contextlib.suppress(OSError):  # an unwritable job dir: the message is printed anyway
-            (Path(output_dir) / run_dirs.ERROR_FILE).write_text(message + "\n")
+        # an unwritable job dir: the message is printed anyway; a dir holding another run
+        # (training/resume.AnotherRun) is left as it is
+        with contextlib.suppress(OSError):
+            if not getattr(err, "writes_nothing", False):
+                (Path(output_dir) / run_dirs.ERROR_FILE).write_text(message + "\n")
+        run_dirs.record_failed_job(hydra_cfg.sweep.dir, hydra_cfg.job.num, output_dir, message)
         return {"error": message}
     print(message, file=sys.stderr)
     run_dirs.remove_unused_run_dir(output_dir)
@@ -227,6 +238,7 @@ class OutputDirCheck(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         exit_on_user_error(run_dirs.check_writable, config.hydra.sweep.dir, "hydra.sweep.dir")
+        run_dirs.clear_failed_jobs(config.hydra.sweep.dir)  # SweepSummary lists this launch's failures
         # the jobs a launcher spawns (joblib) stop when this process dies (Trainer.orphaned)
         os.environ["FAILSAFE_NAV_SWEEP_PID"] = str(os.getpid())
         threads = threads_per_parallel_job(config.hydra.launcher)

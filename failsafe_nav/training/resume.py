@@ -21,6 +21,14 @@ from failsafe_nav.training.checkpoint import (
     resolve_checkpoint,
 )
 
+
+class AnotherRun(CheckpointError):
+    """The output dir holds another run: refused, and nothing is written there (a sweep job's
+    ``error.txt`` in it would mark that run as failed and hide it from a report)."""
+
+    writes_nothing = True
+
+
 # what may differ between a run and its continuation; everything else is the run's own config
 RESUMABLE_OVERRIDES = ("train.total_frames", "train.progress_bar")
 
@@ -111,7 +119,7 @@ def existing_run(cfg: DictConfig, output_dir: str | Path) -> dict | None:
     current = OmegaConf.to_container(cfg, resolve=True)
     differences = config_differences(state["config"], current)
     if differences:
-        raise CheckpointError(
+        raise AnotherRun(
             f"output dir {output_dir} holds another run ({len(differences)} config difference(s), first "
             f"{differences[0]}): choose a new output dir, or continue it with resume={output_dir}"
         )
