@@ -278,6 +278,33 @@ def test_bad_belief_values_name_the_key(override, key):
 
 
 @pytest.mark.slow
+def test_a_single_run_of_a_study_is_the_job_its_sweep_fixes():
+    """A group a study's sweep holds at one option (budget_study's arm=belief_route) is the study's
+    default too: ``train +experiment=budget_study seed=1`` (no -m) trains the study's job, not the
+    root's arm (it did: the baseline arm's reward, silently, under the study's name)."""
+    from hydra import compose, initialize_config_dir
+
+    from failsafe_nav.config import config_dir, register_all
+
+    register_all()
+    fixing = {}
+    for experiment in sorted(p.stem for p in (CONFIG_DIR / "experiment").glob("*.yaml")):
+        with initialize_config_dir(config_dir=config_dir(), version_base="1.3"):
+            params = compose(
+                config_name="config", overrides=[f"+experiment={experiment}"], return_hydra_config=True
+            ).hydra.sweeper.params
+        fixed = {k: str(v) for k, v in (params or {}).items() if "," not in str(v)}
+        if not fixed:
+            continue
+        fixing[experiment] = fixed
+        single = load_config([f"+experiment={experiment}"])
+        assert single == load_config([f"+experiment={experiment}", *(f"{k}={v}" for k, v in fixed.items())]), fixed
+        assert single.reward._target_.endswith("BeliefReward") and single.reward.uncertainty_factor == 300.0
+    assert {"budget_study", "teacher_study", "safety_levers", "map_observation_study"} <= set(fixing)
+    assert all(fixed["arm"] == "belief_route" for fixed in fixing.values())
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("experiment, jobs", [("failsafe_study", 45), ("failsafe_study_paper_filter", 20)])
 def test_the_failsafe_study_composes_every_job(experiment, jobs):
     from hydra import compose, initialize_config_dir

@@ -18,6 +18,7 @@
 # on 2 cores (2026-12-24).
 defaults:
   - route_study
+  - override /arm: belief_route  # the study's job as a single run too (the sweeper's arm is for its dir names)
   - _self_
 
 train:

@@ -11,6 +11,7 @@
 # Rerunning with the same hydra.sweep.dir continues it (finished jobs are skipped, interrupted ones resume).
 defaults:
   - route_study
+  - override /arm: belief_route  # the study's job as a single run too (the sweeper's arm is for its dir names)
   - _self_
 
 agent:

@@ -11,6 +11,7 @@
 # The oracle rows are the route study's planners on the same episodes (experiment/route_study.yaml).
 defaults:
   - route_study
+  - override /arm: belief_route  # the study's job as a single run too (the sweeper's arm is for its dir names)
   - _self_
 
 hydra:
