@@ -46,7 +46,7 @@ def test_the_escape_circles_and_the_mask_forbid_the_steps_with_no_clear_way_on()
 
 
 @pytest.mark.parametrize("batch", [1, 7, 128])
-def test_the_scan_cut_to_the_landmarks_in_view_gives_the_same_clearances_to_the_bit(batch):
+def test_the_scan_cut_to_the_landmarks_in_view_gives_the_same_clearances_to_the_bit(batch, monkeypatch):
     """``in_view`` keeps K columns (the most landmarks a row sees) of a map's slots: every visible
     landmark of every row stays, and the clearances (and so the mask) equal the full scan's exactly."""
     table = torch.tensor([[1.0, -1.0], [1.0, -0.5], [1.0, 0.0], [1.0, 0.5], [1.0, 1.0]])
@@ -60,21 +60,11 @@ def test_the_scan_cut_to_the_landmarks_in_view_gives_the_same_clearances_to_the_
         assert cut[2].shape[-1] == max(int(visible.sum(-1).max()), 1)
         assert torch.equal(cut[2].sum(-1), visible.sum(-1))  # no visible landmark left out
         scan = (ranges, bearings, visible, loops)
-        assert torch.equal(clearances(*scan), over_every_slot(clearances, *scan))
-        assert torch.equal(safe_actions(*scan, 0.85), over_every_slot(safe_actions, *scan, 0.85))
-
-
-def over_every_slot(function, *args):
-    """``function`` (:func:`clearances`, :func:`safe_actions`) over every slot of the scan, as it
-    computed before ``in_view``."""
-    import failsafe_nav.transforms.action_mask as module
-
-    kept = module.in_view
-    module.in_view = lambda *scan: scan
-    try:
-        return function(*args)
-    finally:
-        module.in_view = kept
+        cut_clearances, cut_mask = clearances(*scan), safe_actions(*scan, 0.85)
+        with monkeypatch.context() as every_slot:  # as computed before in_view: the whole scan
+            every_slot.setattr("failsafe_nav.transforms.action_mask.in_view", lambda *whole: whole)
+            assert torch.equal(cut_clearances, clearances(*scan))
+            assert torch.equal(cut_mask, safe_actions(*scan, 0.85))
 
 
 @pytest.mark.parametrize("masked", [True, False])

@@ -53,17 +53,22 @@ def flatten(tree: dict, prefix: str = "") -> dict[str, object]:
     return out
 
 
+def defaults_of(schema) -> dict:
+    """A schema dataclass's defaults as a plain nested dict (the root :class:`Config`, or a component's)."""
+    return OmegaConf.to_container(OmegaConf.structured(schema))
+
+
 def schema_defaults(config: dict) -> dict[str, object]:
     """Every leaf's default under this code, flat: the root schema's for the root sections (env,
     train, eval, ...) and, for a component group naming its class (``agent._target_``), the class's
     for its own arguments. A nested component's arguments (a map's components) have none here."""
-    defaults = flatten(OmegaConf.to_container(OmegaConf.structured(Config)))
+    defaults = flatten(defaults_of(Config))
     for group in COMPONENT_GROUPS:
         node = config.get(group)
         target = node.get("_target_") if isinstance(node, dict) else None
         schema = schema_of(import_class(target, f"{group}._target_")) if isinstance(target, str) else None
         if schema is not None:
-            defaults.update(flatten(OmegaConf.to_container(OmegaConf.structured(schema)), f"{group}."))
+            defaults.update(flatten(defaults_of(schema), f"{group}."))
     return defaults
 
 
@@ -87,8 +92,7 @@ def with_new_keys(saved: dict) -> DictConfig:
     """``saved`` (a run's stored config) with the root keys it predates at their defaults, so that
     the code reads every key it knows (a component's missing arguments take its class's defaults
     when it is built)."""
-    root = OmegaConf.to_container(OmegaConf.structured(Config))
-    return OmegaConf.merge(OmegaConf.create(root), OmegaConf.create(saved))
+    return OmegaConf.merge(OmegaConf.create(defaults_of(Config)), OmegaConf.create(saved))
 
 
 def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
