@@ -2,7 +2,7 @@
 
 import pytest
 
-from failsafe_nav.tools.bench import chain_over_bare
+from failsafe_nav.tools.bench import action_mask_figures, chain_over_bare
 
 
 @pytest.mark.parametrize("resets", [False, True])
@@ -10,6 +10,17 @@ def test_chain_over_bare_measures_both_and_reports_their_ratio(cfg, resets):
     figures = chain_over_bare(cfg, batch=8, steps=3, resets=resets, rounds=1)
     assert figures["chain_steps_per_s"] > 0 and figures["bare_steps_per_s"] > 0
     assert figures["ratio"] == figures["chain_steps_per_s"] / figures["bare_steps_per_s"]
+
+
+def test_the_mask_figure_times_the_cut_and_the_whole_scan_on_route_maps_and_leaves_the_cut_in_place():
+    from failsafe_nav.transforms import action_mask
+
+    kept = action_mask.in_view
+    figures = action_mask_figures(quick=True, batch=8)
+    assert figures["in_view_ms_B8"] > 0 and figures["every_slot_ms_B8"] > 0
+    assert figures["speed_up"] == figures["every_slot_ms_B8"] / figures["in_view_ms_B8"]
+    assert figures["slots"] == 50 and 0 < figures["slots_in_view_mean"] < 50  # route_mix's slots, a few seen
+    assert action_mask.in_view is kept
 
 
 # the main job at a toy size: the mechanism, not the figures

@@ -313,6 +313,47 @@ def startup_figures(repeats: int = 3) -> dict[str, float]:
     return figures
 
 
+def action_mask_figures(quick: bool, batch: int = 128) -> dict:
+    """The safety mask's step (``safe_actions``) on the main job's scans (``map=route_mix``, 50
+    landmark slots, random driving), in ms: cut to the landmarks in view (``in_view``, as it runs)
+    against every slot of the scan (as before the cut), with the share of slots in view."""
+    from unittest import mock
+
+    from failsafe_nav.transforms import action_mask
+
+    env = make_base_env(load_config(["map=route_mix"]), num_envs=batch, seed=0)
+    gen = torch.Generator().manual_seed(0)
+    td, scans, actions = env.reset(), [], env.action_spec_unbatched.n
+    for _ in range(20):  # collector-like steps: the envs that end reset
+        _, td = env.step_and_maybe_reset(td.set("action", torch.randint(0, actions, (batch,), generator=gen)))
+        scans.append(tuple(td[key].clone() for key in ("landmark_range", "landmark_bearing", "landmark_visible")))
+    loops = action_mask.escape_loops(env.action_table, env.dt)
+    clearance = env.landmark_radius + env.robot_radius + 0.25
+    repeats = 5 if quick else 50
+
+    def ms_per_step() -> float:
+        best = math.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            for _ in range(repeats):
+                for ranges, bearings, visible in scans:
+                    action_mask.safe_actions(ranges, bearings, visible, loops, clearance)
+            best = min(best, (time.perf_counter() - start) / (repeats * len(scans)))
+        return 1e3 * best
+
+    in_view = ms_per_step()
+    with mock.patch.object(action_mask, "in_view", lambda *scan: scan):
+        whole = ms_per_step()
+    visible = torch.stack([scan[2] for scan in scans]).float()
+    return {
+        f"in_view_ms_B{batch}": in_view,
+        f"every_slot_ms_B{batch}": whole,
+        "speed_up": whole / in_view,
+        "slots_in_view_mean": float(visible.sum(-1).mean()),
+        "slots": visible.shape[-1],
+    }
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier figures)")
@@ -357,6 +398,7 @@ def main(argv=None) -> dict:
             figures[f"bare_sim_steps_per_s_B{batch}"] = bare
             figures[f"chain_ground_truth_vs_reference_B{batch}"] = chain / reference
         figures["chain_over_bare"] = chain_ratio_figures(args.quick)
+        figures["action_mask"] = action_mask_figures(args.quick)
     if args.only in (None, "particle_filter"):
         figures["particle_filter"] = particle_filter_figures(args.quick)
     if args.only in (None, "localisers"):
