@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from unittest import mock
 
 import numpy as np
 import torch
@@ -35,6 +36,7 @@ from failsafe_nav.tools.training_rate import (
     side_by_side,
     teaching_rate,
 )
+from failsafe_nav.transforms import action_mask
 
 
 def _rate(fn, steps: int, batch: int, repeats: int = 3) -> float:
@@ -317,10 +319,6 @@ def action_mask_figures(quick: bool, batch: int = 128) -> dict:
     """The safety mask's step (``safe_actions``) on the main job's scans (``map=route_mix``, 50
     landmark slots, random driving), in ms: cut to the landmarks in view (``in_view``, as it runs)
     against every slot of the scan (as before the cut), with the share of slots in view."""
-    from unittest import mock
-
-    from failsafe_nav.transforms import action_mask
-
     env = make_base_env(load_config(["map=route_mix"]), num_envs=batch, seed=0)
     gen = torch.Generator().manual_seed(0)
     td, scans, actions = env.reset(), [], env.action_spec_unbatched.n
