@@ -427,21 +427,57 @@ def test_the_soft_target_update_is_torchrls_bit_for_bit():
     assert max((a - b).abs().max() for a, b in zip(target.values(True, True), online.values(True, True))) > 1e-6
 
 
-def test_the_agents_adam_is_torchs_default_adam_bit_for_bit():
+def test_the_agents_adam_kernels_are_torchs_adam_bit_for_bit_and_fused_rounds_otherwise():
+    """foreach is torch's default (per-parameter) CPU Adam bit for bit, fused is torch's fused Adam;
+    the two kernels part by rounding only (about 1e-8 after 20 steps)."""
     from failsafe_nav.agents.base import adam
 
     torch.manual_seed(0)
-    ours = torch.nn.Sequential(torch.nn.Linear(74, 64), torch.nn.ReLU(), torch.nn.Linear(64, 5))
-    theirs, start = copy.deepcopy(ours), copy.deepcopy(ours)
-    steps = [adam(ours.parameters(), 1e-3), torch.optim.Adam(theirs.parameters(), lr=1e-3)]
+    start = torch.nn.Sequential(torch.nn.Linear(74, 64), torch.nn.ReLU(), torch.nn.Linear(64, 5))
+    nets = {name: copy.deepcopy(start) for name in ("foreach", "default", "fused", "torch_fused")}
+    steps = {
+        "foreach": adam(nets["foreach"].parameters(), 1e-3, "foreach"),
+        "default": torch.optim.Adam(nets["default"].parameters(), lr=1e-3),
+        "fused": adam(nets["fused"].parameters(), 1e-3, "fused"),
+        "torch_fused": torch.optim.Adam(nets["torch_fused"].parameters(), lr=1e-3, fused=True),
+    }
     for step in range(20):
-        for net in (ours, theirs):
+        for name, net in nets.items():
             net.zero_grad()
             net(torch.randn(32, 74, generator=torch.Generator().manual_seed(step))).square().mean().backward()
-        for optimiser in steps:
-            optimiser.step()
-    assert all(torch.equal(a, b) for a, b in zip(ours.parameters(), theirs.parameters(), strict=True))
-    assert (ours[0].weight - start[0].weight).abs().max() > 1e-3  # 20 steps moved them
+            steps[name].step()
+
+    def largest_difference(a, b):
+        pairs = zip(nets[a].parameters(), nets[b].parameters(), strict=True)
+        return max(float((x - y).detach().abs().max()) for x, y in pairs)
+
+    assert largest_difference("foreach", "default") == 0.0
+    assert largest_difference("fused", "torch_fused") == 0.0
+    assert 0.0 < largest_difference("foreach", "fused") < 1e-6
+    assert (nets["foreach"][0].weight - start[0].weight).abs().max() > 1e-3  # 20 steps moved them
+    with pytest.raises(ValueError, match="Adam kernel 'sgd': one of fused, foreach"):
+        adam(start.parameters(), 1e-3, "sgd")
+
+
+def test_a_batchs_replay_samples_drawn_at_once_are_the_samples_of_one_draw_each():
+    """DQNAgent.samples(count): count draws of batch_size from the buffer, bit for bit and with the
+    generator left where count draws leave it, the rewards scaled by reward_scale."""
+    config = load_config(["agent.hidden_sizes=[16,16]", "agent.batch_size=32", "agent.reward_scale=0.5"]).agent
+    agent = DQNAgent(config, 74, Categorical(5), "cpu")
+    agent.buffer.extend(replay_sample(1000, 74, True))
+    torch.manual_seed(7)
+    one_by_one = [agent.buffer.sample(32) for _ in range(6)]
+    after = torch.rand(3)
+    torch.manual_seed(7)
+    at_once = agent.samples(6)
+    assert torch.equal(torch.rand(3), after)
+    assert [len(s) for s in at_once] == [32] * 6
+    for ours, theirs in zip(at_once, one_by_one, strict=True):
+        assert torch.equal(ours.get(("next", "reward")), theirs.get(("next", "reward")) * 0.5)
+        for key in ("observation", ("next", "observation"), "action", ("next", "terminated"), "steps_to_next_obs"):
+            assert torch.equal(ours.get(key), theirs.get(key)), key
+    assert not torch.equal(at_once[0].get("observation"), at_once[1].get("observation"))
+    assert agent.samples(0) == []
 
 
 def test_the_epsilon_decay_is_torchrls_bit_for_bit_in_any_chunks():

@@ -206,12 +206,34 @@ def test_a_run_that_predates_a_key_at_its_default_is_the_same_run_and_any_other_
     del saved["eval"]["extra_evaluations"], saved["agent"]["double_dqn"]
     assert config_differences(saved, current) == []
     changed = OmegaConf.to_container(load_config(["recorder=none", "agent.double_dqn=false"]), resolve=True)
-    assert config_differences(saved, changed) == ["agent.double_dqn: None -> False"]
+    assert config_differences(saved, changed) == ["agent.double_dqn: absent (the run took True) -> False"]
     saved["train"]["retired_key"] = 3
     assert config_differences(saved, current) == ["train.retired_key: 3 -> None"]
     # resume= reads the run's own config: the root keys it predates take their defaults
     assert with_new_keys(saved).eval.extra_evaluations is True
     assert with_new_keys(saved).train.total_frames == saved["train"]["total_frames"]
+
+
+def test_a_run_that_predates_the_fused_adam_default_took_foreach_and_continues_with_it():
+    """``agent.adam`` is the exception to that rule (training/resume.py PREDATED_VALUES): its default
+    (fused) rounds otherwise than what the runs before it took (foreach). Such a run is that run at
+    foreach only, and resume= continues it with foreach."""
+    from omegaconf import OmegaConf
+
+    from failsafe_nav.training.resume import config_differences, with_new_keys
+
+    def composed(*overrides):
+        return OmegaConf.to_container(load_config(["recorder=none", *overrides]), resolve=True)
+
+    saved = composed()
+    assert saved["agent"]["adam"] == "fused"
+    del saved["agent"]["adam"]
+    assert config_differences(saved, composed()) == ["agent.adam: absent (the run took 'foreach') -> 'fused'"]
+    assert config_differences(saved, composed("agent.adam=foreach")) == []
+    assert with_new_keys(saved).agent.adam == "foreach"
+    assert with_new_keys(composed("agent.adam=fused")).agent.adam == "fused"  # a run that has the key keeps it
+    ppo = composed("agent=ppo")
+    assert "adam" not in ppo["agent"] and "adam" not in with_new_keys(ppo).agent  # not a key of PPO's
 
 
 @pytest.mark.slow  # a training
@@ -228,7 +250,8 @@ def test_a_finished_run_that_predates_a_key_is_continued_by_the_same_command(fin
     assert existing_run(trainer.cfg, copy)["frames"] == trainer.frames
     other = trainer.cfg.copy()
     other.eval.extra_evaluations = False
-    with pytest.raises(CheckpointError, match=r"holds another run .*eval.extra_evaluations: None -> False"):
+    refused = r"another run .*eval.extra_evaluations: absent \(the run took True\) -> False"
+    with pytest.raises(CheckpointError, match=refused):
         existing_run(other, copy)
 
 

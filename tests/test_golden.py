@@ -12,7 +12,10 @@ per-rule `declarable_rate`, `calibration_error` and `reliability` (issue 38), wh
 `references` (the true-pose one) with their `eval` keys, every other value unchanged; by hand, the
 metrics bit for bit, `train.select_by`, `train.evaluate_at_frames`, DQN's `action_mask` keys and
 the metrics' `selected_by` (issue 40); by hand, the metrics bit for bit, `env.observe_map`,
-`env.map_range`, `reward.clearance_cost` and `reward.clearance` (issue 40, off by default).
+`env.map_range`, `reward.clearance_cost` and `reward.clearance` (issue 40, off by default); by hand,
+the metrics bit for bit, `agent.adam: foreach` (issue 39, 2026-12-25: the new default, fused Adam,
+rounds otherwise, so the DQN record pins foreach and ``dqn_ekf_slam_fused_adam`` records the default,
+written with ``--write dqn_ekf_slam_fused_adam``).
 """
 
 import json
@@ -32,7 +35,10 @@ GOLDEN = Path(__file__).parent / "data" / "golden_metrics.json"
 VARYING = {"train_seconds", "train_frames_per_s", "output_dir"}
 
 RUNS = {
-    "dqn_ekf_slam": ("localiser=ekf_slam", "reward.goal_confidence=0.5"),
+    # torch's foreach Adam, as every run before 2026-12-25 (the record of 7ce08a2 stands)
+    "dqn_ekf_slam": ("localiser=ekf_slam", "reward.goal_confidence=0.5", "agent.adam=foreach"),
+    # the default fused Adam since then, recorded at its introduction
+    "dqn_ekf_slam_fused_adam": ("localiser=ekf_slam", "reward.goal_confidence=0.5"),
     "ppo_ground_truth": (
         "agent=ppo",
         "train.frames_per_batch=512",
@@ -63,11 +69,12 @@ def test_seeded_run_reproduces_the_recorded_metrics(tmp_path, name):
     assert measured == recorded
 
 
-if __name__ == "__main__" and "--write" in sys.argv:
+if __name__ == "__main__" and "--write" in sys.argv:  # --write [NAME ...]: those runs (default: all)
     import tempfile
 
+    names = sys.argv[sys.argv.index("--write") + 1 :] or sorted(RUNS)
+    record = json.loads(GOLDEN.read_text()) if GOLDEN.is_file() else {}
     with tempfile.TemporaryDirectory() as folder:
-        GOLDEN.write_text(
-            json.dumps({name: metrics_of(Path(folder) / name, RUNS[name]) for name in sorted(RUNS)}, indent=1) + "\n"
-        )
-    print(f"wrote {GOLDEN}")
+        record.update({name: metrics_of(Path(folder) / name, RUNS[name]) for name in names})
+    GOLDEN.write_text(json.dumps(dict(sorted(record.items())), indent=1) + "\n")
+    print(f"wrote {', '.join(names)} into {GOLDEN}")

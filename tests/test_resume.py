@@ -151,3 +151,38 @@ def test_interrupted_and_resumed_ekf_slam_run_equals_an_uninterrupted_one(tmp_pa
     for key in ("success_rate", "mean_return", "position_error_rmse", "position_nees_mean", "nees_within_95_fraction"):
         assert summary[key] == straight_summary[key], key
     assert summary["position_nees_mean"] is not None
+
+
+def test_a_run_that_predates_the_adam_key_continues_with_foreach_adam_bit_for_bit(tmp_path):
+    """A run written before ``agent.adam`` existed took foreach Adam; interrupted and continued with
+    ``resume=`` under the code whose default is fused, it continues with foreach (training/resume.py
+    PREDATED_VALUES) and ends with the weights of the uninterrupted foreach run, where the fused
+    default ends elsewhere."""
+    from failsafe_nav.training.resume import resume_config
+
+    def weights(trainer):
+        return list(trainer.agent.actor.state_dict().values())
+
+    straight = {}
+    for kernel in ("foreach", "fused"):
+        run_dir = tmp_path / kernel
+        straight[kernel] = Trainer(load_config(quiet_overrides(run_dir, *RUN, f"agent.adam={kernel}")), run_dir)
+        straight[kernel].train()
+    run_dir = tmp_path / "interrupted"
+    first = Trainer(load_config(quiet_overrides(run_dir, *RUN, "agent.adam=foreach")), run_dir)
+    stop_at(first, 1280)
+    with pytest.raises(TrainingInterrupted):
+        first.train()
+    first.lock.release()
+    state = load_checkpoint(run_dir)
+    del state["config"]["agent"]["adam"]  # as the code before the key wrote it
+    torch.save(state, run_dir / "checkpoints" / "latest.pt")
+    cfg, state = resume_config(load_config([f"resume={run_dir}"]), [f"resume={run_dir}"])
+    assert cfg.agent.adam == "foreach" and state["frames"] == 1280
+    resumed = Trainer(cfg, run_dir, resume=state)
+    resumed.train()
+    assert resumed.frames == straight["foreach"].frames == 3072
+    assert all(torch.equal(a, b) for a, b in zip(weights(resumed), weights(straight["foreach"]), strict=True))
+    assert not all(
+        torch.equal(a, b) for a, b in zip(weights(straight["fused"]), weights(straight["foreach"]), strict=True)
+    )

@@ -3,7 +3,9 @@
 recorded in ``tests/data/teacher_golden.json``, bit for bit. Each run anneals the DAgger mixture and
 the imitation weight inside its frames (to 0, but DAgger alone's), so every branch of the imitation
 term runs. Recorded at 703fe23, before the teacher left the agents (issue 41); a deliberate change
-rewrites it: ``python -m tests.test_teacher_golden --write``, and the commit says why. DRQN's
+rewrites it: ``python -m tests.test_teacher_golden --write``, and the commit says why. The DQN and
+DRQN runs pin ``agent.adam=foreach``, the kernel of the record (fused Adam, the default since
+2026-12-25, rounds otherwise; the teacher's arithmetic does not depend on it). DRQN's
 weights round otherwise on an AMD EPYC than on the machine of the record (the same digest at
 4ad5461 and after it there, every other run and metric equal): ``actor_elsewhere`` keeps that digest
 (``--write`` drops it: rerun on the other machine to add it back)."""
@@ -58,6 +60,8 @@ def overrides_of(run_dir: Path, name: str) -> list[str]:
     base = quiet_overrides(run_dir)
     if not name.startswith("dqn"):  # their own sizes (PPO: no replay buffer)
         base = [o for o in base if not o.startswith(DQN_ONLY)]
+    if not name.startswith("ppo"):  # the Adam kernel of the record (fused, the default since, rounds otherwise)
+        base = [*base, "agent.adam=foreach"]
     return [*base, *ANNEALED, *RUNS[name]]
 
 

@@ -163,11 +163,20 @@ class Agent(abc.ABC):
         """Rules of the agent's config that span groups (raise :class:`ConfigError` naming the key)."""
 
 
-def adam(parameters, lr: float) -> torch.optim.Adam:
-    """Adam with torch's multi-tensor (foreach) implementation: on CPU torch picks its
-    per-parameter loop by default, which gives the same numbers bit for bit (tests/test_agents.py)
-    in 2.5x the time at the paper's network (1.4 against 0.55 ms a step, docs/performance.md)."""
-    return torch.optim.Adam(parameters, lr=lr, foreach=True)
+ADAM_KERNELS = ("fused", "foreach")
+
+
+def adam(parameters, lr: float, kernel: str = "foreach") -> torch.optim.Adam:
+    """Adam with one of torch's faster kernels (``kernel`` in :data:`ADAM_KERNELS`).
+
+    ``foreach`` (multi-tensor): on CPU torch picks its per-parameter loop by default, which gives
+    the same numbers bit for bit (tests/test_agents.py) in 2.5x the time at the paper's network
+    (1.4 against 0.55 ms a step). ``fused`` (one pass over each tensor): 0.13-0.16 against
+    0.50-0.68 ms a step again, but it rounds otherwise (about 1e-8 apart after tens of steps), so a
+    seeded run takes other actions from then on (docs/performance.md)."""
+    if kernel not in ADAM_KERNELS:
+        raise ValueError(f"Adam kernel {kernel!r}: one of {', '.join(ADAM_KERNELS)}")
+    return torch.optim.Adam(parameters, lr=lr, **{kernel: True})
 
 
 def gradient_step(optimiser: torch.optim.Optimizer, loss: torch.Tensor, parameters=None, max_norm=None):

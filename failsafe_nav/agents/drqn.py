@@ -57,9 +57,7 @@ class DRQNAgent(DQNAgent):
 
     def _make_buffer(self, config: DictConfig) -> TensorDictReplayBuffer:
         sequences = max(config.buffer_size // config.sequence_length, 1)
-        return TensorDictReplayBuffer(
-            storage=LazyTensorStorage(sequences, device=self.device), batch_size=config.batch_size
-        )
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(sequences, device=self.device))  # samples() sizes
 
     @classmethod
     def make_actor(cls, config, observation_size, action_spec, device) -> TensorDictSequential:

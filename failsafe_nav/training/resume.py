@@ -31,6 +31,10 @@ class AnotherRun(CheckpointError):
 
 # what may differ between a run and its continuation; everything else is the run's own config
 RESUMABLE_OVERRIDES = ("train.total_frames", "train.progress_bar")
+# the exceptions to the rule that a new key's default keeps the old behaviour: what a run that
+# predates the key did, where the default now does otherwise (a faster kernel that rounds otherwise).
+# Such a run continues with this value, and a run at another value is not that run.
+PREDATED_VALUES = {"agent.adam": "foreach"}
 
 
 def load_resumable(run_dir: str | Path, what: str) -> dict:
@@ -79,20 +83,30 @@ def config_differences(saved: dict, current: dict) -> list[str]:
     a, b = flatten(saved), flatten(current)
     added = set(b) - set(a)
     defaults = schema_defaults(current) if added else {}
+    before = {k: PREDATED_VALUES.get(k, defaults[k]) for k in added if k in defaults}  # what the saved run did
     return [
-        f"{k}: {a.get(k)!r} -> {b.get(k)!r}"
+        f"{k}: {saved_value(k, a, before)} -> {b.get(k)!r}"
         for k in sorted(set(a) | set(b))
-        if k not in RESUMABLE_OVERRIDES
-        and a.get(k) != b.get(k)
-        and not (k in added and k in defaults and b[k] == defaults[k])
+        if k not in RESUMABLE_OVERRIDES and a.get(k) != b.get(k) and not (k in before and b[k] == before[k])
     ]
+
+
+def saved_value(key: str, saved: dict, before: dict) -> str:
+    if key in saved or key not in before:
+        return repr(saved.get(key))
+    return f"absent (the run took {before[key]!r})"
 
 
 def with_new_keys(saved: dict) -> DictConfig:
     """``saved`` (a run's stored config) with the root keys it predates at their defaults, so that
     the code reads every key it knows (a component's missing arguments take its class's defaults
-    when it is built)."""
-    return OmegaConf.merge(OmegaConf.create(defaults_of(Config)), OmegaConf.create(saved))
+    when it is built, but those of :data:`PREDATED_VALUES`: what the run did)."""
+    merged = OmegaConf.merge(OmegaConf.create(defaults_of(Config)), OmegaConf.create(saved))
+    known, present = schema_defaults(saved), flatten(saved)
+    for key, value in PREDATED_VALUES.items():
+        if key in known and key not in present:
+            OmegaConf.update(merged, key, value, force_add=True)
+    return merged
 
 
 def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, dict]:
