@@ -187,8 +187,7 @@ class DQNAgent(Agent):
             self.target_updater: TargetNetUpdater = ForeachSoftUpdate(self.loss, tau=config.tau)
         else:
             self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.hard_update_interval)
-        # a config without the key predates it: its run took foreach (training/resume.py)
-        self.optimiser = adam(self.loss.parameters(), config.lr, config.get("adam", "foreach"))
+        self.optimiser = adam(self.loss.parameters(), config.lr, config.adam)
         self.buffer = self._make_buffer(config)
         n_steps = config.get("n_steps", 1)
         self.multi_step = MultiStep(gamma=config.gamma, n_steps=n_steps).to(self.device) if n_steps > 1 else None
