@@ -368,3 +368,62 @@ def test_a_tentative_landmark_out_of_range_is_kept_until_the_robot_could_see_it_
     for _ in range(20):  # 5 s, more than the 2 s timeout
         ekf.update(scan({0: (2.0, 0.3)}))
     assert ekf.sightings[0, :2].tolist() == [3, 1] and int(ekf.unseen[0, 1]) == 0
+
+
+def test_joseph_update_into_its_own_covariance_gives_the_same_numbers_to_the_bit():
+    from failsafe_nav.localisation.ekf_slam.gaussian import joseph_update
+
+    generator = torch.Generator().manual_seed(3)
+    batch, n, k2 = 4, 11, 6
+    root = torch.randn(batch, n, n, generator=generator, dtype=torch.float64)
+    covariance = root @ root.transpose(1, 2) + torch.eye(n, dtype=torch.float64)
+    cross = torch.randn(batch, n, k2, generator=generator, dtype=torch.float64)
+    S = cross.transpose(1, 2) @ cross + torch.eye(k2, dtype=torch.float64)
+    mean, innovation = torch.randn(batch, n, dtype=torch.float64), torch.randn(batch, k2, dtype=torch.float64)
+    expected_mean, expected = joseph_update(mean, covariance, innovation, cross, S)
+    state = torch.zeros(batch, n + 4, n + 4, dtype=torch.float64)  # a view into a larger state, as in the filter
+    state[:, :n, :n] = covariance
+    view = state[:, :n, :n]
+    got_mean, got = joseph_update(mean, view, innovation, cross, S, out=view)
+    assert got.data_ptr() == view.data_ptr()
+    assert torch.equal(got_mean.view(torch.int64), expected_mean.view(torch.int64))
+    assert torch.equal(view.view(torch.int64), expected.view(torch.int64))  # bitwise: signed zeros too
+    assert not torch.equal(expected, covariance) and float(state[:, n:].abs().sum()) == 0.0
+
+
+@pytest.mark.parametrize("association", ["known", "nearest"])
+def test_the_cpu_landmark_addition_of_the_opening_envs_alone_is_the_whole_batch_path_to_the_bit(association):
+    """On the CPU ``add_landmarks`` computes only the envs that open a slot; the whole-batch path (a
+    GPU's, forced by ``whole_batch_paths``) must leave every buffer the same to the bit, signed
+    zeros included, step after step with resets, while the subsets are proper (some envs open a
+    slot, others do not)."""
+    from failsafe_nav import load_config
+    from failsafe_nav.devices import whole_batch_paths
+    from failsafe_nav.localisation.base import localiser_of
+    from failsafe_nav.pipeline import make_env
+
+    cfg = load_config(["localiser=ekf_slam", f"localiser.association={association}", "map=route_mix"])
+    batch = 16
+    envs = [make_env(cfg, num_envs=batch, seed=4) for _ in range(2)]
+    tds = [env.reset() for env in envs]
+    generator = torch.Generator().manual_seed(4)
+    proper_subsets = 0
+    for t in range(80):
+        action = torch.randint(0, envs[0].action_spec_unbatched.n, (batch,), generator=generator)
+        used_before = localiser_of(envs[0]).slots_used.clone()
+        for i, env in enumerate(envs):
+            tds[i].set("action", action.clone())
+            if i == 0:
+                _, tds[i] = env.step_and_maybe_reset(tds[i])
+            else:
+                with whole_batch_paths():
+                    _, tds[i] = env.step_and_maybe_reset(tds[i])
+        fast, whole = localiser_of(envs[0]), localiser_of(envs[1])
+        opened = int((fast.slots_used > used_before).sum())
+        proper_subsets += 0 < opened < batch
+        for name in ("mean", "covariance", "first_map", "slots_used", "slot_of", "sightings"):
+            a, b = getattr(fast, name), getattr(whole, name)
+            bits = torch.int64 if a.dtype == torch.float64 else a.dtype
+            assert torch.equal(a.view(bits), b.view(bits)), f"{name} at step {t}"
+        assert torch.equal(tds[0]["observation"], tds[1]["observation"])
+    assert proper_subsets >= 5

@@ -6,7 +6,9 @@ the sync latency. On the CPU they cost nothing, but they are the same calls, so 
 counted here, where no GPU is: :func:`count_host_reads` wraps the reading methods of
 ``torch.Tensor`` and the reading functions of ``torch`` for the duration of a ``with`` block
 and attributes each call to the module of the first calling frame outside ``torch`` itself
-(``failsafe_nav.localisation.ekf_slam``, ``torchrl.envs.common``, ...).
+(``failsafe_nav.localisation.ekf_slam``, ``torchrl.envs.common``, ...). Inside the block the
+CPU-only shortcuts are off (:func:`~failsafe_nav.devices.whole_batch_paths`), so what is counted
+is what a GPU step reads.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collections.abc import Iterator
 
 import torch
 
+from failsafe_nav.devices import whole_batch_paths
 from failsafe_nav.pipeline import make_env
 
 # Tensor methods that always read the tensor's values on the host
@@ -85,7 +88,8 @@ def count_host_reads() -> Iterator[HostReads]:
         for name, original in saved_functions.items():
             setattr(torch, name, counting(original))
         torch.where = where
-        yield counts
+        with whole_batch_paths():
+            yield counts
     finally:
         for name, original in saved_methods.items():
             setattr(torch.Tensor, name, original)

@@ -9,6 +9,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Categorical, Composite
 from torchrl.envs.transforms import Transform
 
+from failsafe_nav.devices import host_reads_are_free
 from failsafe_nav.sim.kinematics import unicycle_step
 
 ACTION_MASK = "action_mask"
@@ -44,7 +45,7 @@ def in_view(
     landmarks and, where it sees fewer, some unseen ones that stay masked. The minima over the
     visible landmarks are the same to the bit, over far fewer pairs (a map's 50 slots, 2-11 in
     view). On the CPU only: K is a host read, which a GPU step avoids."""
-    if visible.device.type != "cpu":
+    if not host_reads_are_free(visible):
         return ranges, bearings, visible
     most = max(int(visible.sum(-1).max()), 1)
     if most == visible.shape[-1]:

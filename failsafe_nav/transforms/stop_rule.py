@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
+from failsafe_nav.devices import host_reads_are_free
 from failsafe_nav.localisation.uncertainty import position_std
 from failsafe_nav.transforms.arrival import arrival_probability
 
@@ -92,7 +93,7 @@ class StopRule:
         if self.test == "bound":
             spread = position_std(td.get("pose_covariance"))
             return td.get("goal_distance") < confident_tolerance(self.goal_tolerance, self.confidence, spread)
-        if inside.device.type != "cpu":  # the whole batch: a row count would wait for the device
+        if not host_reads_are_free(inside):  # the whole batch: a row count would wait for the device
             return inside & (self.arrival_probability(td) >= self.confidence)[:, None]  # NaN never passes
         # on the CPU a row count costs nothing: the quadrature for the rows inside the radius alone
         # (the others cannot declare), the same numbers row for row; 4% of the main job's loop

@@ -10,6 +10,7 @@ import torch
 from tensordict import TensorDictBase
 
 from failsafe_nav.arguments import at_least, checked, non_negative, one_of, positive
+from failsafe_nav.devices import host_reads_are_free
 from failsafe_nav.localisation.base import Localiser, landmark_slots
 from failsafe_nav.localisation.ekf_slam.association import LandmarkAssociation
 from failsafe_nav.localisation.ekf_slam.gaussian import POSE, joint_innovation, joseph_update, landmark_columns
@@ -321,45 +322,59 @@ class EKFSLAMLocaliser(LandmarkAssociation, Localiser):
             cross = cross * keep[:, None, :]
             S = S * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(1 - keep)
         innovation = torch.where(known[..., None], innovation, 0.0).view(batch, 2 * k)
-        mean, covariance = joseph_update(self.mean[:, :n], self.covariance[:, :n, :n], innovation, cross, S)
+        covariance = self.covariance[:, :n, :n]
+        mean, _ = joseph_update(self.mean[:, :n], covariance, innovation, cross, S, out=covariance)
         mean[:, 2] = wrap_angle(mean[:, 2])
         self.mean[:, :n] = mean
-        self.covariance[:, :n, :n] = covariance
 
     def add_landmarks(self, z, target, new, n: int) -> None:
         """Append the landmarks first seen now at their map slots ``target`` (B, K): mean from the
         inverse observation model at the corrected pose, covariance and cross-covariances
-        ``G_pose Sigma G_pose^T + G_z R G_z^T`` and ``G_pose Sigma_pose,:``."""
-        batch, k = new.shape
+        ``G_pose Sigma G_pose^T + G_z R G_z^T`` and ``G_pose Sigma_pose,:``.
+
+        On the CPU only the envs that open a slot are computed (a few of a batch at a step; their
+        state is gathered and written back): every other env's writes go to the spare slot, which
+        the end zeroes for all envs, so the state is the same to the bit (tests/test_ekf_slam.py).
+        A GPU step takes the whole batch: the row index would be a host read."""
         n_old = n  # already counts the new slots; their rows and columns are still zero
         # writes that must go nowhere go to the first slot no env uses (the spare slot M when all are used)
         spare = (n_old - self.map_start) // 2
         width = n_old + 2  # the used state and the spare slot
-        position, G_pose, G_z = inverse_observation(self.mean[:, None, :POSE], z[..., 0], z[..., 1])
+        if host_reads_are_free(new):
+            rows = new.any(-1).nonzero().squeeze(-1)
+            z, target, new = z[rows], target[rows], new[rows]
+            mean, first_map, live = self.mean[rows], self.first_map[rows], self.covariance[rows, :width, :width]
+        else:
+            rows, mean, first_map, live = None, self.mean, self.first_map, self.covariance[:, :width, :width]
+        batch, k = new.shape
+        position, G_pose, G_z = inverse_observation(mean[:, None, :POSE], z[..., 0], z[..., 1])
         mask = new[..., None, None].to(self.state_dtype)
         G_pose = G_pose * mask
         rows_of = landmark_columns(torch.where(new, target, spare), self.map_start).view(batch, 2 * k)
         R = torch.diag(torch.tensor([self.range_var, self.bearing_var], dtype=self.state_dtype, device=z.device))
         G_flat = G_pose.reshape(batch, 2 * k, POSE)
-        cross = torch.bmm(G_flat, self.covariance[:, :POSE, :n_old])  # (B, 2K, n): G_pose Sigma_pose,:
+        cross = torch.bmm(G_flat, live[:, :POSE, :n_old])  # (B, 2K, n): G_pose Sigma_pose,:
         own = (G_z @ R @ G_z.transpose(-1, -2)) * mask  # (B, K, 2, 2)
         eye = torch.eye(k, dtype=self.state_dtype, device=z.device)
         block = torch.bmm(cross[:, :, :POSE], G_flat.transpose(1, 2))  # G_pose Sigma_pose G_pose^T
         block = block + (eye[None, :, None, :, None] * own[:, :, :, None, :]).reshape(batch, 2 * k, 2 * k)
         # each new landmark's row: cross-covariances with the state so far, then its block with this
         # step's other new landmarks; written as rows, then as columns (symmetric)
-        rows = torch.zeros(batch, 2 * k, width, dtype=self.state_dtype, device=z.device)
-        rows[:, :, :n_old] = cross
-        rows.scatter_(2, rows_of[:, None, :].expand(batch, 2 * k, 2 * k), block)
-        live = self.covariance[:, :width, :width]
-        live.scatter_(1, rows_of[..., None].expand(batch, 2 * k, width), rows)
-        live.scatter_(2, rows_of[:, None, :].expand(batch, width, 2 * k), rows.transpose(1, 2))
-        self.mean.scatter_(1, rows_of, torch.where(new[..., None], position, 0.0).view(batch, 2 * k))
+        landmark_rows = torch.zeros(batch, 2 * k, width, dtype=self.state_dtype, device=z.device)
+        landmark_rows[:, :, :n_old] = cross
+        landmark_rows.scatter_(2, rows_of[:, None, :].expand(batch, 2 * k, 2 * k), block)
+        live.scatter_(1, rows_of[..., None].expand(batch, 2 * k, width), landmark_rows)
+        live.scatter_(2, rows_of[:, None, :].expand(batch, width, 2 * k), landmark_rows.transpose(1, 2))
+        placed = torch.where(new[..., None], position, 0.0).view(batch, 2 * k)
+        mean.scatter_(1, rows_of, placed)
+        first_map.scatter_(1, rows_of, placed)
+        if rows is not None:
+            self.mean[rows], self.first_map[rows] = mean, first_map
+            self.covariance[rows, :width, :width] = live
         self.mean[:, n_old:width] = 0.0
-        self.first_map.scatter_(1, rows_of, torch.where(new[..., None], position, 0.0).view(batch, 2 * k))
         self.first_map[:, n_old:width] = 0.0
-        live[:, n_old:width] = 0.0
-        live[:, :, n_old:width] = 0.0
+        self.covariance[:, n_old:width, :width] = 0.0
+        self.covariance[:, :width, n_old:width] = 0.0
 
     # -- outputs -------------------------------------------------------------------------------
     def outputs(self, tensordict):

@@ -52,7 +52,7 @@ def joint_innovation(covariance, H_pose, H_landmark, columns, noise):
     return cross, 0.5 * (S + S.transpose(-1, -2))
 
 
-def joseph_update(mean, covariance, innovation, cross, S):
+def joseph_update(mean, covariance, innovation, cross, S, out=None):
     """One joint EKF correction of ``mean`` (B, n) and ``covariance`` (B, n, n) by the stacked
     ``innovation`` (B, 2K) with ``cross`` and ``S`` of :func:`joint_innovation`. Rows whose
     Jacobian is zero (padding) change nothing.
@@ -60,7 +60,9 @@ def joseph_update(mean, covariance, innovation, cross, S):
     The Joseph form ``(I - K H) Sigma (I - K H)^T + K R K^T``, symmetric and positive
     semi-definite for any gain ``K``, expanded with ``C = Sigma H^T`` and ``S = H C + R`` to
     ``Sigma - K C^T - (C - K S) K^T``: two (n x 2K x n) products instead of three and no dense H.
-    Returns the new mean and covariance."""
+    Returns the new mean and covariance; the covariance is written into ``out`` (B, n, n) where
+    given (``covariance`` itself may be it: it is read once, by the first product), which saves a
+    pass over the filter's largest array and gives the same numbers to the bit."""
     # an env whose S is not numerically positive definite (a diverged estimate) skips this
     # correction instead of stopping the batch; no host read decides it
     cholesky, info = torch.linalg.cholesky_ex(S)
@@ -72,6 +74,8 @@ def joseph_update(mean, covariance, innovation, cross, S):
     residual = (
         cross - gain @ S
     )  # C - K S: zero for the exact gain, kept so that rounding in K cannot break symmetry or definiteness
-    covariance = torch.baddbmm(covariance, gain, cross.transpose(-1, -2), alpha=-1)
-    covariance = torch.baddbmm(covariance, residual, gain.transpose(-1, -2), alpha=-1)
-    return mean, 0.5 * (covariance + covariance.transpose(-1, -2))
+    corrected = torch.baddbmm(covariance, gain, cross.transpose(-1, -2), alpha=-1)
+    corrected.baddbmm_(residual, gain.transpose(-1, -2), alpha=-1)
+    # (A + A^T) / 2 with its two roundings, as 0.5 * (A + A^T) takes them
+    symmetric = torch.add(corrected, corrected.transpose(-1, -2), out=out)
+    return mean, symmetric.mul_(0.5)
