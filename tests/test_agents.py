@@ -1,6 +1,7 @@
 """The agent seam: PPO through the same loop as DQN, checkpoints that record their agent, a user's
 own agent class from its own package, and the one-line refusals."""
 
+import contextlib
 import copy
 import json
 import math
@@ -498,3 +499,31 @@ def test_the_epsilon_decay_is_torchrls_bit_for_bit_in_any_chunks():
     resumed = EpsilonGreedy(Categorical(5), eps_init=1.0, eps_end=0.05, annealing_num_steps=1000)
     resumed.load_state_dict(theirs.state_dict())  # a checkpoint of either loads in the other
     assert torch.equal(resumed.eps, theirs.eps)
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3, float("nan")])
+def test_the_gradient_clip_is_torchs_to_the_bit_whether_it_multiplies_or_not(scale):
+    """``clip_grad_norm`` skips torch's multiplication by exactly 1 on the CPU: the norm and the
+    gradients equal ``torch.nn.utils.clip_grad_norm_``'s bit for bit below the clip (skipped),
+    above it (clipped) and with a NaN gradient (multiplied, as torch does), and on the whole-batch
+    path a GPU takes."""
+    from failsafe_nav.agents.base import clip_grad_norm
+    from failsafe_nav.devices import whole_batch_paths
+
+    def gradients():
+        torch.manual_seed(0)
+        layers = torch.nn.Sequential(torch.nn.Linear(7, 16), torch.nn.ReLU(), torch.nn.Linear(16, 3))
+        (layers(torch.randn(5, 7)).sum() * scale).backward()
+        return list(layers.parameters())
+
+    expected = gradients()
+    expected_norm = torch.nn.utils.clip_grad_norm_(expected, 10.0)
+    for path in (contextlib.nullcontext(), whole_batch_paths()):
+        got = gradients()
+        with path:
+            norm = clip_grad_norm(iter(got), 10.0)  # a generator, as an agent's parameters() gives
+        assert torch.equal(norm, expected_norm) or (norm.isnan() and expected_norm.isnan())
+        for p, q in zip(got, expected):
+            assert torch.equal(p.grad.view(torch.int32), q.grad.view(torch.int32))
+    clipped = float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(p.grad) for p in expected])))
+    assert (clipped < 10.0) if scale < 1 else (abs(clipped - 10.0) < 1e-3 if scale > 1 else math.isnan(clipped))

@@ -21,6 +21,7 @@ from torchrl.envs import Transform
 
 from failsafe_nav.arguments import ConfigError, import_class
 from failsafe_nav.capabilities import Capabilities, is_planner
+from failsafe_nav.devices import host_reads_are_free
 
 # what ``agent._target_`` means when a config has none: checkpoints written before agents were
 # selectable by class, and DQN options written without one
@@ -185,9 +186,23 @@ def gradient_step(optimiser: torch.optim.Optimizer, loss: torch.Tensor, paramete
     (a tensor; None without clipping). Every agent's update and ADVISOR's auxiliary actor take it."""
     optimiser.zero_grad(set_to_none=True)
     loss.backward()
-    grad_norm = torch.nn.utils.clip_grad_norm_(parameters, max_norm) if max_norm is not None else None
+    grad_norm = clip_grad_norm(parameters, max_norm) if max_norm is not None else None
     optimiser.step()
     return grad_norm
+
+
+def clip_grad_norm(parameters, max_norm: float) -> torch.Tensor:
+    """``torch.nn.utils.clip_grad_norm_`` (its two halves, the same numbers to the bit), less its
+    multiplication when it would multiply by exactly 1: torch always multiplies every gradient
+    by ``min(1, max_norm / (norm + 1e-6))`` so as not to read the device; on the CPU the test is
+    free and saves a pass over the gradients (DQN's norm stays far under its clip: 0.1-0.2
+    against 10 over the main job). NaN or inf norms still multiply, as torch does."""
+    parameters = list(parameters)
+    norm = torch.nn.utils.get_total_norm([p.grad for p in parameters if p.grad is not None])
+    if host_reads_are_free(norm) and float(max_norm / (norm + 1e-6)) >= 1.0:  # torch's coefficient, clamped to 1
+        return norm
+    torch.nn.utils.clip_grads_with_norm_(parameters, max_norm, norm)
+    return norm
 
 
 def whole_batches(frames: int, frames_per_batch: int) -> int:
