@@ -53,6 +53,9 @@ def test_the_training_group_measures_two_revisions_alternately_and_checks_seeds_
         assert rate["seconds_for_400k_frames"] == pytest.approx(400_000 / rate["frames_per_s"])
     medians = figures["median_frames_per_s"]
     assert figures["speed_up"] == medians["this checkout"] / medians["HEAD"]
+    ((ours,), (theirs,)) = figures["runs"]["this checkout"], figures["runs"]["HEAD"]
+    assert figures["speed_up_per_round"] == [ours["frames_per_s"] / theirs["frames_per_s"]]
+    assert figures["median_speed_up_per_round"] == figures["speed_up_per_round"][0]
     listed = subprocess.run(["git", "-C", str(repository_root()), "worktree", "list"], capture_output=True, text=True)
     assert "previous" not in listed.stdout
     check = held_out_success([0, 1], frames=1024, overrides=TOY_MAIN_JOB)

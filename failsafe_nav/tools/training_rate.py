@@ -175,7 +175,9 @@ def repository_root() -> Path:
 def side_by_side(revision: str, frames: int, rounds: int = 2, overrides=()) -> dict:
     """The main job's rate at ``revision`` (a git worktree) and at this checkout, alternately
     ``rounds`` times each in fresh interpreters, by this checkout's ``training_rate.py``: the
-    medians and their ratio (the machine's drift falls on both)."""
+    medians and their ratio, and each round's ratio with their median (a round's two runs are
+    minutes apart, so the machine's drift falls on both; the medians may come from different
+    rounds)."""
     root = repository_root()
     script = Path(__file__).resolve()
     runs: dict[str, list[dict]] = {revision: [], "this checkout": []}
@@ -202,10 +204,13 @@ def side_by_side(revision: str, frames: int, rounds: int = 2, overrides=()) -> d
         finally:
             subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(worktree)], check=False)
     medians = {label: statistics.median(r["frames_per_s"] for r in found) for label, found in runs.items()}
+    paired = [ours["frames_per_s"] / theirs["frames_per_s"] for theirs, ours in zip(*runs.values())]
     return {
         "runs": runs,
         "median_frames_per_s": medians,
         "speed_up": medians["this checkout"] / medians[revision],
+        "speed_up_per_round": paired,
+        "median_speed_up_per_round": statistics.median(paired),
     }
 
 
